@@ -1,0 +1,150 @@
+"""The exceptions apf_mav raises on purpose.
+
+Every error a user can cause (a bad mission file, a vehicle that fails preflight, a lost
+link, an unreadable log) is an ``ApfMavError``; the CLI turns one into a single red line
+and exit code 1, so ``str()`` of each of them is exactly one line. Anything else escaping
+is a bug.
+
+::
+
+    ApfMavError                 one root: ``except ApfMavError`` catches all of them
+    ├── MissionError            the mission file: file, line, field path, problem
+    ├── PreflightError          the mission (or a vehicle) cannot be flown as it is
+    ├── FlightError             something went wrong in the air (link lost, abort, ...)
+    └── TelemetryError          a log cannot be written or read
+
+Each class carries its data as attributes and builds its own message, so callers raise
+``MissionError(problem, file=..., line=..., path=...)`` and never format strings by hand.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "ApfMavError",
+    "FlightError",
+    "MissionError",
+    "PreflightError",
+    "TelemetryError",
+]
+
+
+def _one_line(text: str) -> str:
+    """Collapse whitespace runs that contain line breaks, so a message stays on one line."""
+    return " ".join(part.strip() for part in text.splitlines() if part.strip())
+
+
+def _where(file: str | Path | None, line: int | None, path: str | None) -> str:
+    """``file:line: path: `` with the missing parts left out."""
+    head = ""
+    if file is not None:
+        head = str(file) if line is None else f"{file}:{line}"
+    parts = [p for p in (head, path) if p]
+    return "".join(f"{p}: " for p in parts)
+
+
+class ApfMavError(Exception):
+    """Root of every error apf_mav raises on purpose; ``str()`` is one line."""
+
+    def __init__(self, problem: str) -> None:
+        super().__init__(problem)
+        self.problem = _one_line(problem)
+
+    def __str__(self) -> str:
+        return self.problem
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # Keyword-only constructors do not survive the default pickling of exceptions,
+        # and errors cross process boundaries (evaluate's workers): rebuild from __dict__.
+        return (_rebuild, (type(self), dict(self.__dict__)))
+
+
+def _rebuild(cls: type[ApfMavError], state: dict[str, Any]) -> ApfMavError:
+    error = cls.__new__(cls)
+    Exception.__init__(error, state.get("problem", ""))
+    error.__dict__.update(state)
+    return error
+
+
+class MissionError(ApfMavError):
+    """A mission file (or dict) that does not load.
+
+    ``str()`` is ``file:line: path: problem``, e.g.
+    ``missions/x.yaml:14: vehicles[2].slot.distance: must be > 0 (got -3.0)``; a mission
+    given as a dict shows ``<dict>`` as its file, and a part that is not known is left out.
+
+    Attributes
+    ----------
+    file : the mission file, or ``None`` for a dict
+    line : 1-based line in the file, where YAML gives one
+    path : the field path in ``a.b[3].c`` form, or ``None`` for the document as a whole
+    problem : what is wrong
+    """
+
+    def __init__(
+        self,
+        problem: str,
+        *,
+        file: str | Path | None = None,
+        line: int | None = None,
+        path: str | None = None,
+    ) -> None:
+        super().__init__(problem)
+        self.file = file
+        self.line = line
+        self.path = path
+
+    def __str__(self) -> str:
+        file = self.file if self.file is not None else "<dict>"
+        return _where(file, self.line, self.path) + self.problem
+
+
+class PreflightError(ApfMavError):
+    """The mission, or one vehicle, cannot be flown as it stands.
+
+    ``str()`` is ``file: path: problem`` (each part only when known), e.g.
+    ``missions/f.yaml: flight.on_arrival: land refused: f1 and f2 share a column (0.00 m)``.
+    """
+
+    def __init__(
+        self,
+        problem: str,
+        *,
+        file: str | Path | None = None,
+        path: str | None = None,
+        vehicle: str | None = None,
+    ) -> None:
+        super().__init__(problem)
+        self.file = file
+        self.path = path
+        self.vehicle = vehicle
+
+    def __str__(self) -> str:
+        return _where(self.file, None, self.path) + self.problem
+
+
+class FlightError(ApfMavError):
+    """Something went wrong in the air; ``vehicle`` names the vehicle when one is to blame.
+
+    ``str()`` is ``vehicle f2: problem`` or just ``problem``.
+    """
+
+    def __init__(self, problem: str, *, vehicle: str | None = None) -> None:
+        super().__init__(problem)
+        self.vehicle = vehicle
+
+    def __str__(self) -> str:
+        return (f"vehicle {self.vehicle}: " if self.vehicle else "") + self.problem
+
+
+class TelemetryError(ApfMavError):
+    """A log cannot be written or read; ``str()`` is ``file: problem`` or ``problem``."""
+
+    def __init__(self, problem: str, *, file: str | Path | None = None) -> None:
+        super().__init__(problem)
+        self.file = file
+
+    def __str__(self) -> str:
+        return _where(self.file, None, None) + self.problem
