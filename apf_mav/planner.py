@@ -1,0 +1,555 @@
+"""One planner step for the whole fleet, shared by the offline simulator and the flight.
+
+``Planner.step(fleet, state) -> (Commands, state')`` is pure: positions in, motion
+directions out, with the planner's memory (previous potentials, breadcrumbs, escapes) an
+explicit :class:`PlannerState` that is copied, never mutated, so a step is reproducible and
+replayable. Everything is in the world frame (ENU metres).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from apf_mav import fields, formation, geometry, minima
+from apf_mav.config import Method, PlannerConfig, Switches
+from apf_mav.geometry import FloatArray, Obstacles, PairIndex
+
+if TYPE_CHECKING:
+    from apf_mav.mission import Mission
+
+BoolArray = NDArray[np.bool_]
+
+#: Forces shorter than this give no direction (the drone holds).
+FORCE_EPS = 1e-12
+
+#: The line-of-sight fix looks this many ρ_0 around the target.
+LOS_RANGE_RHO0 = 2.0
+
+#: A tangent escape gives up after this many escape distances (and the next one flips side).
+TANGENT_LIMIT = 25.0
+
+
+@dataclass(frozen=True, slots=True)
+class FleetState:
+    """What the planner sees at one tick.
+
+    Attributes
+    ----------
+    positions : (n, 3) positions, world ENU
+    fresh : (n,) True where the sample is new since the last tick; detectors and distance
+        counters only use fresh samples (``None``: all fresh, as offline)
+    targets : (n, 3) optional explicit targets replacing goal and slots (form-up, return);
+        every drone is then planned independently with ``goal_tolerance``
+    """
+
+    positions: FloatArray
+    fresh: BoolArray | None = None
+    targets: FloatArray | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """Something the planner decided: a trap detected, an escape started or ended."""
+
+    step: int
+    drone: int
+    kind: str  # "trapped" | "escape_start" | "escape_end"
+    detail: str
+
+
+@dataclass(slots=True)
+class PlannerState:
+    """The planner's memory. Treat as immutable: :meth:`Planner.step` returns a new one."""
+
+    step: int
+    potential: FloatArray  # (n,) U_all at the last fresh sample (nan before the first)
+    positions: FloatArray  # (n, 3) last fresh positions (nan before the first)
+    goal_distance: FloatArray  # (n,) ρ_g at the last fresh sample
+    travelled: FloatArray  # (n,) metres flown (fresh samples)
+    crumbs: minima.Breadcrumbs
+    escape: NDArray[np.intp]  # (n,) minima.NONE / TYPE1 / TYPE2 / TANGENT
+    escape_flown: FloatArray  # (n,) metres flown in the current escape
+    escape_obstacle: NDArray[np.intp]  # (n,) the Type 1 obstacle
+    escape_sign: FloatArray  # (n,) ±1, the side
+    escape_goal_distance: FloatArray  # (n,) ρ_g where the drone was trapped
+    escape_gave_up: BoolArray  # (n,) last tangent escape hit its limit: flip side next time
+
+    @classmethod
+    def initial(cls, n: int) -> PlannerState:
+        return cls(
+            step=0,
+            potential=np.full(n, np.nan),
+            positions=np.full((n, 3), np.nan),
+            goal_distance=np.full(n, np.inf),
+            travelled=np.zeros(n),
+            crumbs=minima.Breadcrumbs(n),
+            escape=np.zeros(n, dtype=np.intp),
+            escape_flown=np.zeros(n),
+            escape_obstacle=np.full(n, -1, dtype=np.intp),
+            escape_sign=np.ones(n),
+            escape_goal_distance=np.zeros(n),
+            escape_gave_up=np.zeros(n, dtype=bool),
+        )
+
+    def copy(self) -> PlannerState:
+        return PlannerState(
+            step=self.step,
+            potential=self.potential.copy(),
+            positions=self.positions.copy(),
+            goal_distance=self.goal_distance.copy(),
+            travelled=self.travelled.copy(),
+            crumbs=self.crumbs.copy(),
+            escape=self.escape.copy(),
+            escape_flown=self.escape_flown.copy(),
+            escape_obstacle=self.escape_obstacle.copy(),
+            escape_sign=self.escape_sign.copy(),
+            escape_goal_distance=self.escape_goal_distance.copy(),
+            escape_gave_up=self.escape_gave_up.copy(),
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class Commands:
+    """The planner's output for one tick.
+
+    Attributes
+    ----------
+    direction : (n, 3) unit direction of motion (shorter where the collision guard removed a
+        component; zero where the drone holds)
+    step_length : (n,) min(d, ρ_g): the offline step, also the flight's slow-down cue
+    force : (n, 3) F_all after escapes
+    potential : (n,) U_all
+    targets : (n, 3) each drone's target this tick (goal or slot)
+    goal_distance : (n,) ρ_g
+    escape : (n,) active escape kind per drone (minima.NONE …)
+    events : what happened this tick
+    """
+
+    direction: FloatArray
+    step_length: FloatArray
+    force: FloatArray
+    potential: FloatArray
+    targets: FloatArray
+    goal_distance: FloatArray
+    escape: NDArray[np.intp]
+    events: tuple[Event, ...] = field(default=())
+
+    @property
+    def displacement(self) -> FloatArray:
+        """The offline step of every drone: direction × step_length, (n, 3)."""
+        return self.direction * self.step_length[:, None]
+
+
+class Planner:
+    """The improved-APF leader–follower planner for one mission.
+
+    Parameters
+    ----------
+    config : the ``planner:`` section (method, gains, switches)
+    obstacles : the obstacle set
+    goal : (3,) the leader's goal
+    offsets : (n, 3) slot offsets X_g − X_0 (the leader's row ignored)
+    leader : index of the leader
+    """
+
+    def __init__(
+        self,
+        config: PlannerConfig,
+        obstacles: Obstacles,
+        goal: Sequence[float] | FloatArray,
+        offsets: FloatArray,
+        leader: int = 0,
+    ) -> None:
+        self.config = config
+        self.switches: Switches = config.switches()
+        self.obstacles = obstacles
+        self.index = PairIndex(obstacles)
+        self.goal = np.asarray(goal, dtype=float).reshape(3)
+        self.offsets = geometry.check_points(offsets, "offsets").copy()
+        self.n = len(self.offsets)
+        if not 0 <= leader < self.n:
+            raise ValueError(f"leader index {leader} out of range for {self.n} drones")
+        self.leader = leader
+        self.is_follower = np.ones(self.n, dtype=bool)
+        self.is_follower[leader] = False
+        self.tolerance = np.where(self.is_follower, config.slot_tolerance, config.goal_tolerance)
+        self._reach_floor = np.where(self.is_follower, config.rho_0, 0.0)
+
+    @classmethod
+    def from_mission(cls, mission: Mission, method: Method | None = None) -> Planner:
+        config = mission.planner if method is None else mission.planner.model_copy(
+            update={"method": method}
+        )
+        return cls(
+            config,
+            Obstacles.from_specs(mission.obstacles),
+            mission.goal_array,
+            mission.slot_offsets,
+            mission.leader_index,
+        )
+
+    def initial_state(self) -> PlannerState:
+        return PlannerState.initial(self.n)
+
+    def targets_for(self, positions: FloatArray) -> FloatArray:
+        """Goal for the leader, leader + offset for every follower. (n, 3)."""
+        return formation.targets(positions, self.goal, self.offsets, self.leader)
+
+    # ------------------------------------------------------------------------------------
+    def step(self, fleet: FleetState, state: PlannerState) -> tuple[Commands, PlannerState]:
+        cfg, sw = self.config, self.switches
+        X = fleet.positions
+        n = self.n
+        if X.shape != (n, 3):
+            raise ValueError(f"positions must have shape ({n}, 3), got {X.shape}")
+        explicit = fleet.targets is not None
+        if fleet.targets is not None:
+            T = geometry.check_points(fleet.targets, "targets")
+            follower = np.zeros(n, dtype=bool)
+            tol = np.full(n, cfg.goal_tolerance)
+        else:
+            T = self.targets_for(X)
+            follower = self.is_follower
+            tol = self.tolerance
+        fresh = np.ones(n, dtype=bool) if fleet.fresh is None else fleet.fresh
+        events: list[Event] = []
+
+        rho_g, grad_g = fields.goal_terms(X, T)
+        u_att, f_att = fields.attraction(X, T, cfg.k_att)
+
+        # --- obstacle repulsion, per (drone, obstacle) pair ------------------------------
+        obs = self.obstacles
+        pi, pj = self.index.pairs(X, cfg.rho_0)
+        dense_m = len(obs) if self.index.dense and len(pi) else None
+        rho, grad = geometry.paper_distance(X, obs, pi, pj, cap=sw.cap_repulsion)
+        floor = None
+        if sw.follower_reach_floor and not explicit:
+            floor = self._reach_floor
+        rep = fields.obstacle_repulsion(
+            rho,
+            grad,
+            pi,
+            rho_g,
+            grad_g,
+            k_obs=cfg.k_obs,
+            rho_0=cfg.rho_0,
+            reach_exponent=cfg.reach_exponent,
+            improved=sw.improved_repulsion,
+            rho_g_floor=floor,
+        )
+        u_obs = fields.sum_pairs(rep.potential, pi, n, dense_m) if len(pi) else np.zeros(n)
+        n_active = (
+            fields.sum_pairs(rep.active.astype(float), pi, n, dense_m) if len(pi) else np.zeros(n)
+        )
+        f_obs_plain = fields.sum_pairs(rep.force, pi, n, dense_m) if len(pi) else np.zeros((n, 3))
+
+        # --- inter-drone repulsion --------------------------------------------------------
+        di, dk = geometry.drone_pairs(X, cfg.rho_rep0)
+        u_rep, f_rep = fields.drone_repulsion(X, di, dk, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0)
+        u_all = u_att + u_obs + u_rep
+
+        # --- memory: distance flown on fresh samples --------------------------------------
+        new = state.copy()
+        new.step = state.step + 1
+        prev = state.positions
+        moved = np.where(
+            fresh & np.isfinite(prev[:, 0]), np.linalg.norm(X - np.nan_to_num(prev), axis=1), 0.0
+        )
+        new.travelled += moved
+        new.escape_flown += np.where(new.escape != minima.NONE, moved, 0.0)
+        if sw.progress_detector:
+            new.crumbs.update(X, new.travelled, fresh, cfg.trap_window / (minima.Breadcrumbs.SLOTS - 1))
+        away = rho_g > tol
+
+        f_pair = rep.force
+        if sw.escapes and len(pi):
+            self._end_escapes(new, X, T, rho_g, f_obs_plain, n_active, away, events)
+            self._detect(new, state, X, T, rho, pi, pj, rep.active, n_active, u_all, rho_g,
+                         fresh, away, follower, events)
+            f_pair = self._apply_pair_escapes(new, X, rho, pi, pj, rep)
+        f_obs = fields.sum_pairs(f_pair, pi, n, dense_m) if len(pi) else np.zeros((n, 3))
+        f_all = f_att + f_obs + f_rep
+
+        tangent = new.escape == minima.TANGENT
+        if tangent.any():
+            idx = np.flatnonzero(tangent)
+            gap = self._nearest_gap(rho, pi, rep.active, n)[idx]
+            along = minima.tangent_direction(
+                f_obs_plain[idx], new.escape_sign[idx], gap, 0.5 * cfg.rho_0
+            )
+            mag = np.linalg.norm(f_att[idx, :2], axis=1)
+            f_all[idx] = mag[:, None] * along + f_rep[idx]
+            f_all[idx, 2] += f_att[idx, 2]
+
+        if sw.goal_line_of_sight and len(obs):
+            clear = self._line_of_sight(X, T, rho_g, n_active)
+            if clear.any():
+                f_all[clear] = f_att[clear] + f_rep[clear]
+                self._stop_escapes(new, clear, "line of sight to target", events)
+
+        norm = np.linalg.norm(f_all, axis=1)
+        moving = norm > FORCE_EPS
+        direction = np.where(moving[:, None], f_all / np.where(moving, norm, 1.0)[:, None], 0.0)
+        step_length = np.minimum(cfg.step, rho_g)
+        if sw.collision_guard:
+            direction = self._guard(X, direction, pi, pj, di, dk)
+
+        new.potential = np.where(fresh, u_all, state.potential)
+        new.positions = np.where(fresh[:, None], X, state.positions)
+        new.goal_distance = np.where(fresh, rho_g, state.goal_distance)
+        commands = Commands(
+            direction=direction,
+            step_length=step_length,
+            force=f_all,
+            potential=u_all,
+            targets=T,
+            goal_distance=rho_g,
+            escape=new.escape.copy(),
+            events=tuple(events),
+        )
+        return commands, new
+
+    # --- local minima ----------------------------------------------------------------------
+    def _detect(
+        self,
+        new: PlannerState,
+        old: PlannerState,
+        X: FloatArray,
+        T: FloatArray,
+        rho: FloatArray,
+        pi: NDArray[np.intp],
+        pj: NDArray[np.intp],
+        active: BoolArray,
+        n_active: FloatArray,
+        u_all: FloatArray,
+        rho_g: FloatArray,
+        fresh: BoolArray,
+        away: BoolArray,
+        follower: BoolArray,
+        events: list[Event],
+    ) -> None:
+        cfg, sw = self.config, self.switches
+        free = away & fresh & (new.escape == minima.NONE)
+        if not free.any():
+            return
+        with np.errstate(invalid="ignore"):
+            trig = np.abs(u_all - old.potential) < cfg.u_min  # nan (first sample) → False
+        if sw.follower_slot_progress:
+            # A follower's ΔU moves with its slot: only trust it while it is not closing in.
+            closing = rho_g < old.goal_distance
+            trig &= ~follower | ~closing
+        if sw.progress_detector:
+            trig |= new.crumbs.trapped(X, new.travelled, cfg.trap_window, cfg.trap_ratio)
+        if sw.follower_slot_progress:
+            trig &= ~follower | (n_active >= 1)
+        trig &= free
+        if not trig.any():
+            return
+        idx = np.flatnonzero(trig)
+        new.crumbs.reset(trig)
+        nearest = self._nearest_obstacle(rho, pi, pj, active, len(X))
+        for i in idx:
+            count = int(n_active[i])
+            if count == 0:
+                events.append(Event(new.step, int(i), "trapped", "no obstacle within rho_0"))
+                continue
+            kind = minima.TYPE1 if count == 1 else minima.TYPE2
+            if sw.tangent_escape:
+                kind = minima.TANGENT
+            j = int(nearest[i])
+            sign = float(
+                minima.side_sign(X[i : i + 1], T[i : i + 1], self.obstacles.center[j : j + 1])[0]
+            )
+            if new.escape_gave_up[i]:
+                sign = -new.escape_sign[i]
+            new.escape[i] = kind
+            new.escape_flown[i] = 0.0
+            new.escape_obstacle[i] = j
+            new.escape_sign[i] = sign
+            new.escape_goal_distance[i] = rho_g[i]
+            new.escape_gave_up[i] = False
+            events.append(Event(new.step, int(i), "trapped", f"{count} obstacle(s) within rho_0"))
+            events.append(
+                Event(
+                    new.step,
+                    int(i),
+                    "escape_start",
+                    f"{minima.ESCAPE_NAMES[kind]} obstacle {j} side {'+' if sign > 0 else '-'}",
+                )
+            )
+
+    def _end_escapes(
+        self,
+        new: PlannerState,
+        X: FloatArray,
+        T: FloatArray,
+        rho_g: FloatArray,
+        f_obs: FloatArray,
+        n_active: FloatArray,
+        away: BoolArray,
+        events: list[Event],
+    ) -> None:
+        cfg = self.config
+        esc = new.escape != minima.NONE
+        if not esc.any():
+            return
+        done = esc & ~away
+        flown = new.escape_flown >= cfg.escape_distance
+        timed = esc & (new.escape != minima.TANGENT) & flown
+        done |= timed
+        tan = esc & (new.escape == minima.TANGENT)
+        if tan.any():
+            to_goal = T[:, :2] - X[:, :2]
+            into = np.einsum("ij,ij->i", f_obs[:, :2], to_goal) < 0
+            clear_way = (n_active == 0) | ~into
+            closer = rho_g < new.escape_goal_distance - cfg.step
+            done |= tan & flown & closer & clear_way
+            gave_up = tan & (new.escape_flown >= TANGENT_LIMIT * cfg.escape_distance)
+            new.escape_gave_up = new.escape_gave_up | gave_up
+            done |= gave_up
+        self._stop_escapes(new, done, "escape complete", events)
+
+    @staticmethod
+    def _stop_escapes(new: PlannerState, mask: BoolArray, why: str, events: list[Event]) -> None:
+        stop = mask & (new.escape != minima.NONE)
+        for i in np.flatnonzero(stop):
+            kind = minima.ESCAPE_NAMES[int(new.escape[i])]
+            events.append(Event(new.step, int(i), "escape_end", f"{kind}: {why}"))
+        new.escape[stop] = minima.NONE
+        new.crumbs.reset(stop)
+
+    def _apply_pair_escapes(
+        self,
+        new: PlannerState,
+        X: FloatArray,
+        rho: FloatArray,
+        pi: NDArray[np.intp],
+        pj: NDArray[np.intp],
+        rep: fields.Repulsion,
+    ) -> FloatArray:
+        """Type 1 rotation and Type 2 weighting act on the per-pair forces."""
+        mode = new.escape[pi]
+        if not (mode == minima.TYPE1).any() and not (mode == minima.TYPE2).any():
+            return rep.force
+        f = rep.force.copy()
+        t1 = (mode == minima.TYPE1) & (pj == new.escape_obstacle[pi]) & rep.active
+        if t1.any():
+            r_eff = self.obstacles.effective_radius(X[pi[t1], 2], pj[t1])
+            rho_axis = rho[t1] + r_eff
+            theta = minima.type1_angle(rho_axis, r_eff)
+            f[t1] = minima.rotate_z(f[t1], new.escape_sign[pi[t1]] * theta)
+        t2 = mode == minima.TYPE2
+        if t2.any():
+            w = minima.type2_weights(rho, pi, self.n, rep.active & t2)
+            f[t2] *= w[t2, None]
+        return f
+
+    @staticmethod
+    def _nearest_gap(rho: FloatArray, pi: NDArray[np.intp], active: BoolArray, n: int) -> FloatArray:
+        gap = np.full(n, np.inf)
+        np.minimum.at(gap, pi[active], rho[active])
+        return gap
+
+    def _nearest_obstacle(
+        self,
+        rho: FloatArray,
+        pi: NDArray[np.intp],
+        pj: NDArray[np.intp],
+        active: BoolArray,
+        n: int,
+    ) -> NDArray[np.intp]:
+        nearest = np.full(n, -1, dtype=np.intp)
+        order = np.lexsort((np.where(active, rho, np.inf), pi))  # by drone, then rho
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = pi[order][1:] != pi[order][:-1]
+        rows = order[first]
+        nearest[pi[rows]] = np.where(active[rows], pj[rows], -1)
+        return nearest
+
+    # --- robust fixes ----------------------------------------------------------------------
+    def _line_of_sight(
+        self, X: FloatArray, T: FloatArray, rho_g: FloatArray, n_active: FloatArray
+    ) -> BoolArray:
+        """Drones near their target whose straight way in is clear (goal_line_of_sight)."""
+        cfg = self.config
+        near = (rho_g <= LOS_RANGE_RHO0 * cfg.rho_0) & (n_active > 0)
+        out = np.zeros(len(X), dtype=bool)
+        if not near.any():
+            return out
+        idx = np.flatnonzero(near)
+        samples = int(np.ceil(LOS_RANGE_RHO0 * cfg.rho_0 / cfg.vehicle_radius)) + 1
+        s = np.linspace(0.0, 1.0, samples)
+        pts = X[idx, None, :] + s[None, :, None] * (T[idx] - X[idx])[:, None, :]
+        pts = pts.reshape(-1, 3)
+        margin = cfg.vehicle_radius + cfg.step
+        qi, qj = self.index.pairs(pts, margin)
+        if len(qi) == 0:
+            out[idx] = True
+            return out
+        dist, _ = geometry.clearance(pts, self.obstacles, qi, qj)
+        worst = np.full(len(pts), np.inf)
+        np.minimum.at(worst, qi, dist)
+        ok = (worst.reshape(len(idx), samples) >= margin).all(axis=1)
+        out[idx] = ok
+        return out
+
+    def _guard(
+        self,
+        X: FloatArray,
+        direction: FloatArray,
+        pi: NDArray[np.intp],
+        pj: NDArray[np.intp],
+        di: NDArray[np.intp],
+        dk: NDArray[np.intp],
+    ) -> FloatArray:
+        """Remove the approaching component of steps that would end too close (collision_guard)."""
+        cfg = self.config
+        margin = cfg.vehicle_radius + 2.0 * cfg.step
+        out = direction
+        if len(pi):
+            dist, normal = geometry.clearance(X, self.obstacles, pi, pj)
+            close = dist < margin
+            if close.any():
+                out = out.copy()
+                for p in np.flatnonzero(close):
+                    i = pi[p]
+                    dot = float(out[i] @ normal[p])
+                    if dot < 0:
+                        out[i] -= dot * normal[p]
+        if len(di):
+            diff = X[di] - X[dk]
+            dist = np.linalg.norm(diff, axis=1)
+            close = dist < 2.0 * cfg.vehicle_radius + 2.0 * cfg.step
+            if close.any():
+                if out is direction:
+                    out = out.copy()
+                for p in np.flatnonzero(close):
+                    i, k = di[p], dk[p]
+                    u = diff[p] / max(dist[p], fields.RHO_FLOOR)
+                    dot_i = float(out[i] @ u)
+                    if dot_i < 0:
+                        out[i] -= dot_i * u
+                    dot_k = float(out[k] @ -u)
+                    if dot_k < 0:
+                        out[k] += dot_k * u
+        return out
+
+
+def with_method(config: PlannerConfig, method: Method) -> PlannerConfig:
+    """A copy of ``config`` with another method (switch overrides kept)."""
+    return config.model_copy(update={"method": method})
+
+
+__all__ = [
+    "Commands",
+    "Event",
+    "FleetState",
+    "Planner",
+    "PlannerState",
+    "with_method",
+]
