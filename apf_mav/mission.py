@@ -397,14 +397,14 @@ class Mission(BaseModel):
                 if gaps[k] < collision:
                     other = self.vehicles[k]
                     if what == "start":
-                        problem = f"overlaps {other.id}'s start"
+                        whose = f"{other.id}'s start"
                     elif other.is_leader:
-                        problem = f"puts it on the leader {other.id}"
+                        whose = f"the leader {other.id!r}"
                     else:
-                        problem = f"collapses onto {other.id}'s slot"
+                        whose = f"{other.id}'s slot"
                     raise _rule(
-                        f"{problem} ({gaps[k]:.2f} m apart, "
-                        f"< 2·planner.vehicle_radius {collision:g} m)",
+                        f"{gaps[k]:.2f} m from {whose}, closer than 2·planner.vehicle_radius "
+                        f"{collision:g} m",
                         "vehicles", i, what,
                     )  # fmt: skip
 
@@ -521,7 +521,7 @@ class Mission(BaseModel):
 # vectorised geometry is a different module with different needs).
 
 
-def obstacle_clearance(obstacle: Obstacle, point: Sequence[float]) -> float:
+def obstacle_clearance(obstacle: Obstacle, point: Sequence[float] | np.ndarray) -> float:
     """True 3-D distance from ``point`` to the obstacle's solid; 0 inside it.
 
     Both solids extend downward unchanged (a cone keeps widening below z = 0).
@@ -573,8 +573,12 @@ def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
         problem = exc.problem or exc.context or "invalid YAML"
-        if exc.context and exc.problem:
-            problem = f"{exc.problem} ({exc.context})"
+        if exc.context and exc.problem and exc.context.startswith("while "):
+            started = exc.context_mark
+            since = f" started on line {started.line + 1}" if started is not None else ""
+            problem = f"{exc.problem} ({exc.context}{since})"
+        elif exc.context and exc.problem:
+            problem = f"{exc.context}, {exc.problem}"
         raise MissionError(f"invalid YAML: {problem}", file=path, line=line) from None
     except yaml.YAMLError as exc:
         raise MissionError(f"invalid YAML: {exc}", file=path) from None
@@ -665,13 +669,25 @@ def _build(
     try:
         mission = Mission.model_validate(_freeze(data), strict=True)
     except ValidationError as exc:
-        errors = [(_full_loc(e), e) for e in exc.errors()]
-        if lines is not None:
-            errors.sort(key=lambda item: lines(item[0]) or 0)  # first in the file wins
-        loc, error = errors[0]
+        loc, error = _first(exc, lines)
         raise fail(_problem(error, loc), loc) from None
     mission._source = source
     return mission
+
+
+def _first(exc: ValidationError, lines: _Lines | None) -> tuple[Loc, Any]:
+    """The error to report: the first in the file; a misspelt key before the one it hides."""
+    errors = [(_full_loc(e), e) for e in exc.errors()]
+    misspelt = {loc[:-1] for loc, e in errors if e["type"] == "extra_forbidden"}
+
+    def rank(item: tuple[Loc, Any]) -> tuple[int, float]:
+        loc, error = item
+        if error["type"] == "missing" and loc[:-1] in misspelt:
+            return (1, 0)  # "unknown key 'heigth' (did you mean 'height'?)" says more
+        line = lines(loc) if lines is not None else None
+        return (0, line or 0)
+
+    return min(errors, key=rank)  # min is stable: pydantic's order breaks ties
 
 
 def _full_loc(error: Any) -> Loc:
@@ -721,13 +737,14 @@ def _problem(error: Any, loc: Loc) -> str:
     }
     if kind in bounds:
         key, op = bounds[kind]
-        return f"must be {op} {_show(ctx[key])} {got}"
+        return f"must be {op} {ctx[key]:g} {got}"
     if kind == "literal_error":
         return f"must be {ctx['expected']} {got}"
     if kind == "string_too_short":
         return "must not be empty"
     if kind == "too_short":
-        return f"needs at least {ctx['min_length']} item(s)"
+        n = ctx["min_length"]
+        return f"needs at least {n} item{'' if n == 1 else 's'}"
     if kind == "string_pattern_mismatch":
         return f"may contain only letters, digits and _ . - {got}"
     message = str(error["msg"])
