@@ -120,6 +120,8 @@ def drone_repulsion(
 ) -> tuple[FloatArray, FloatArray]:
     """Inter-drone potential (n,) and force (n, 3), summed over unordered pairs (i, k).
 
+    U_rep^i = Σ_k ½ K_rep (1/ρ_ik − 1/ρ_rep0)² for 0 < ρ_ik ≤ ρ_rep0, and
+    F_rep^i = Σ_k K_rep (1/ρ_ik − 1/ρ_rep0) / ρ_ik² · (X_i − X_k)/ρ_ik.
     Coincident drones have no defined direction: their pair contributes zero force (and the
     floored, finite potential).
     """
@@ -137,12 +139,32 @@ def drone_repulsion(
     r = np.maximum(dist, RHO_FLOOR)
     inv_gap = 1.0 / r - 1.0 / rho_rep0
     u = 0.5 * k_rep * inv_gap * inv_gap
-    unit = np.where((dist > 0)[:, None], diff / r[:, None], 0.0)
-    f = (k_rep * inv_gap / (r * r))[:, None] * unit
+    # Zero direction for coincident drones: diff is exactly 0 there.
+    f = (k_rep * inv_gap / (r * r * r))[:, None] * diff
     potential += np.bincount(pi, u, n) + np.bincount(pk, u, n)
     for axis in range(3):
         force[:, axis] += np.bincount(pi, f[:, axis], n) - np.bincount(pk, f[:, axis], n)
     return potential, force
+
+
+def drone_repulsion_dense(
+    positions: FloatArray, *, k_rep: float, rho_rep0: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`drone_repulsion` over all pairs of a small fleet, as (n, n) matrices.
+
+    Returns the potential (n,), the force (n, 3) and the distance matrix (n, n) (``inf`` on
+    the diagonal), which the collision guard reuses.
+    """
+    diff = positions[:, None, :] - positions[None, :, :]
+    dist = np.sqrt(np.einsum("ikc,ikc->ik", diff, diff))
+    np.fill_diagonal(dist, np.inf)
+    active = dist <= rho_rep0
+    r = np.maximum(dist, RHO_FLOOR)
+    inv_gap = np.where(active, 1.0 / r - 1.0 / rho_rep0, 0.0)
+    potential = 0.5 * k_rep * np.einsum("ik,ik->i", inv_gap, inv_gap)
+    coeff = k_rep * inv_gap / (r * r * r)
+    force = np.einsum("ik,ikc->ic", coeff, diff)
+    return potential, force, dist
 
 
 def sum_pairs(values: FloatArray, pi: IntArray, n: int, dense_m: int | None) -> FloatArray:

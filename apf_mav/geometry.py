@@ -78,6 +78,8 @@ class Obstacles:
     # (r for cylinders, 0 at a cone's apex) and d r_eff / d z (0 for cylinders, −r/h for cones).
     rim: FloatArray = field(init=False, repr=False)
     slope: FloatArray = field(init=False, repr=False)
+    # sqrt(1 + slope²): the true clearance is at least the paper distance / slant below the top.
+    slant: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         m = len(self.radius)
@@ -90,6 +92,7 @@ class Obstacles:
             raise ValueError("obstacle radius and height must be > 0")
         object.__setattr__(self, "rim", np.where(self.is_cone, 0.0, self.radius))
         object.__setattr__(self, "slope", np.where(self.is_cone, -self.radius / self.height, 0.0))
+        object.__setattr__(self, "slant", np.sqrt(1.0 + self.slope * self.slope))
 
     def __len__(self) -> int:
         return len(self.radius)
@@ -162,11 +165,9 @@ def pair_geometry(points: FloatArray, obs: Obstacles, pi: IntArray, pj: IntArray
     dx = p[:, 0] - obs.center[pj, 0]
     dy = p[:, 1] - obs.center[pj, 1]
     rho_xy = np.hypot(dx, dy)
+    # Exactly on the axis dx = dy = 0, so the guarded division gives a zero direction.
     inv = 1.0 / np.maximum(rho_xy, AXIS_EPS)
-    on_axis = rho_xy < AXIS_EPS
-    ux = np.where(on_axis, 0.0, dx * inv)
-    uy = np.where(on_axis, 0.0, dy * inv)
-    return PairGeometry(p[:, 2] - obs.height[pj], rho_xy, ux, uy)
+    return PairGeometry(p[:, 2] - obs.height[pj], rho_xy, dx * inv, dy * inv)
 
 
 def paper_distance(
@@ -193,6 +194,10 @@ def paper_distance(
     g = pair_geometry(points, obs, pi, pj)
     r_eff = obs.rim[pj] + obs.slope[pj] * g.dz
     below = g.dz <= 0.0
+    if below.all():
+        grad = np.empty((len(pi), 3))
+        grad[:, 0], grad[:, 1], grad[:, 2] = g.ux, g.uy, -obs.slope[pj]
+        return g.rho_xy - r_eff, grad
     rho = np.where(below, g.rho_xy - r_eff, np.inf)
     grad = np.empty((len(pi), 3))
     grad[:, 0] = np.where(below, g.ux, 0.0)
@@ -289,21 +294,61 @@ def clearance(
     return dist, normal
 
 
+#: Groups (independent problems planned in one batch, e.g. evaluation trials) are moved this
+#: far apart along x in the neighbour search only, so no pair crosses groups. The geometry
+#: itself is always computed in the true coordinates.
+GROUP_SPACING = 1.0e7
+
+
+def _shifted(xy: FloatArray, groups: IntArray | None) -> FloatArray:
+    if groups is None:
+        return xy
+    out = np.array(xy, dtype=float)
+    out[:, 0] += groups * GROUP_SPACING
+    return out
+
+
+def near_pairs(
+    points: FloatArray, obs: Obstacles, pi: IntArray, pj: IntArray, reach: float
+) -> NDArray[np.bool_]:
+    """A cheap superset test: pairs whose true clearance may be below ``reach``.
+
+    Uses the horizontal distance to the obstacle's widest point at or below the drone's
+    height, which divided by the slant bounds the true clearance from below.
+    """
+    p = points[pi]
+    rho_xy = np.hypot(p[:, 0] - obs.center[pj, 0], p[:, 1] - obs.center[pj, 1])
+    dz = np.minimum(p[:, 2] - obs.height[pj], 0.0)
+    return rho_xy - (obs.rim[pj] + obs.slope[pj] * dz) < reach * obs.slant[pj]
+
+
 class PairIndex:
     """Finds the (drone, obstacle) pairs that can interact within a reach.
 
     Dense for few obstacles; a 2-D k-d tree over the axes otherwise. The query radius is the
     reach plus the largest effective radius at the lowest drone (a cone widens downwards),
     so no pair within ``reach`` (by the paper's distance or the true clearance) is missed.
+    With ``groups`` (obstacle → group id), drones only pair with obstacles of their group.
     """
 
-    def __init__(self, obs: Obstacles, dense_max: int = DENSE_MAX_OBSTACLES) -> None:
+    def __init__(
+        self,
+        obs: Obstacles,
+        groups: IntArray | None = None,
+        dense_max: int = DENSE_MAX_OBSTACLES,
+    ) -> None:
         self.obs = obs
-        self.dense = len(obs) <= dense_max
-        self._tree = None if self.dense or len(obs) == 0 else cKDTree(obs.center)
+        self.groups = groups
+        self.dense = len(obs) <= dense_max and groups is None
+        self._tree = (
+            None if self.dense or len(obs) == 0 else cKDTree(_shifted(obs.center, groups))
+        )
         self._dense_cache: dict[int, tuple[IntArray, IntArray]] = {}
 
-    def pairs(self, points: FloatArray, reach: float) -> tuple[IntArray, IntArray]:
+    def pairs(
+        self, points: FloatArray, reach: float, groups: IntArray | None = None
+    ) -> tuple[IntArray, IntArray]:
+        """(drone, obstacle) index pairs; dense drone-major layout when ``self.dense``."""
         n, m = len(points), len(self.obs)
         if m == 0 or n == 0:
             empty = np.zeros(0, dtype=np.intp)
@@ -318,23 +363,31 @@ class PairIndex:
         widest = float(
             np.max(self.obs.rim + self.obs.slope * np.minimum(z_min - self.obs.height, 0.0))
         )
-        hits = self._tree.query_ball_point(points[:, :2], reach + widest, return_sorted=False)
+        hits = self._tree.query_ball_point(
+            _shifted(points[:, :2], groups), reach + widest, return_sorted=False
+        )
         counts = np.fromiter((len(h) for h in hits), dtype=np.intp, count=n)
-        if counts.sum() == 0:
+        total = int(counts.sum())
+        if total == 0:
             empty = np.zeros(0, dtype=np.intp)
             return empty, empty
         pi = np.repeat(np.arange(n), counts)
-        pj = np.fromiter((j for h in hits for j in h), dtype=np.intp, count=int(counts.sum()))
+        pj = np.fromiter((j for h in hits for j in h), dtype=np.intp, count=total)
         return pi, pj
 
 
-def drone_pairs(points: FloatArray, reach: float) -> tuple[IntArray, IntArray]:
-    """Unordered drone pairs (i < k) closer than ``reach`` (all pairs for small fleets)."""
+def drone_pairs(
+    points: FloatArray, reach: float, groups: IntArray | None = None
+) -> tuple[IntArray, IntArray]:
+    """Unordered drone pairs (i < k) that may be closer than ``reach``, within groups."""
     n = len(points)
-    if n <= 64:
+    if n <= 64 and groups is None:
         i, k = np.triu_indices(n, 1)
         return i.astype(np.intp), k.astype(np.intp)
-    found = cKDTree(points).query_pairs(reach, output_type="ndarray")
+    shifted = points if groups is None else np.column_stack(
+        (_shifted(points[:, :2], groups), points[:, 2])
+    )
+    found = cKDTree(shifted).query_pairs(reach, output_type="ndarray")
     return found[:, 0].astype(np.intp), found[:, 1].astype(np.intp)
 
 

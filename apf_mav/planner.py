@@ -146,7 +146,7 @@ class Commands:
 
 
 class Planner:
-    """The improved-APF leader–follower planner for one mission.
+    """The improved-APF leader–follower planner.
 
     Parameters
     ----------
@@ -155,6 +155,10 @@ class Planner:
     goal : (3,) the leader's goal
     offsets : (n, 3) slot offsets X_g − X_0 (the leader's row ignored)
     leader : index of the leader
+
+    :meth:`batch` plans several independent formations (one per mission) in one step, each
+    drone seeing only its own formation's obstacles and drones: the evaluation runs its
+    trials that way.
     """
 
     def __init__(
@@ -165,40 +169,90 @@ class Planner:
         offsets: FloatArray,
         leader: int = 0,
     ) -> None:
+        offsets = geometry.check_points(offsets, "offsets")
+        n = len(offsets)
+        if not 0 <= leader < n:
+            raise ValueError(f"leader index {leader} out of range for {n} drones")
+        goals = np.broadcast_to(np.asarray(goal, dtype=float).reshape(1, 3), (n, 3))
+        self._setup(config, obstacles, goals, offsets, np.full(n, leader, dtype=np.intp))
+
+    def _setup(
+        self,
+        config: PlannerConfig,
+        obstacles: Obstacles,
+        goals: FloatArray,
+        offsets: FloatArray,
+        leader_of: NDArray[np.intp],
+        drone_group: NDArray[np.intp] | None = None,
+        obstacle_group: NDArray[np.intp] | None = None,
+    ) -> None:
         self.config = config
         self.switches: Switches = config.switches()
         self.obstacles = obstacles
-        self.index = PairIndex(obstacles)
-        self.goal = np.asarray(goal, dtype=float).reshape(3)
-        self.offsets = geometry.check_points(offsets, "offsets").copy()
-        self.n = len(self.offsets)
-        if not 0 <= leader < self.n:
-            raise ValueError(f"leader index {leader} out of range for {self.n} drones")
-        self.leader = leader
-        self.is_follower = np.ones(self.n, dtype=bool)
-        self.is_follower[leader] = False
+        self.drone_group = drone_group
+        self.index = PairIndex(obstacles, obstacle_group)
+        self.n = len(offsets)
+        self.leader_of = leader_of
+        self.is_follower = leader_of != np.arange(self.n)
+        self.goals = np.array(goals, dtype=float)
+        self.offsets = np.where(self.is_follower[:, None], offsets, 0.0)
+        self.leader = int(leader_of[0]) if drone_group is None else -1
+        self.goal = self.goals[self.leader] if self.leader >= 0 else self.goals[0]
         self.tolerance = np.where(self.is_follower, config.slot_tolerance, config.goal_tolerance)
         self._reach_floor = np.where(self.is_follower, config.rho_0, 0.0)
+        self._dense_drones = self.n <= 64 and drone_group is None
 
     @classmethod
     def from_mission(cls, mission: Mission, method: Method | None = None) -> Planner:
-        config = mission.planner if method is None else mission.planner.model_copy(
-            update={"method": method}
-        )
         return cls(
-            config,
+            _config(mission, method),
             Obstacles.from_specs(mission.obstacles),
             mission.goal_array,
             mission.slot_offsets,
             mission.leader_index,
         )
 
+    @classmethod
+    def batch(cls, missions: Sequence[Mission], method: Method | None = None) -> Planner:
+        """One planner for several independent missions sharing one planner configuration.
+
+        Drones are numbered mission after mission; :attr:`drone_group` gives each drone's
+        mission. The configuration is the first mission's (with ``method``).
+        """
+        if not missions:
+            raise ValueError("batch needs at least one mission")
+        config = _config(missions[0], method)
+        goals, offsets, leader_of, dgroup, specs, ogroup = [], [], [], [], [], []
+        base = 0
+        for g, m in enumerate(missions):
+            k = len(m.vehicles)
+            goals.append(np.broadcast_to(m.goal_array, (k, 3)))
+            offsets.append(m.slot_offsets)
+            leader_of.append(np.full(k, base + m.leader_index, dtype=np.intp))
+            dgroup.append(np.full(k, g, dtype=np.intp))
+            specs.extend(m.obstacles)
+            ogroup.append(np.full(len(m.obstacles), g, dtype=np.intp))
+            base += k
+        planner = cls.__new__(cls)
+        planner._setup(
+            config,
+            Obstacles.from_specs(specs),
+            np.concatenate(goals),
+            np.concatenate(offsets),
+            np.concatenate(leader_of),
+            np.concatenate(dgroup),
+            np.concatenate(ogroup),
+        )
+        return planner
+
     def initial_state(self) -> PlannerState:
         return PlannerState.initial(self.n)
 
     def targets_for(self, positions: FloatArray) -> FloatArray:
-        """Goal for the leader, leader + offset for every follower. (n, 3)."""
-        return formation.targets(positions, self.goal, self.offsets, self.leader)
+        """Goal for leaders, leader + offset for every follower. (n, 3)."""
+        out = positions[self.leader_of] + self.offsets
+        out[~self.is_follower] = self.goals[~self.is_follower]
+        return out
 
     # ------------------------------------------------------------------------------------
     def step(self, fleet: FleetState, state: PlannerState) -> tuple[Commands, PlannerState]:
@@ -224,12 +278,11 @@ class Planner:
 
         # --- obstacle repulsion, per (drone, obstacle) pair ------------------------------
         obs = self.obstacles
-        pi, pj = self.index.pairs(X, cfg.rho_0)
-        dense_m = len(obs) if self.index.dense and len(pi) else None
+        pi, pj = self.index.pairs(X, cfg.rho_0, self.drone_group)
+        has_pairs = len(pi) > 0
+        dense_m = len(obs) if self.index.dense and has_pairs else None
         rho, grad = geometry.paper_distance(X, obs, pi, pj, cap=sw.cap_repulsion)
-        floor = None
-        if sw.follower_reach_floor and not explicit:
-            floor = self._reach_floor
+        floor = self._reach_floor if sw.follower_reach_floor and not explicit else None
         rep = fields.obstacle_repulsion(
             rho,
             grad,
@@ -242,37 +295,55 @@ class Planner:
             improved=sw.improved_repulsion,
             rho_g_floor=floor,
         )
-        u_obs = fields.sum_pairs(rep.potential, pi, n, dense_m) if len(pi) else np.zeros(n)
-        n_active = (
-            fields.sum_pairs(rep.active.astype(float), pi, n, dense_m) if len(pi) else np.zeros(n)
-        )
-        f_obs_plain = fields.sum_pairs(rep.force, pi, n, dense_m) if len(pi) else np.zeros((n, 3))
+        if has_pairs:
+            u_obs = fields.sum_pairs(rep.potential, pi, n, dense_m)
+            n_active = fields.sum_pairs(rep.active.astype(float), pi, n, dense_m)
+            f_obs_plain = fields.sum_pairs(rep.force, pi, n, dense_m)
+        else:
+            u_obs, n_active, f_obs_plain = np.zeros(n), np.zeros(n), np.zeros((n, 3))
 
         # --- inter-drone repulsion --------------------------------------------------------
-        di, dk = geometry.drone_pairs(X, cfg.rho_rep0)
-        u_rep, f_rep = fields.drone_repulsion(X, di, dk, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0)
+        sep: FloatArray | None = None
+        di = dk = np.zeros(0, dtype=np.intp)
+        if self._dense_drones:
+            u_rep, f_rep, sep = fields.drone_repulsion_dense(
+                X, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0
+            )
+        else:
+            reach = max(cfg.rho_rep0, 2.0 * cfg.vehicle_radius + 2.0 * cfg.step)
+            di, dk = geometry.drone_pairs(X, reach, self.drone_group)
+            u_rep, f_rep = fields.drone_repulsion(
+                X, di, dk, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0
+            )
         u_all = u_att + u_obs + u_rep
 
         # --- memory: distance flown on fresh samples --------------------------------------
         new = state.copy()
         new.step = state.step + 1
-        prev = state.positions
-        moved = np.where(
-            fresh & np.isfinite(prev[:, 0]), np.linalg.norm(X - np.nan_to_num(prev), axis=1), 0.0
-        )
+        if state.step == 0:
+            moved = np.zeros(n)
+        else:
+            moved = np.where(fresh, np.linalg.norm(X - state.positions, axis=1), 0.0)
         new.travelled += moved
-        new.escape_flown += np.where(new.escape != minima.NONE, moved, 0.0)
+        escaping = new.escape != minima.NONE
+        if escaping.any():
+            new.escape_flown += np.where(escaping, moved, 0.0)
         if sw.progress_detector:
-            new.crumbs.update(X, new.travelled, fresh, cfg.trap_window / (minima.Breadcrumbs.SLOTS - 1))
+            new.crumbs.update(
+                X, new.travelled, fresh, cfg.trap_window / (minima.Breadcrumbs.SLOTS - 1)
+            )
         away = rho_g > tol
 
         f_pair = rep.force
-        if sw.escapes and len(pi):
-            self._end_escapes(new, X, T, rho_g, f_obs_plain, n_active, away, events)
+        if sw.escapes and has_pairs:
+            self._end_escapes(new, X, T, rho_g, f_obs_plain, n_active, away, follower, events)
             self._detect(new, state, X, T, rho, pi, pj, rep.active, n_active, u_all, rho_g,
                          fresh, away, follower, events)
             f_pair = self._apply_pair_escapes(new, X, rho, pi, pj, rep)
-        f_obs = fields.sum_pairs(f_pair, pi, n, dense_m) if len(pi) else np.zeros((n, 3))
+        if f_pair is rep.force:
+            f_obs = f_obs_plain
+        else:
+            f_obs = fields.sum_pairs(f_pair, pi, n, dense_m)
         f_all = f_att + f_obs + f_rep
 
         tangent = new.escape == minima.TANGENT
@@ -286,22 +357,26 @@ class Planner:
             f_all[idx] = mag[:, None] * along + f_rep[idx]
             f_all[idx, 2] += f_att[idx, 2]
 
-        if sw.goal_line_of_sight and len(obs):
+        if sw.goal_line_of_sight and has_pairs:
             clear = self._line_of_sight(X, T, rho_g, n_active)
-            if clear.any():
+            if clear is not None:
                 f_all[clear] = f_att[clear] + f_rep[clear]
                 self._stop_escapes(new, clear, "line of sight to target", events)
 
-        norm = np.linalg.norm(f_all, axis=1)
+        norm = np.sqrt(np.einsum("ij,ij->i", f_all, f_all))
         moving = norm > FORCE_EPS
-        direction = np.where(moving[:, None], f_all / np.where(moving, norm, 1.0)[:, None], 0.0)
+        direction = f_all / np.where(moving, norm, 1.0)[:, None]
+        direction[~moving] = 0.0
         step_length = np.minimum(cfg.step, rho_g)
         if sw.collision_guard:
-            direction = self._guard(X, direction, pi, pj, di, dk)
+            direction = self._guard(X, direction, rho, pi, pj, sep, di, dk)
 
-        new.potential = np.where(fresh, u_all, state.potential)
-        new.positions = np.where(fresh[:, None], X, state.positions)
-        new.goal_distance = np.where(fresh, rho_g, state.goal_distance)
+        if fleet.fresh is None:
+            new.potential, new.positions, new.goal_distance = u_all, X.copy(), rho_g
+        else:
+            new.potential = np.where(fresh, u_all, state.potential)
+            new.positions = np.where(fresh[:, None], X, state.positions)
+            new.goal_distance = np.where(fresh, rho_g, state.goal_distance)
         commands = Commands(
             direction=direction,
             step_length=step_length,
@@ -392,6 +467,7 @@ class Planner:
         f_obs: FloatArray,
         n_active: FloatArray,
         away: BoolArray,
+        follower: BoolArray,
         events: list[Event],
     ) -> None:
         cfg = self.config
@@ -407,7 +483,9 @@ class Planner:
             to_goal = T[:, :2] - X[:, :2]
             into = np.einsum("ij,ij->i", f_obs[:, :2], to_goal) < 0
             clear_way = (n_active == 0) | ~into
-            closer = rho_g < new.escape_goal_distance - cfg.step
+            # A leader must also have gained on where it was trapped; a follower's target
+            # moves with the leader, so for it a clear way is enough.
+            closer = follower | (rho_g < new.escape_goal_distance - cfg.step)
             done |= tan & flown & closer & clear_way
             gave_up = tan & (new.escape_flown >= TANGENT_LIMIT * cfg.escape_distance)
             new.escape_gave_up = new.escape_gave_up | gave_up
@@ -474,36 +552,43 @@ class Planner:
     # --- robust fixes ----------------------------------------------------------------------
     def _line_of_sight(
         self, X: FloatArray, T: FloatArray, rho_g: FloatArray, n_active: FloatArray
-    ) -> BoolArray:
-        """Drones near their target whose straight way in is clear (goal_line_of_sight)."""
+    ) -> BoolArray | None:
+        """Drones near their target whose straight way in is clear (goal_line_of_sight).
+
+        The segment is sampled every ``vehicle_radius``; a sample is clear when its paper
+        distance (capped above the top) divided by the obstacle's slant — a lower bound of
+        the true clearance — is at least vehicle_radius + step + half the sample spacing.
+        """
         cfg = self.config
         near = (rho_g <= LOS_RANGE_RHO0 * cfg.rho_0) & (n_active > 0)
-        out = np.zeros(len(X), dtype=bool)
         if not near.any():
-            return out
+            return None
         idx = np.flatnonzero(near)
-        samples = int(np.ceil(LOS_RANGE_RHO0 * cfg.rho_0 / cfg.vehicle_radius)) + 1
+        spacing = cfg.vehicle_radius
+        samples = int(np.ceil(LOS_RANGE_RHO0 * cfg.rho_0 / spacing)) + 1
         s = np.linspace(0.0, 1.0, samples)
-        pts = X[idx, None, :] + s[None, :, None] * (T[idx] - X[idx])[:, None, :]
-        pts = pts.reshape(-1, 3)
-        margin = cfg.vehicle_radius + cfg.step
-        qi, qj = self.index.pairs(pts, margin)
+        pts = (X[idx, None, :] + s[None, :, None] * (T[idx] - X[idx])[:, None, :]).reshape(-1, 3)
+        margin = cfg.vehicle_radius + cfg.step + 0.5 * spacing
+        groups = None if self.drone_group is None else np.repeat(self.drone_group[idx], samples)
+        qi, qj = self.index.pairs(pts, margin, groups)
+        out = np.zeros(len(X), dtype=bool)
         if len(qi) == 0:
             out[idx] = True
             return out
-        dist, _ = geometry.clearance(pts, self.obstacles, qi, qj)
-        worst = np.full(len(pts), np.inf)
-        np.minimum.at(worst, qi, dist)
-        ok = (worst.reshape(len(idx), samples) >= margin).all(axis=1)
-        out[idx] = ok
-        return out
+        rho, _ = geometry.paper_distance(pts, self.obstacles, qi, qj, cap=True)
+        blocked = np.zeros(len(pts), dtype=bool)
+        blocked[qi[rho < margin * self.obstacles.slant[qj]]] = True
+        out[idx] = ~blocked.reshape(len(idx), samples).any(axis=1)
+        return out if out.any() else None
 
     def _guard(
         self,
         X: FloatArray,
         direction: FloatArray,
+        rho: FloatArray,
         pi: NDArray[np.intp],
         pj: NDArray[np.intp],
+        sep: FloatArray | None,
         di: NDArray[np.intp],
         dk: NDArray[np.intp],
     ) -> FloatArray:
@@ -512,32 +597,46 @@ class Planner:
         margin = cfg.vehicle_radius + 2.0 * cfg.step
         out = direction
         if len(pi):
-            dist, normal = geometry.clearance(X, self.obstacles, pi, pj)
-            close = dist < margin
-            if close.any():
-                out = out.copy()
-                for p in np.flatnonzero(close):
-                    i = pi[p]
-                    dot = float(out[i] @ normal[p])
-                    if dot < 0:
-                        out[i] -= dot * normal[p]
-        if len(di):
-            diff = X[di] - X[dk]
-            dist = np.linalg.norm(diff, axis=1)
-            close = dist < 2.0 * cfg.vehicle_radius + 2.0 * cfg.step
-            if close.any():
-                if out is direction:
+            # rho / slant bounds the true clearance from below (rho is capped above the top
+            # with cap_repulsion; without it, pairs above a top are checked directly).
+            cand = (rho < margin * self.obstacles.slant[pj]) | np.isinf(rho)
+            if cand.any():
+                ci, cj = pi[cand], pj[cand]
+                dist, normal = geometry.clearance(X, self.obstacles, ci, cj)
+                close = dist < margin
+                if close.any():
                     out = out.copy()
-                for p in np.flatnonzero(close):
-                    i, k = di[p], dk[p]
-                    u = diff[p] / max(dist[p], fields.RHO_FLOOR)
-                    dot_i = float(out[i] @ u)
-                    if dot_i < 0:
-                        out[i] -= dot_i * u
-                    dot_k = float(out[k] @ -u)
-                    if dot_k < 0:
-                        out[k] += dot_k * u
+                    for p in np.flatnonzero(close):
+                        i = ci[p]
+                        dot = float(out[i] @ normal[p])
+                        if dot < 0:
+                            out[i] -= dot * normal[p]
+        limit = 2.0 * cfg.vehicle_radius + 2.0 * cfg.step
+        if sep is not None:
+            ii, kk = np.nonzero(np.triu(sep < limit, 1))
+        else:
+            diff = X[di] - X[dk]
+            near = np.einsum("ij,ij->i", diff, diff) < limit * limit
+            ii, kk = di[near], dk[near]
+        if len(ii):
+            if out is direction:
+                out = out.copy()
+            for i, k in zip(ii, kk, strict=True):
+                d = X[i] - X[k]
+                u = d / max(float(np.linalg.norm(d)), fields.RHO_FLOOR)
+                dot_i = float(out[i] @ u)
+                if dot_i < 0:
+                    out[i] -= dot_i * u
+                dot_k = float(out[k] @ u)
+                if dot_k > 0:
+                    out[k] -= dot_k * u
         return out
+
+
+def _config(mission: Mission, method: Method | None) -> PlannerConfig:
+    if method is None:
+        return mission.planner
+    return mission.planner.model_copy(update={"method": method})
 
 
 def with_method(config: PlannerConfig, method: Method) -> PlannerConfig:

@@ -14,14 +14,16 @@ The run ends with the first of (DESIGN.md §4.9):
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from apf_mav import geometry
 from apf_mav.config import Method
-from apf_mav.geometry import FloatArray
+from apf_mav.geometry import FloatArray, Obstacles
 from apf_mav.planner import Event, FleetState, Planner
 
 if TYPE_CHECKING:
@@ -85,94 +87,158 @@ def simulate(
     mission: Mission, method: Method | None = None, max_steps: int | None = None
 ) -> SimResult:
     """Fly ``mission`` offline with the planner; see the module docs for the outcomes."""
-    planner = Planner.from_mission(mission, method)
+    return simulate_batch([mission], method, max_steps)[0]
+
+
+def simulate_batch(
+    missions: Sequence[Mission], method: Method | None = None, max_steps: int | None = None
+) -> list[SimResult]:
+    """Fly several independent missions in lockstep, one planner step for all of them.
+
+    Each mission is its own group: its drones see only its obstacles and its drones, and it
+    ends on its own outcome while the others go on. The result of each mission equals that
+    of :func:`simulate` up to floating-point summation order. The planner configuration is
+    the first mission's (all missions of one evaluation row share it).
+    """
+    if not missions:
+        return []
+    planner = (
+        Planner.from_mission(missions[0], method)
+        if len(missions) == 1
+        else Planner.batch(missions, method)
+    )
     cfg = planner.config
-    limit = max_steps or cfg.max_steps or default_max_steps(mission)
-    X = mission.starts.astype(float).copy()
+    sizes = np.array([len(m.vehicles) for m in missions])
+    base = np.concatenate(([0], np.cumsum(sizes)))
+    group = np.repeat(np.arange(len(missions)), sizes)
+    groups = planner.drone_group  # None for a single mission
+    limits = np.array(
+        [max_steps or cfg.max_steps or default_max_steps(m) for m in missions], dtype=np.intp
+    )
+    horizon = int(limits.max())
+    X = np.concatenate([m.starts for m in missions]).astype(float)
     n = len(X)
-    obs = planner.obstacles
-    index = planner.index
-    radius = cfg.vehicle_radius
-    positions = np.empty((limit + 1, n, 3))
-    goal_distance = np.empty((limit + 1, n))
+    obs, index, radius = planner.obstacles, planner.index, cfg.vehicle_radius
+    positions = np.empty((horizon + 1, n, 3))
+    goal_distance = np.empty((horizon + 1, n))
     positions[0] = X
     state = planner.initial_state()
-    events: list[Event] = []
-    outcome: Outcome = "timeout"
-    detail = f"max_steps {limit} reached"
+    n_groups = len(missions)
+    running = np.ones(n_groups, dtype=bool)
+    end_step = np.zeros(n_groups, dtype=np.intp)
+    outcomes: list[Outcome] = ["timeout"] * n_groups
+    details = [""] * n_groups
+    events: list[list[Event]] = [[] for _ in missions]
     step = 0
-    tri = np.triu_indices(n, 1)
     while True:
         commands, state = planner.step(FleetState(X), state)
         goal_distance[step] = commands.goal_distance
-        events.extend(commands.events)
-        hit = _collision(X, obs, index, radius, tri)
-        if hit:
-            outcome, detail = "collided", hit
-            break
-        if np.all(commands.goal_distance <= planner.tolerance):
-            outcome, detail = "reached", f"formation at goal after {step} steps"
-            break
+        for e in commands.events:
+            g = int(group[e.drone])
+            if running[g]:
+                events[g].append(Event(e.step, e.drone - int(base[g]), e.kind, e.detail))
+        hits = _collisions(X, obs, index, radius, groups)
+        away = commands.goal_distance > planner.tolerance
         if step >= TRAP_STEPS:
             moved = np.linalg.norm(X - positions[step - TRAP_STEPS], axis=1)
-            stuck = (moved < TRAP_DISTANCE) & (commands.goal_distance > planner.tolerance)
-            if stuck.any():
-                i = int(np.flatnonzero(stuck)[0])
-                outcome = "trapped"
-                detail = (
-                    f"drone {i} moved {moved[i]:.2f} m in {TRAP_STEPS} steps, "
+            stuck = (moved < TRAP_DISTANCE) & away
+        else:
+            moved, stuck = np.zeros(n), np.zeros(n, dtype=bool)
+        not_there = np.bincount(group, away, n_groups) > 0
+        any_stuck = np.bincount(group, stuck, n_groups) > 0
+        for g in np.flatnonzero(running):
+            hit = hits.get(int(g))
+            if hit:
+                outcomes[g], details[g] = "collided", _local(hit, int(base[g]))
+            elif not not_there[g]:
+                outcomes[g], details[g] = "reached", f"formation at goal after {step} steps"
+            elif any_stuck[g]:
+                i = int(np.flatnonzero(stuck & (group == g))[0])
+                outcomes[g] = "trapped"
+                details[g] = (
+                    f"drone {i - base[g]} moved {moved[i]:.2f} m in {TRAP_STEPS} steps, "
                     f"{commands.goal_distance[i]:.2f} m from its target"
                 )
-                break
-        if step >= limit:
+            elif step >= limits[g]:
+                outcomes[g], details[g] = "timeout", f"max_steps {limits[g]} reached"
+            else:
+                continue
+            running[g] = False
+            end_step[g] = step
+        if not running.any():
             break
-        X = X + commands.displacement
+        disp = commands.displacement
+        disp[~running[group]] = 0.0
+        X = X + disp
         step += 1
         positions[step] = X
 
-    positions = positions[: step + 1]
-    goal_distance = goal_distance[: step + 1]
-    per_drone = _trajectory_clearance(positions, obs)
-    seg = np.linalg.norm(np.diff(positions, axis=0), axis=2)
-    return SimResult(
-        outcome=outcome,
-        steps=step,
-        positions=positions,
-        goal_distance=goal_distance,
-        min_obstacle_clearance=float(per_drone.min()) if n else float("inf"),
-        clearance_per_drone=per_drone,
-        min_separation=_min_separation(positions),
-        events=tuple(events),
-        path_lengths=seg.sum(axis=0),
-        formation_error=goal_distance[-1].copy(),
-        method=cfg.method,
-        detail=detail,
-    )
+    results = []
+    for g, m in enumerate(missions):
+        sl = slice(int(base[g]), int(base[g + 1]))
+        last = int(end_step[g])
+        pos = positions[: last + 1, sl].copy()
+        gd = goal_distance[: last + 1, sl].copy()
+        obs_g = Obstacles.from_specs(m.obstacles)
+        per_drone = _trajectory_clearance(pos, obs_g)
+        seg = np.linalg.norm(np.diff(pos, axis=0), axis=2)
+        results.append(
+            SimResult(
+                outcome=outcomes[g],
+                steps=last,
+                positions=pos,
+                goal_distance=gd,
+                min_obstacle_clearance=float(per_drone.min()),
+                clearance_per_drone=per_drone,
+                min_separation=_min_separation(pos),
+                events=tuple(events[g]),
+                path_lengths=seg.sum(axis=0),
+                formation_error=gd[-1].copy(),
+                method=cfg.method,
+                detail=details[g],
+            )
+        )
+    return results
 
 
-def _collision(
+def _local(hit: tuple[str, int, int | None, float], base: int) -> str:
+    kind, a, b, value = hit
+    if kind == "obstacle":
+        return f"drone {a - base} hit obstacle {b} (clearance {value:.3f} m)"
+    assert b is not None
+    return f"drones {a - base} and {b - base} collided (separation {value:.3f} m)"
+
+
+def _collisions(
     X: FloatArray,
-    obs: geometry.Obstacles,
+    obs: Obstacles,
     index: geometry.PairIndex,
     radius: float,
-    tri: tuple[np.ndarray, np.ndarray],
-) -> str:
-    """One line naming the first collision at positions X, or '' if none."""
+    groups: NDArray[np.intp] | None,
+) -> dict[int, tuple[str, int, int | None, float]]:
+    """First collision of each group at positions X: group -> (kind, drone, other, value).
+
+    For an obstacle hit, ``other`` is the obstacle index within the batch's obstacle set.
+    """
+    found: dict[int, tuple[str, int, int | None, float]] = {}
+
+    def group_of(i: int) -> int:
+        return 0 if groups is None else int(groups[i])
+
     if len(obs):
-        pi, pj = index.pairs(X, radius)
-        if len(pi):
+        pi, pj = index.pairs(X, radius, groups)
+        near = geometry.near_pairs(X, obs, pi, pj, radius)
+        if near.any():
+            pi, pj = pi[near], pj[near]
             dist, _ = geometry.clearance(X, obs, pi, pj)
-            bad = dist < radius
-            if bad.any():
-                p = int(np.flatnonzero(bad)[0])
-                return f"drone {pi[p]} hit obstacle {pj[p]} (clearance {dist[p]:.3f} m)"
-    if len(tri[0]):
-        sep = np.linalg.norm(X[tri[0]] - X[tri[1]], axis=1)
-        bad = sep < 2.0 * radius
-        if bad.any():
-            p = int(np.flatnonzero(bad)[0])
-            return f"drones {tri[0][p]} and {tri[1][p]} collided (separation {sep[p]:.3f} m)"
-    return ""
+            for p in np.flatnonzero(dist < radius):
+                found.setdefault(group_of(int(pi[p])), ("obstacle", int(pi[p]), int(pj[p]), float(dist[p])))
+    di, dk = geometry.drone_pairs(X, 2.0 * radius, groups)
+    if len(di):
+        sep = np.linalg.norm(X[di] - X[dk], axis=1)
+        for p in np.flatnonzero(sep < 2.0 * radius):
+            found.setdefault(group_of(int(di[p])), ("drones", int(di[p]), int(dk[p]), float(sep[p])))
+    return found
 
 
 def _trajectory_clearance(positions: FloatArray, obs: geometry.Obstacles) -> FloatArray:
