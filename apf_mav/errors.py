@@ -53,6 +53,10 @@ class ApfMavError(Exception):
         self.problem = _one_line(problem)
 
     def __str__(self) -> str:
+        return _one_line(self._message())
+
+    def _message(self) -> str:
+        """The message; subclasses add where the problem is. ``str()`` keeps it one line."""
         return self.problem
 
     def __reduce__(self) -> tuple[Any, ...]:
@@ -96,7 +100,7 @@ class MissionError(ApfMavError):
         self.line = line
         self.path = path
 
-    def __str__(self) -> str:
+    def _message(self) -> str:
         file = self.file if self.file is not None else "<dict>"
         return _where(file, self.line, self.path) + self.problem
 
@@ -121,7 +125,7 @@ class PreflightError(ApfMavError):
         self.path = path
         self.vehicle = vehicle
 
-    def __str__(self) -> str:
+    def _message(self) -> str:
         return _where(self.file, None, self.path) + self.problem
 
 
@@ -135,7 +139,7 @@ class FlightError(ApfMavError):
         super().__init__(problem)
         self.vehicle = vehicle
 
-    def __str__(self) -> str:
+    def _message(self) -> str:
         return (f"vehicle {self.vehicle}: " if self.vehicle else "") + self.problem
 
 
@@ -146,5 +150,5 @@ class TelemetryError(ApfMavError):
         super().__init__(problem)
         self.file = file
 
-    def __str__(self) -> str:
+    def _message(self) -> str:
         return _where(self.file, None, None) + self.problem

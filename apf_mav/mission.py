@@ -582,16 +582,28 @@ def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:
         raise MissionError(f"invalid YAML: {problem}", file=path, line=line) from None
     except yaml.YAMLError as exc:
         raise MissionError(f"invalid YAML: {exc}", file=path) from None
+    except RecursionError:
+        raise MissionError("invalid YAML: nested too deeply", file=path) from None
     finally:
         loader.dispose()
     if node is None:
         raise MissionError("empty file: expected a mission (version: 1, name, ...)", file=path)
-    if node is not None:
+    try:
         _no_duplicate_keys(node, (), path)
+    except RecursionError:
+        raise MissionError("nested too deeply", file=path) from None
     return node, data
 
 
-def _no_duplicate_keys(node: yaml.Node, loc: Loc, path: Path) -> None:
+def _no_duplicate_keys(
+    node: yaml.Node, loc: Loc, path: Path, ancestors: frozenset[int] = frozenset()
+) -> None:
+    if id(node) in ancestors:
+        raise MissionError(
+            "contains itself (a recursive YAML alias)",
+            file=path, line=node.start_mark.line + 1, path=_dotted(loc) or None,
+        )  # fmt: skip
+    ancestors = ancestors | {id(node)}
     if isinstance(node, yaml.MappingNode):
         seen: dict[str, int] = {}
         for key, value in node.value:
@@ -603,10 +615,10 @@ def _no_duplicate_keys(node: yaml.Node, loc: Loc, path: Path) -> None:
                         file=path, line=line, path=_dotted(loc) or None,
                     )  # fmt: skip
                 seen[key.value] = line
-                _no_duplicate_keys(value, (*loc, key.value), path)
+                _no_duplicate_keys(value, (*loc, key.value), path, ancestors)
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            _no_duplicate_keys(item, (*loc, i), path)
+            _no_duplicate_keys(item, (*loc, i), path, ancestors)
 
 
 class _Lines:
@@ -663,11 +675,17 @@ def _build(
             f"{SUPPORTED_VERSION})",
             ("version",),
         )
-    for loc, value in _leaves(data, ()):
-        if isinstance(value, float) and not math.isfinite(value):
-            raise fail(f"must be a finite number (got {value})", loc)
     try:
-        mission = Mission.model_validate(_freeze(data), strict=True)
+        for loc, value in _leaves(data, (), frozenset()):
+            if isinstance(value, float) and not math.isfinite(value):
+                raise fail(f"must be a finite number (got {value})", loc)
+        frozen = _freeze(data)
+    except _SelfContainingError as exc:
+        raise fail("contains itself", exc.loc) from None
+    except RecursionError:
+        raise fail("nested too deeply") from None
+    try:
+        mission = Mission.model_validate(frozen, strict=True)
     except ValidationError as exc:
         loc, error = _first(exc, lines)
         raise fail(_problem(error, loc), loc) from None
@@ -789,7 +807,12 @@ def _dotted(loc: Loc) -> str:
     """``("vehicles", 2, "slot", "distance")`` -> ``"vehicles[2].slot.distance"``."""
     text = ""
     for part in loc:
-        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
+        if isinstance(part, int):
+            text += f"[{part}]"
+        elif isinstance(part, str) and part.isidentifier():
+            text += f".{part}" if text else part
+        else:  # a key no schema has: shown quoted, so that the path stays one line
+            text += f"[{part!r}]"
     return text
 
 
@@ -803,13 +826,23 @@ def _kind(value: Any) -> str:
     return f"{type(value).__name__} {_show(value)}"
 
 
-def _leaves(data: Any, loc: Loc) -> Iterator[tuple[Loc, Any]]:
+class _SelfContainingError(Exception):
+    def __init__(self, loc: Loc) -> None:
+        self.loc = loc
+
+
+def _leaves(data: Any, loc: Loc, ancestors: frozenset[int]) -> Iterator[tuple[Loc, Any]]:
+    """Every scalar in ``data`` with its path; a container inside itself is refused."""
+    if isinstance(data, Mapping | list | tuple):
+        if id(data) in ancestors:
+            raise _SelfContainingError(loc)
+        ancestors = ancestors | {id(data)}
     if isinstance(data, Mapping):
         for key, value in data.items():
-            yield from _leaves(value, (*loc, key))
+            yield from _leaves(value, (*loc, key), ancestors)
     elif isinstance(data, list | tuple):
         for i, value in enumerate(data):
-            yield from _leaves(value, (*loc, i))
+            yield from _leaves(value, (*loc, i), ancestors)
     else:
         yield loc, data
 

@@ -970,3 +970,39 @@ def test_errors_pickle() -> None:
         again = pickle.loads(pickle.dumps(e))
         assert type(again) is type(e) and str(again) == str(e)
         assert again.__dict__ == e.__dict__
+
+
+def test_recursive_alias(tmp_path: Path) -> None:
+    text = edit(BASE, ("goal: [40, 40, 10]", "goal: &g [40, *g, 10]"))
+    assert error(tmp_path, text) == ":5: goal[1]: contains itself (a recursive YAML alias)"
+
+
+def test_aliases_are_allowed(tmp_path: Path) -> None:
+    text = edit(BASE, ("home: [0, 0]", "home: &h [50, 50]"), ("center: [20, 20]", "center: *h"))
+    assert Mission.from_yaml(write(tmp_path, text)).obstacles[0].center == (50.0, 50.0)
+
+
+def test_nested_too_deeply(tmp_path: Path) -> None:
+    text = edit(BASE, ("goal: [40, 40, 10]", "goal: " + "[" * 3000 + "]" * 3000))
+    path = write(tmp_path, text)
+    with pytest.raises(MissionError) as info:
+        Mission.from_yaml(path)
+    assert str(info.value) == f"{path}: invalid YAML: nested too deeply"
+
+
+def test_self_containing_dict() -> None:
+    goal: list[Any] = [1.0, 2.0]
+    goal.append(goal)
+    with pytest.raises(MissionError) as info:
+        Mission.from_dict({"version": 1, "goal": goal})
+    assert str(info.value) == "<dict>: goal[2]: contains itself"
+
+
+def test_odd_keys_are_quoted_in_the_path(tmp_path: Path) -> None:
+    text = edit(BASE, ("method: robust", "k-obs: 3"))
+    assert error(tmp_path, text) == ":27: planner['k-obs']: unknown key (did you mean 'k_obs'?)"
+    d = yaml.safe_load(BASE)
+    d["flight"]["two\nlines"] = 1
+    with pytest.raises(MissionError) as info:
+        Mission.from_dict(d)
+    assert str(info.value) == "<dict>: flight['two\\nlines']: unknown key"
