@@ -11,7 +11,8 @@ The rules, in the order they are checked:
 1. an ``origin`` (the world frame must be placed on the Earth);
 2. a ``ground`` (``null`` is for offline missions only);
 3. homes apart: no two ``home`` points closer than ``flight.min_separation`` (a vehicle
-   without ``home`` stands below its start);
+   without ``home`` stands below its start), and none within ``planner.vehicle_radius`` of
+   an obstacle's footprint (it takes off there, and lands there after ``return``);
 4. every start at or above ``ground + flight.min_altitude`` (nothing is commanded lower),
    and so every final position (goal plus slot offset);
 5. inside ``flight.geofence`` (when there is one): every start, the goal, every final
@@ -61,6 +62,20 @@ def check_flyable(mission: Mission) -> None:
                 raise fail(
                     f"{vehicle.id}'s home{implied} is {gap:.2f} m from {other.id}'s, closer "
                     f"than flight.min_separation {flight.min_separation:g} m",
+                    f"vehicles[{i}].home",
+                )
+
+    # 3b. homes clear: a vehicle takes off from its home and lands there after `return`;
+    # clearance only shrinks going down, so the column is clear if its foot is.
+    radius = mission.planner.vehicle_radius
+    for i, vehicle in enumerate(vehicles):
+        foot = (*vehicle.home_xy, ground)
+        for j, obstacle in enumerate(mission.obstacles):
+            if obstacle_clearance(obstacle, foot) < radius:
+                implied = "" if vehicle.home is not None else " (no home: below its start)"
+                raise fail(
+                    f"{vehicle.id}'s home {_point(vehicle.home_xy)}{implied} is under "
+                    f"obstacles[{j}] ({obstacle.type}): it can neither take off nor land there",
                     f"vehicles[{i}].home",
                 )
 

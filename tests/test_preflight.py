@@ -71,6 +71,18 @@ def test_base_mission_is_flyable(tmp_path: Path) -> None:
             id="homes-use-min-separation",
         ),
         pytest.param(
+            [("home: [3, 3]", "home: [20, 17.1]")],
+            "vehicles[2].home: f2's home (20, 17.1) is under obstacles[0] (cylinder): it can "
+            "neither take off nor land there",
+            id="home-under-cylinder",
+        ),
+        pytest.param(
+            [("    home: [3, 3]\n", ""), ("start: [0, -3, 5]", "start: [10, 33.5, 5]")],
+            "vehicles[2].home: f2's home (10, 33.5) (no home: below its start) is under "
+            "obstacles[1] (cone): it can neither take off nor land there",
+            id="default-home-under-cone",
+        ),
+        pytest.param(
             [("start: [0, 0, 5]", "start: [0, 0, 0.5]")],
             "vehicles[0].start: lead starts at z = 0.5, below ground + flight.min_altitude = 1",
             id="start-below-min-altitude",
