@@ -1,0 +1,323 @@
+"""The planner step: pure, equal to a per-drone scalar computation, methods differing as said.
+
+``Planner.step`` is checked against the independent scalar reference (``scalar_reference``):
+at a first step no detector can fire (there is no previous potential), so the planner's
+force is exactly F_att + Σ_j F_obs + Σ_k F_rep for every drone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import scalar_reference as ref
+
+from apf_mav import minima
+from apf_mav.config import Method, PlannerConfig
+from apf_mav.geometry import DENSE_MAX_OBSTACLES, FloatArray, Obstacles
+from apf_mav.mission import Mission
+from apf_mav.planner import Commands, FleetState, Planner, PlannerState
+
+SEED = 1234
+REPO = Path(__file__).resolve().parent.parent
+
+
+def config(**fields: Any) -> PlannerConfig:
+    """A planner configuration: Table 1 defaults plus ``fields``."""
+    return PlannerConfig.model_validate(fields)
+
+
+def to_obstacles(obs: list[ref.Obstacle]) -> Obstacles:
+    return Obstacles.from_arrays(*ref.obstacle_arrays(obs))
+
+
+def reference_force(
+    cfg: PlannerConfig,
+    X: FloatArray,
+    T: FloatArray,
+    obs: list[ref.Obstacle],
+    *,
+    improved: bool,
+    cap: bool = False,
+    floor: FloatArray | None = None,
+) -> FloatArray:
+    """F_all = F_att + Σ_j F_obs + Σ_k F_rep, drone by drone, from the scalar reference."""
+    pts = X.tolist()
+    out = np.zeros((len(X), 3))
+    for i, (x, g) in enumerate(zip(pts, T.tolist(), strict=True)):
+        f = np.array(ref.f_att(x, g, cfg.k_att))
+        for ob in obs:
+            if improved:
+                fl = None if floor is None else float(floor[i])
+                f += ref.f_obs_improved(
+                    x, g, ob, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, cap, fl
+                )
+            else:
+                rho, grad = ref.paper_rho(x, ob, cap)
+                f += ref.f_obs_traditional(rho, grad, cfg.k_obs, cfg.rho_0)
+        f += ref.f_rep(pts, i, cfg.k_rep, cfg.rho_rep0)
+        out[i] = f
+    return out
+
+
+def scattered_fleet(
+    rng: np.random.Generator, obs: list[ref.Obstacle], n: int
+) -> tuple[FloatArray, FloatArray]:
+    """A leader and n − 1 followers' offsets; positions near obstacles, all outside them."""
+    rows: list[tuple[float, float, float]] = []
+    while len(rows) < n:
+        o = obs[int(rng.integers(len(obs)))]
+        phi = rng.uniform(0, 2 * math.pi)
+        z = o.h - rng.uniform(0.5, 10.0) if rng.uniform() < 0.8 else o.h + rng.uniform(0.3, 2.0)
+        gap = rng.uniform(0.1, 4.0)
+        rxy = gap + (o.radius_at(z) if z <= o.h else o.r)
+        p = (o.cx + rxy * math.cos(phi), o.cy + rxy * math.sin(phi), float(z))
+        if all(ref.clearance(p, q)[0] > 0.3 for q in obs):  # > vehicle_radius
+            rows.append(p)
+    X = np.array(rows)
+    offsets = rng.uniform(-4.0, 4.0, (n, 3))
+    offsets[0] = 0.0
+    return X, offsets
+
+
+# ----------------------------------------------------------------------------------------
+# Vectorised planner == scalar per-drone computation
+
+
+@pytest.mark.parametrize("m", [9, DENSE_MAX_OBSTACLES + 12], ids=["dense", "kd-tree"])
+@pytest.mark.parametrize("method", ["traditional", "paper", "robust"])
+def test_first_step_force_is_the_scalar_sum(method: Method, m: int) -> None:
+    rng = np.random.default_rng(SEED)
+    obs = [ref.random_obstacle(rng, cone=bool(k % 3 == 0), spread=25.0) for k in range(m)]
+    X, offsets = scattered_fleet(rng, obs, 12)
+    goal = np.array([80.0, 75.0, 20.0])
+    # robust's line-of-sight fix replaces the repulsion near targets: off, to compare fields.
+    extra: dict[str, Any] = {"goal_line_of_sight": False} if method == "robust" else {}
+    cfg = config(method=method, **extra)
+    planner = Planner(cfg, to_obstacles(obs), goal, offsets, leader=0)
+    assert planner.index.dense == (m <= DENSE_MAX_OBSTACLES)
+    commands, _ = planner.step(FleetState(X), planner.initial_state())
+    T = X[0] + offsets
+    T[0] = goal
+    np.testing.assert_allclose(commands.targets, T, rtol=1e-15)
+    assert np.all(commands.escape == minima.NONE)
+    sw = cfg.switches()
+    floor = np.where(np.arange(12) > 0, cfg.rho_0, 0.0) if sw.follower_reach_floor else None
+    want = reference_force(
+        cfg, X, T, obs, improved=sw.improved_repulsion, cap=sw.cap_repulsion, floor=floor
+    )
+    np.testing.assert_allclose(commands.force, want, rtol=1e-9, atol=1e-9)
+    rho_g = np.linalg.norm(X - T, axis=1)
+    np.testing.assert_allclose(commands.goal_distance, rho_g, rtol=1e-14)
+    np.testing.assert_allclose(commands.step_length, np.minimum(cfg.step, rho_g), rtol=1e-14)
+    if not sw.collision_guard:
+        unit = want / np.linalg.norm(want, axis=1, keepdims=True)
+        np.testing.assert_allclose(commands.direction, unit, rtol=1e-9, atol=1e-9)
+
+
+def _single_drone_near_one_obstacle() -> tuple[list[ref.Obstacle], FloatArray, FloatArray]:
+    obs = [
+        ref.Obstacle(10.0, 0.5, 2.0, 30.0, cone=False),  # in range: ρ ≈ 1.06 m
+        ref.Obstacle(-20.0, 15.0, 3.0, 20.0, cone=True),  # far away
+        ref.Obstacle(6.0, 12.0, 1.0, 5.0, cone=False),  # far away
+    ]
+    X = np.array([[7.0, -0.5, 8.0]])
+    goal = np.array([40.0, 3.0, 12.0])
+    return obs, X, goal
+
+
+def test_traditional_and_paper_differ_by_the_reach_factor_and_f_obs2() -> None:
+    obs, X, goal = _single_drone_near_one_obstacle()
+    x, g = X[0].tolist(), goal.tolist()
+    in_range = [ob for ob in obs if ref.paper_rho(x, ob)[0] <= 3.0]
+    assert len(in_range) == 1
+    ob = in_range[0]
+    out: dict[str, Commands] = {}
+    for method in ("traditional", "paper"):
+        planner = Planner(config(method=method), to_obstacles(obs), goal, np.zeros((1, 3)))
+        out[method], _ = planner.step(FleetState(X), planner.initial_state())
+        assert out[method].escape[0] == minima.NONE and not out[method].events
+    cfg = config()
+    rho, grad = ref.paper_rho(x, ob)
+    rho_g, grad_g = ref.goal_distance(x, g)
+    f_trad = np.array(ref.f_obs_traditional(rho, grad, cfg.k_obs, cfg.rho_0))
+    f1 = np.array(ref.f_obs1(rho, grad, rho_g, cfg.k_obs, cfg.rho_0, cfg.reach_exponent))
+    f2 = np.array(ref.f_obs2(rho, rho_g, grad_g, cfg.k_obs, cfg.rho_0, cfg.reach_exponent))
+    np.testing.assert_allclose(f1, f_trad * rho_g**cfg.reach_exponent, rtol=1e-14)
+    diff = out["paper"].force[0] - out["traditional"].force[0]
+    np.testing.assert_allclose(
+        diff, f_trad * (rho_g**cfg.reach_exponent - 1.0) + f2, rtol=1e-10, atol=1e-12
+    )
+    # And each on its own: F_att plus that method's repulsion.
+    f_att = np.array(ref.f_att(x, g, cfg.k_att))
+    np.testing.assert_allclose(out["traditional"].force[0], f_att + f_trad, rtol=1e-12)
+    np.testing.assert_allclose(out["paper"].force[0], f_att + f1 + f2, rtol=1e-12)
+    # F_obs2 points towards the goal (DESIGN.md §4.4), F_obs1 away from the obstacle.
+    assert float(f2 @ (goal - X[0])) > 0
+    assert float(f1 @ np.array(grad)) > 0
+    # The potentials differ by the same factor.
+    u_trad = ref.u_obs_traditional(rho, cfg.k_obs, cfg.rho_0)
+    du = out["paper"].potential[0] - out["traditional"].potential[0]
+    assert du == pytest.approx(u_trad * (rho_g**cfg.reach_exponent - 1.0), rel=1e-10)
+
+
+def test_batch_of_missions_equals_each_planned_alone() -> None:
+    rng = np.random.default_rng(SEED)
+    missions = []
+    for g in range(3):
+        obs = [ref.random_obstacle(rng, cone=bool(k % 2), spread=20.0) for k in range(6)]
+        X, _ = scattered_fleet(rng, obs, 3)
+        vehicles: list[dict[str, Any]] = []
+        for i in range(3):
+            v: dict[str, Any] = {
+                "id": f"d{i}", "role": "leader" if i == 0 else "follower",
+                "start": X[i].tolist(), "system_id": i + 1,
+            }  # fmt: skip
+            if i:
+                v["slot"] = {"offset": (X[i] - X[0]).tolist()}  # start on the slot
+            vehicles.append(v)
+        specs = [
+            {"type": "cone" if o.cone else "cylinder", "center": [o.cx, o.cy], "radius": o.r,
+             "height": o.h}
+            for o in obs
+        ]  # fmt: skip
+        missions.append(
+            Mission.from_dict(
+                {"version": 1, "name": f"g{g}", "ground": None, "goal": [60.0, 60.0, 15.0],
+                 "vehicles": vehicles, "obstacles": specs}
+            )
+        )  # fmt: skip
+    for method in ("paper", "robust"):
+        batch = Planner.batch(missions, method)
+        X = np.concatenate([m.starts for m in missions])
+        together, _ = batch.step(FleetState(X), batch.initial_state())
+        for g, mission in enumerate(missions):
+            alone_planner = Planner.from_mission(mission, method)
+            alone, _ = alone_planner.step(
+                FleetState(mission.starts), alone_planner.initial_state()
+            )
+            rows = slice(3 * g, 3 * g + 3)
+            np.testing.assert_allclose(together.force[rows], alone.force, rtol=1e-10, atol=1e-10)
+            np.testing.assert_allclose(
+                together.direction[rows], alone.direction, rtol=1e-10, atol=1e-10
+            )
+            np.testing.assert_allclose(together.targets[rows], alone.targets, rtol=1e-15)
+
+
+# ----------------------------------------------------------------------------------------
+# Purity
+
+
+def _snapshot(state: PlannerState) -> dict[str, Any]:
+    snap: dict[str, Any] = {}
+    for f in dataclasses.fields(state):
+        value = getattr(state, f.name)
+        if isinstance(value, minima.Breadcrumbs):
+            for slot in minima.Breadcrumbs.__slots__:
+                snap[f"crumbs.{slot}"] = np.array(getattr(value, slot), copy=True)
+        elif isinstance(value, np.ndarray):
+            snap[f.name] = value.copy()
+        else:
+            snap[f.name] = value
+    return snap
+
+
+def _assert_same(a: dict[str, Any], b: dict[str, Any]) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        if isinstance(a[key], np.ndarray):
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)  # nan == nan here
+        else:
+            assert a[key] == b[key], key
+
+
+def _commands_dict(c: Commands) -> dict[str, Any]:
+    return {f.name: getattr(c, f.name) for f in dataclasses.fields(c)}
+
+
+def _fly(planner: Planner, X: FloatArray, steps: int) -> tuple[FloatArray, PlannerState, int]:
+    """Fly ``steps`` offline steps; the positions, the state, the number of events seen."""
+    state = planner.initial_state()
+    seen = 0
+    for _ in range(steps):
+        c, state = planner.step(FleetState(X), state)
+        X = X + c.displacement
+        seen += len(c.events)
+    return X, state, seen
+
+
+@pytest.mark.parametrize("method", ["traditional", "paper", "robust"])
+def test_step_is_pure(method: Method) -> None:
+    """Twice the same input gives identical outputs, and the input state is untouched."""
+    mission = Mission.from_yaml(REPO / "missions" / "paper_type1.yaml")
+    planner = Planner.from_mission(mission, method)
+    # Fly into the trap in front of the cylinder so detectors and escapes have memory.
+    X, state, events = _fly(planner, mission.starts, 260)
+    if method == "robust":
+        assert events > 0  # the memory holds a detection or an escape by now
+    rng = np.random.default_rng(SEED)
+    fresh_cases: list[Any] = [None, np.array([True]), np.array([False])]
+    for fresh in fresh_cases:
+        before = _snapshot(state)
+        X_in = X + rng.normal(scale=1e-3, size=X.shape)
+        X_copy = X_in.copy()
+        c1, s1 = planner.step(FleetState(X_in, fresh=fresh), state)
+        c2, s2 = planner.step(FleetState(X_in, fresh=fresh), state)
+        _assert_same(_snapshot(state), before)  # the input state is unchanged
+        np.testing.assert_array_equal(X_in, X_copy)  # so are the positions
+        _assert_same(_commands_dict(c1), _commands_dict(c2))
+        _assert_same(_snapshot(s1), _snapshot(s2))
+        assert s1 is not state and s1.crumbs is not state.crumbs
+
+
+def test_step_is_pure_for_a_formation_with_escapes() -> None:
+    mission = Mission.from_yaml(REPO / "missions" / "paper_formation.yaml")
+    planner = Planner.from_mission(mission, "robust")
+    X, state, _ = _fly(planner, mission.starts, 150)
+    before = _snapshot(state)
+    c1, s1 = planner.step(FleetState(X), state)
+    c2, s2 = planner.step(FleetState(X), state)
+    _assert_same(_snapshot(state), before)
+    _assert_same(_commands_dict(c1), _commands_dict(c2))
+    _assert_same(_snapshot(s1), _snapshot(s2))
+
+
+# ----------------------------------------------------------------------------------------
+# Stale samples (DESIGN.md §4.10)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="BUG: planner.Planner.step: a drone whose first fresh sample comes after step 0 "
+    "gets travelled = nan forever (moved = |X − state.positions| with positions still nan)",
+)
+def test_a_drone_first_seen_late_has_finite_distance_flown() -> None:
+    obs = to_obstacles([ref.Obstacle(10.0, 0.0, 2.0, 20.0, cone=False)])
+    planner = Planner(
+        config(method="robust"), obs, [30.0, 0.0, 5.0], np.array([[0, 0, 0], [-3, 0, 0.0]])
+    )
+    X = np.array([[0.0, 0.0, 5.0], [-3.0, 0.0, 5.0]])
+    state = planner.initial_state()
+    _, state = planner.step(FleetState(X, fresh=np.array([True, False])), state)
+    _, state = planner.step(FleetState(X + 0.1, fresh=np.array([True, True])), state)
+    # Drone 1's first fresh sample: nothing flown yet, by definition.
+    assert np.all(np.isfinite(state.travelled))
+    assert state.travelled[1] == 0.0
+
+
+def test_stale_samples_do_not_count_as_flight() -> None:
+    obs = to_obstacles([ref.Obstacle(10.0, 0.0, 2.0, 20.0, cone=False)])
+    planner = Planner(config(method="robust"), obs, [30.0, 0.0, 5.0], np.zeros((1, 3)))
+    X = np.array([[0.0, 0.0, 5.0]])
+    _, state = planner.step(FleetState(X), planner.initial_state())
+    moved = X + np.array([[0.1, 0.0, 0.0]])
+    _, stale = planner.step(FleetState(moved, fresh=np.array([False])), state)
+    np.testing.assert_array_equal(stale.travelled, state.travelled)
+    np.testing.assert_array_equal(stale.positions, state.positions)
+    np.testing.assert_array_equal(stale.potential, state.potential)
+    _, fresh = planner.step(FleetState(moved, fresh=np.array([True])), state)
+    np.testing.assert_allclose(fresh.travelled, state.travelled + 0.1, rtol=1e-12)
