@@ -321,3 +321,72 @@ def test_stale_samples_do_not_count_as_flight() -> None:
     np.testing.assert_array_equal(stale.potential, state.potential)
     _, fresh = planner.step(FleetState(moved, fresh=np.array([True])), state)
     np.testing.assert_allclose(fresh.travelled, state.travelled + 0.1, rtol=1e-12)
+
+
+# ----------------------------------------------------------------------------------------
+# The paper's detector and escapes, through the planner
+
+
+def _trap_twice(
+    obs: list[ref.Obstacle], X: FloatArray, goal: FloatArray
+) -> tuple[Commands, PlannerState]:
+    """Two steps at the same position: ΔU = 0 < U_min, so the paper's detector fires."""
+    planner = Planner(config(method="paper"), to_obstacles(obs), goal, np.zeros((1, 3)))
+    c, state = planner.step(FleetState(X), planner.initial_state())
+    assert c.escape[0] == minima.NONE and not c.events
+    return planner.step(FleetState(X), state)
+
+
+def test_type1_escape_rotates_the_one_obstacles_force_by_theta() -> None:
+    obs, X, goal = _single_drone_near_one_obstacle()
+    c, state = _trap_twice(obs, X, goal)
+    assert c.escape[0] == minima.TYPE1
+    assert [e.kind for e in c.events] == ["trapped", "escape_start"]
+    assert state.escape_obstacle[0] == 0
+    x, g, ob = X[0].tolist(), goal.tolist(), obs[0]
+    cfg = config()
+    f_obs = ref.f_obs_improved(x, g, ob, cfg.k_obs, cfg.rho_0, cfg.reach_exponent)
+    rho_axis = math.hypot(x[0] - ob.cx, x[1] - ob.cy)
+    theta = ref.type1_angle(rho_axis, ob.radius_at(x[2]))
+    cross = (g[0] - x[0]) * (ob.cy - x[1]) - (g[1] - x[1]) * (ob.cx - x[0])
+    sign = -1.0 if cross < 0 else 1.0
+    assert state.escape_sign[0] == sign
+    want = np.array(ref.f_att(x, g, cfg.k_att)) + ref.rotate_z(f_obs, sign * theta)
+    np.testing.assert_allclose(c.force[0], want, rtol=1e-10)
+    # Magnitude kept, direction turned by exactly θ about the vertical.
+    rotated = c.force[0] - np.array(ref.f_att(x, g, cfg.k_att))
+    assert float(np.linalg.norm(rotated)) == pytest.approx(ref.norm(f_obs), rel=1e-12)
+    cos = (rotated[:2] @ np.array(f_obs[:2])) / (
+        np.linalg.norm(rotated[:2]) * math.hypot(f_obs[0], f_obs[1])
+    )
+    assert math.acos(min(1.0, cos)) == pytest.approx(theta, rel=1e-9)
+
+
+def test_type2_escape_weights_each_obstacle_by_its_distance_share() -> None:
+    obs = [
+        ref.Obstacle(10.0, 3.0, 2.0, 30.0, cone=False),
+        ref.Obstacle(10.0, -3.5, 2.0, 30.0, cone=True),
+        ref.Obstacle(-30.0, 0.0, 2.0, 30.0, cone=False),  # out of range
+    ]
+    X = np.array([[9.0, -0.2, 6.0]])
+    goal = np.array([40.0, 0.0, 6.0])
+    c, _ = _trap_twice(obs, X, goal)
+    assert c.escape[0] == minima.TYPE2
+    x, g = X[0].tolist(), goal.tolist()
+    cfg = config()
+    rhos = [ref.paper_rho(x, ob)[0] for ob in obs]
+    assert sum(r <= cfg.rho_0 for r in rhos) == 2
+    weights = ref.type2_weights(rhos, cfg.rho_0)
+    want = np.array(ref.f_att(x, g, cfg.k_att))
+    for w, ob in zip(weights, obs, strict=True):
+        want += w * np.array(ref.f_obs_improved(x, g, ob, cfg.k_obs, cfg.rho_0, cfg.reach_exponent))
+    np.testing.assert_allclose(c.force[0], want, rtol=1e-10)
+    assert sum(weights) == pytest.approx(1.0)
+
+
+def test_no_detection_while_the_potential_changes() -> None:
+    obs, X, goal = _single_drone_near_one_obstacle()
+    planner = Planner(config(method="paper"), to_obstacles(obs), goal, np.zeros((1, 3)))
+    c, state = planner.step(FleetState(X), planner.initial_state())
+    c, state = planner.step(FleetState(X + c.displacement), state)
+    assert c.escape[0] == minima.NONE and not c.events
