@@ -1,0 +1,177 @@
+"""Helpers for the mock's tests: a raw pymavlink client, a MAVSDK fleet connector, fixtures.
+
+Imported by name (no conftest: a second conftest module would clash with tests/conftest.py
+in mypy). Test modules import the fixtures they use from here.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import socket
+import time
+from collections.abc import AsyncGenerator, AsyncIterator, Callable, Iterator
+from contextlib import asynccontextmanager
+from typing import Any, TypeVar
+
+import pytest
+from mavsdk.asyncio import Configuration, Mavsdk, System
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl_mock.testing import MockFleet, mock_fleet
+
+__all__ = ["RawClient", "close_to", "mavsdk_fleet", "mock_fleet", "raw_client", "until"]
+
+GCS_ID = 245
+GCS_COMP = 190
+
+
+class RawClient:
+    """A blocking pymavlink ground station on 127.0.0.1:port (what udpin:// does)."""
+
+    def __init__(self, port: int, system_id: int = GCS_ID) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.settimeout(0.05)
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=GCS_COMP)
+        self.rx = mavlink.MAVLink(None)
+        self.rx.robust_parsing = True
+        self.peer: tuple[str, int] | None = None
+        self.received: list[Any] = []
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def poll(self, duration: float) -> list[Any]:
+        """Receive for ``duration`` s; returns (and records) the messages."""
+        out: list[Any] = []
+        end = time.monotonic() + duration
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            self.sock.settimeout(min(left, 0.05))
+            try:
+                data, addr = self.sock.recvfrom(4096)
+            except TimeoutError:
+                continue
+            self.peer = addr
+            for m in self.rx.parse_buffer(data) or []:
+                if m.get_type() != "BAD_DATA":
+                    out.append(m)
+        self.received += out
+        return out
+
+    def wait_for(
+        self, mtype: str, cond: Callable[[Any], bool] = lambda m: True, timeout: float = 5.0
+    ) -> Any:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for m in self.poll(0.05):
+                if m.get_type() == mtype and cond(m):
+                    return m
+        raise AssertionError(f"no {mtype} matching within {timeout} s")
+
+    def connect(self, timeout: float = 5.0) -> None:
+        self.wait_for("HEARTBEAT", timeout=timeout)
+
+    def send(self, msg: Any) -> None:
+        assert self.peer is not None, "no peer yet: call connect() first"
+        self.sock.sendto(msg.pack(self.mav), self.peer)
+        self.mav.seq = (self.mav.seq + 1) & 0xFF
+
+    def heartbeat(self) -> None:
+        self.send(
+            self.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        )
+
+    def command(
+        self, target: int, cmd: int, *params: float, timeout: float = 2.0, expect_ack: bool = True
+    ) -> int | None:
+        p = list(params) + [0.0] * (7 - len(params))
+        self.send(self.mav.command_long_encode(target, 1, cmd, 0, *p))
+        if not expect_ack:
+            return None
+        ack = self.wait_for("COMMAND_ACK", lambda m: m.command == cmd, timeout)
+        return int(ack.result)
+
+    def set_mode(self, target: int, main: int, sub: int = 0) -> int | None:
+        return self.command(target, 176, 1.0, float(main), float(sub))
+
+    def velocity(self, target: int, vn: float, ve: float, vd: float, frame: int = 1) -> None:
+        self.send(
+            self.mav.set_position_target_local_ned_encode(
+                0, target, 1, frame, 0x9C7, 0, 0, 0, vn, ve, vd, 0, 0, 0, 0.0, 0
+            )
+        )
+
+    def stream(
+        self, target: int, v: tuple[float, float, float], rate: float, seconds: float
+    ) -> None:
+        """Send velocity setpoints at ``rate`` Hz for ``seconds`` (receiving meanwhile)."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.velocity(target, *v)
+            self.poll(1.0 / rate)
+
+
+@pytest.fixture
+def raw_client() -> Iterator[Callable[[int], RawClient]]:
+    clients: list[RawClient] = []
+
+    def make(port: int) -> RawClient:
+        c = RawClient(port)
+        clients.append(c)
+        return c
+
+    yield make
+    for c in clients:
+        c.close()
+
+
+@asynccontextmanager
+async def mavsdk_fleet(
+    fleet: MockFleet, within: float = 15.0
+) -> AsyncIterator[tuple[Mavsdk, dict[int, System]]]:
+    """One Mavsdk with a connection per vehicle; yields it and the systems by system id."""
+    m = Mavsdk(Configuration.create_manual(GCS_ID, GCS_COMP, True))
+    try:
+        for url in fleet.urls:
+            await m.add_any_connection(url)
+        want = set(fleet.system_ids)
+        systems: dict[int, System] = {}
+        async with asyncio.timeout(within):
+            while True:
+                for s in await m.get_systems():
+                    sid = await s.get_system_id()
+                    if sid in want and await s.is_connected():
+                        systems[sid] = s
+                if set(systems) == want:
+                    break
+                await asyncio.sleep(0.1)
+        yield m, systems
+    finally:
+        m.destroy()
+
+
+def close_to(a: float, b: float, tol: float) -> bool:
+    return math.isfinite(a) and abs(a - b) <= tol
+
+
+T = TypeVar("T")
+
+
+async def until(
+    gen: AsyncGenerator[T, None], pred: Callable[[T], bool], within: float, what: str
+) -> T:
+    """The first item of ``gen`` satisfying ``pred``; closes the subscription either way."""
+    try:
+        async with asyncio.timeout(within):
+            async for item in gen:
+                if pred(item):
+                    return item
+    except TimeoutError:
+        raise AssertionError(f"timed out after {within} s waiting for {what}") from None
+    finally:
+        await gen.aclose()
+    raise AssertionError(f"subscription ended while waiting for {what}")
