@@ -88,25 +88,29 @@ def scattered_fleet(
 # Vectorised planner == scalar per-drone computation
 
 
+@pytest.mark.parametrize("n", [12, 70], ids=["12-drones", "70-drones"])
 @pytest.mark.parametrize("m", [9, DENSE_MAX_OBSTACLES + 12], ids=["dense", "kd-tree"])
 @pytest.mark.parametrize("method", ["traditional", "paper", "robust"])
-def test_first_step_force_is_the_scalar_sum(method: Method, m: int) -> None:
+def test_first_step_force_is_the_scalar_sum(method: Method, m: int, n: int) -> None:
+    """> 48 obstacles take the k-d tree path, > 64 drones the pairwise inter-drone path."""
     rng = np.random.default_rng(SEED)
     obs = [ref.random_obstacle(rng, cone=bool(k % 3 == 0), spread=25.0) for k in range(m)]
-    X, offsets = scattered_fleet(rng, obs, 12)
+    X, offsets = scattered_fleet(rng, obs, n)
     goal = np.array([80.0, 75.0, 20.0])
     # robust's line-of-sight fix replaces the repulsion near targets: off, to compare fields.
     extra: dict[str, Any] = {"goal_line_of_sight": False} if method == "robust" else {}
     cfg = config(method=method, **extra)
     planner = Planner(cfg, to_obstacles(obs), goal, offsets, leader=0)
     assert planner.index.dense == (m <= DENSE_MAX_OBSTACLES)
+    pairs = np.linalg.norm(X[:, None] - X[None], axis=2)[np.triu_indices(n, 1)]
+    assert np.any(pairs < cfg.rho_rep0)  # inter-drone repulsion is exercised
     commands, _ = planner.step(FleetState(X), planner.initial_state())
     T = X[0] + offsets
     T[0] = goal
     np.testing.assert_allclose(commands.targets, T, rtol=1e-15)
     assert np.all(commands.escape == minima.NONE)
     sw = cfg.switches()
-    floor = np.where(np.arange(12) > 0, cfg.rho_0, 0.0) if sw.follower_reach_floor else None
+    floor = np.where(np.arange(n) > 0, cfg.rho_0, 0.0) if sw.follower_reach_floor else None
     want = reference_force(
         cfg, X, T, obs, improved=sw.improved_repulsion, cap=sw.cap_repulsion, floor=floor
     )
