@@ -398,3 +398,26 @@ def test_capped_paper_distance_is_continuous_at_the_top(
     assert abs(rho[1] - rho[0]) <= (1.0 + slope) * 2 * eps + 1e-9
     uncapped, _ = geometry.paper_distance(pts, o, np.arange(2, dtype=np.intp), idx)
     assert uncapped[1] == math.inf  # the paper's own ρ is ∞ above the top
+
+
+def test_mission_validation_clearance_agrees_with_geometry() -> None:
+    """The mission validator's scalar clearance (0 inside) is the planner's, clipped at 0."""
+    from apf_mav.mission import Obstacle as MissionObstacle
+    from apf_mav.mission import obstacle_clearance
+
+    rng = np.random.default_rng(SEED)
+    obs = mixed_obstacles(rng, 8)
+    o = to_obstacles(obs)
+    points = np.vstack([batch(rng, 10), near_batch(rng, obs, 10)])
+    pi, pj = geometry.dense_pairs(len(points), len(obs))
+    dist, _ = geometry.clearance(points, o, pi, pj)
+    specs = [
+        MissionObstacle.model_validate(
+            {"type": "cone" if ob.cone else "cylinder", "center": (ob.cx, ob.cy),
+             "radius": ob.r, "height": ob.h}
+        )
+        for ob in obs
+    ]  # fmt: skip
+    for p in range(len(pi)):
+        got = obstacle_clearance(specs[int(pj[p])], points[int(pi[p])].tolist())
+        assert got == pytest.approx(max(float(dist[p]), 0.0), rel=1e-10, abs=1e-10)

@@ -394,3 +394,64 @@ def test_no_detection_while_the_potential_changes() -> None:
     c, state = planner.step(FleetState(X), planner.initial_state())
     c, state = planner.step(FleetState(X + c.displacement), state)
     assert c.escape[0] == minima.NONE and not c.events
+
+
+def test_type1_escape_lasts_escape_distance_metres_flown() -> None:
+    obs, X, goal = _single_drone_near_one_obstacle()
+    planner = Planner(config(method="paper"), to_obstacles(obs), goal, np.zeros((1, 3)))
+    c, state = planner.step(FleetState(X), planner.initial_state())
+    c, state = planner.step(FleetState(X), state)
+    assert c.escape[0] == minima.TYPE1
+    start = float(state.travelled[0])
+    for _ in range(200):
+        X = X + c.displacement
+        c, state = planner.step(FleetState(X), state)
+        flown = float(state.travelled[0]) - start
+        if c.escape[0] == minima.NONE:
+            assert [e.kind for e in c.events] == ["escape_end"]
+            break
+        assert flown < planner.config.escape_distance
+    else:
+        pytest.fail("the Type 1 escape never ended")
+    assert flown >= planner.config.escape_distance - 1e-9
+
+
+# ----------------------------------------------------------------------------------------
+# Zero and coincident cases through the planner
+
+
+@pytest.mark.parametrize("method", ["traditional", "paper", "robust"])
+def test_planner_without_obstacles_is_attraction_plus_drone_repulsion(method: Method) -> None:
+    rng = np.random.default_rng(SEED)
+    X = rng.uniform(0.0, 4.0, (5, 3))
+    offsets = rng.uniform(-3.0, 3.0, (5, 3))
+    goal = np.array([30.0, 0.0, 5.0])
+    cfg = config(method=method)
+    planner = Planner(cfg, Obstacles.empty(), goal, offsets)
+    state = planner.initial_state()
+    for _ in range(3):  # a few steps: nothing to detect or escape without obstacles
+        c, state = planner.step(FleetState(X), state)
+        T = X[0] + offsets
+        T[0] = goal
+        want = reference_force(cfg, X, T, [], improved=False)
+        np.testing.assert_allclose(c.force, want, rtol=1e-10, atol=1e-12)
+        assert np.all(c.escape == minima.NONE) and not c.events
+        X = X + c.displacement
+
+
+@pytest.mark.parametrize("method", ["traditional", "paper", "robust"])
+def test_planner_at_the_target_and_with_coincident_drones_stays_finite(method: Method) -> None:
+    obs = to_obstacles([ref.Obstacle(0.0, 0.0, 2.0, 20.0, cone=False)])
+    goal = np.array([3.0, 0.0, 5.0])  # 1 m from the cylinder: repulsion in range
+    offsets = np.array([[0.0, 0.0, 0.0], [0.0, -2.0, 0.0], [0.0, -2.0, 0.0]])
+    planner = Planner(config(method=method), obs, goal, offsets)
+    # The leader exactly at its goal, two followers on top of each other on their slot.
+    X = goal + offsets
+    c, state = planner.step(FleetState(X), planner.initial_state())
+    for value in (c.force, c.direction, c.potential, c.step_length, state.travelled):
+        assert np.all(np.isfinite(value))
+    assert c.goal_distance[0] == 0.0 and c.step_length[0] == 0.0
+    np.testing.assert_array_equal(c.displacement[0], 0.0)  # the leader stays on its goal
+    assert np.all(np.linalg.norm(c.direction, axis=1) <= 1.0 + 1e-12)
+    c, _ = planner.step(FleetState(X), state)
+    assert np.all(np.isfinite(c.force)) and np.all(np.isfinite(c.direction))
