@@ -22,31 +22,34 @@ class PlannerConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     method: Method = "robust"
-    k_att: float = Field(1.0, gt=0, description="K_att, attractive gain")
-    k_obs: float = Field(10.0, ge=0, description="K_obs, obstacle repulsive gain")
-    k_rep: float = Field(5.0, ge=0, description="K_rep, inter-drone repulsive gain")
-    rho_0: float = Field(3.0, gt=0, description="rho_0, obstacle influence distance (m)")
-    rho_rep0: float = Field(3.0, gt=0, description="rho_rep0, inter-drone influence (m)")
-    step: float = Field(0.1, gt=0, description="d, metres per planner step")
-    reach_exponent: float = Field(0.7, ge=0, description="the paper's exponent ℜ")
-    u_min: float = Field(0.001, ge=0, description="U_min, |ΔU| local-minimum threshold")
-    goal_tolerance: float = Field(0.2, gt=0, description="leader 'reached' radius (m)")
-    slot_tolerance: float = Field(0.3, gt=0, description="follower 'in slot' radius (m)")
-    vehicle_radius: float = Field(0.2, gt=0, description="collision radius of a drone (m)")
-    max_steps: int | None = Field(None, gt=0, description="default 3·|goal−start|/d + 1500")
+    k_att: float = Field(default=1.0, gt=0, description="K_att, attractive gain")
+    k_obs: float = Field(default=10.0, ge=0, description="K_obs, obstacle repulsive gain")
+    k_rep: float = Field(default=5.0, ge=0, description="K_rep, inter-drone repulsive gain")
+    rho_0: float = Field(default=3.0, gt=0, description="rho_0, obstacle influence distance (m)")
+    rho_rep0: float = Field(default=3.0, gt=0, description="rho_rep0, inter-drone influence (m)")
+    step: float = Field(default=0.1, gt=0, description="d, metres per planner step")
+    reach_exponent: float = Field(default=0.7, ge=0, description="the paper's exponent ℜ")
+    u_min: float = Field(default=0.001, ge=0, description="U_min, |ΔU| local-minimum threshold")
+    goal_tolerance: float = Field(default=0.2, gt=0, description="leader 'reached' radius (m)")
+    slot_tolerance: float = Field(default=0.3, gt=0, description="follower 'in slot' radius (m)")
+    vehicle_radius: float = Field(default=0.2, gt=0, description="collision radius of a drone (m)")
+    max_steps: int | None = Field(default=None, gt=0, description="default 3·|goal−start|/d + 1500")
     escape_distance: float = Field(
-        3.0, gt=0, description="metres flown with an escape active (the paper gives none)"
+        default=3.0, gt=0, description="metres flown with an escape active (the paper gives none)"
     )
     trap_window: float = Field(
-        4.0, gt=0, description="metres of travel the progress detector looks back over"
+        default=4.0, gt=0, description="metres of travel the progress detector looks back over"
     )
     trap_ratio: float = Field(
-        0.25, gt=0, lt=1, description="net/travelled displacement below which a drone is trapped"
+        default=0.25,
+        gt=0,
+        lt=1,
+        description="net/travelled displacement below which a drone is trapped",
     )
 
     # --- the fixes of method: robust (None = on for robust, off otherwise) ---------------
     goal_line_of_sight: bool | None = Field(
-        None,
+        default=None,
         description=(
             "Goal near an obstacle: with ℜ = 0.7 a goal within ~1 m of an obstacle keeps a "
             "second minimum in front of it. When the straight segment to the target is clear "
@@ -55,7 +58,7 @@ class PlannerConfig(BaseModel):
         ),
     )
     progress_detector: bool | None = Field(
-        None,
+        default=None,
         description=(
             "Bouncing traps: at fixed step d a trapped drone bounces between two points, so "
             "|ΔU| < U_min almost never fires. Also flag a drone whose net displacement over "
@@ -63,7 +66,7 @@ class PlannerConfig(BaseModel):
         ),
     )
     follower_slot_progress: bool | None = Field(
-        None,
+        default=None,
         description=(
             "False triggers for followers: a follower chasing a moving slot sees ΔU change "
             "with the slot, not with its own progress. A follower is only flagged while its "
@@ -71,7 +74,7 @@ class PlannerConfig(BaseModel):
         ),
     )
     tangent_escape: bool | None = Field(
-        None,
+        default=None,
         description=(
             "Narrow Type 2 gaps: the paper's weighting only rescales the repulsion and leaves "
             "the drone in a new trap in front of a gap it cannot pass. The escape instead "
@@ -81,7 +84,7 @@ class PlannerConfig(BaseModel):
         ),
     )
     cap_repulsion: bool | None = Field(
-        None,
+        default=None,
         description=(
             "Cylinder tops: the paper's rho is infinite above h, so drones skim over tops where "
             "nothing repels. Above h, rho becomes the true distance to the top (cap or apex), "
@@ -89,7 +92,7 @@ class PlannerConfig(BaseModel):
         ),
     )
     follower_reach_floor: bool | None = Field(
-        None,
+        default=None,
         description=(
             "Followers' weakened avoidance: a follower's rho_g^ℜ shrinks near its moving slot, "
             "which weakens its avoidance exactly when it passes an obstacle. For followers the "
@@ -97,7 +100,7 @@ class PlannerConfig(BaseModel):
         ),
     )
     collision_guard: bool | None = Field(
-        None,
+        default=None,
         description=(
             "Last line of defence: a step that would bring the drone within vehicle_radius + "
             "step of an obstacle loses its component towards that obstacle."

@@ -40,9 +40,7 @@ def attraction(
     return 0.5 * k_att * np.einsum("ij,ij->i", diff, diff), -k_att * diff
 
 
-def goal_terms(
-    positions: FloatArray, targets: FloatArray
-) -> tuple[FloatArray, FloatArray]:
+def goal_terms(positions: FloatArray, targets: FloatArray) -> tuple[FloatArray, FloatArray]:
     """ρ_g (n,) and ∂ρ_g/∂X (n, 3), the latter zero at the target."""
     diff = positions - targets
     rho_g = np.sqrt(np.einsum("ij,ij->i", diff, diff))
@@ -173,10 +171,16 @@ def sum_pairs(values: FloatArray, pi: IntArray, n: int, dense_m: int | None) -> 
     ``dense_m`` is the obstacle count when the pairs are the dense drone-major layout, which
     turns the sum into a cheap reshape.
     """
+    out: FloatArray
     if dense_m is not None:
         if values.ndim == 1:
-            return values.reshape(n, dense_m).sum(axis=1)
-        return values.reshape(n, dense_m, values.shape[1]).sum(axis=1)
-    if values.ndim == 1:
-        return np.bincount(pi, values, n)
-    return np.stack([np.bincount(pi, values[:, a], n) for a in range(values.shape[1])], axis=1)
+            out = values.reshape(n, dense_m).sum(axis=1)
+        else:
+            out = values.reshape(n, dense_m, values.shape[1]).sum(axis=1)
+    elif values.ndim == 1:
+        out = np.bincount(pi, values, n).astype(float)
+    else:
+        out = np.stack(
+            [np.bincount(pi, values[:, a], n) for a in range(values.shape[1])], axis=1
+        ).astype(float)
+    return out

@@ -33,7 +33,7 @@ def slot_polar(offset: FloatArray) -> tuple[float, float, float]:
     distance = float(np.linalg.norm(v))
     if distance == 0.0:
         return 0.0, 0.0, 0.0
-    elevation = float(np.arcsin(np.clip(v[2] / distance, -1.0, 1.0)))
+    elevation = float(np.arctan2(v[2], np.hypot(v[0], v[1])))
     azimuth = float(np.arctan2(v[1], v[0]))
     return distance, azimuth, elevation
 
@@ -52,7 +52,7 @@ def targets(
     """
     out = positions[leader] + offsets
     out[leader] = goal
-    return out
+    return out  # type: ignore[no-any-return]
 
 
 def final_positions(goal: FloatArray, offsets: FloatArray, leader: int) -> FloatArray:

@@ -319,7 +319,8 @@ def near_pairs(
     p = points[pi]
     rho_xy = np.hypot(p[:, 0] - obs.center[pj, 0], p[:, 1] - obs.center[pj, 1])
     dz = np.minimum(p[:, 2] - obs.height[pj], 0.0)
-    return rho_xy - (obs.rim[pj] + obs.slope[pj] * dz) < reach * obs.slant[pj]
+    near: NDArray[np.bool_] = rho_xy - (obs.rim[pj] + obs.slope[pj] * dz) < reach * obs.slant[pj]
+    return near
 
 
 class PairIndex:
@@ -340,9 +341,7 @@ class PairIndex:
         self.obs = obs
         self.groups = groups
         self.dense = len(obs) <= dense_max and groups is None
-        self._tree = (
-            None if self.dense or len(obs) == 0 else cKDTree(_shifted(obs.center, groups))
-        )
+        self._tree = None if self.dense or len(obs) == 0 else cKDTree(_shifted(obs.center, groups))
         self._dense_cache: dict[int, tuple[IntArray, IntArray]] = {}
 
     def pairs(
@@ -384,8 +383,10 @@ def drone_pairs(
     if n <= 64 and groups is None:
         i, k = np.triu_indices(n, 1)
         return i.astype(np.intp), k.astype(np.intp)
-    shifted = points if groups is None else np.column_stack(
-        (_shifted(points[:, :2], groups), points[:, 2])
+    shifted = (
+        points
+        if groups is None
+        else np.column_stack((_shifted(points[:, :2], groups), points[:, 2]))
     )
     found = cKDTree(shifted).query_pairs(reach, output_type="ndarray")
     return found[:, 0].astype(np.intp), found[:, 1].astype(np.intp)
@@ -398,4 +399,5 @@ def min_clearance(points: FloatArray, obs: Obstacles) -> FloatArray:
         return np.full(n, np.inf)
     pi, pj = dense_pairs(n, len(obs))
     dist, _ = clearance(points, obs, pi, pj)
-    return dist.reshape(n, len(obs)).min(axis=1)
+    best: FloatArray = dist.reshape(n, len(obs)).min(axis=1)
+    return best

@@ -150,7 +150,8 @@ class Breadcrumbs:
         oldest = np.where(full, self.head, 0)
         span = travelled - self.dist[rows, oldest]
         net = np.linalg.norm(positions - self.pos[rows, oldest], axis=1)
-        return full & (span >= window) & (net < ratio * span)
+        stuck: np.ndarray = full & (span >= window) & (net < ratio * span)
+        return stuck
 
     def reset(self, mask: np.ndarray) -> None:
         self.count[mask] = 0

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from apf_mav import fields, formation, geometry, minima
+from apf_mav import fields, geometry, minima
 from apf_mav.config import Method, PlannerConfig, Switches
 from apf_mav.geometry import FloatArray, Obstacles, PairIndex
 
@@ -28,7 +28,14 @@ BoolArray = NDArray[np.bool_]
 FORCE_EPS = 1e-12
 
 #: The line-of-sight fix looks this many ρ_0 around the target.
-LOS_RANGE_RHO0 = 2.0
+LOS_RANGE_RHO0 = 3.0
+
+#: Rounds of projections the collision guard makes to meet several constraints at once.
+GUARD_PASSES = 8
+
+#: Safety margin over ``vehicle_radius`` kept by the collision guard and required along a
+#: line of sight (metres).
+CLEARANCE_MARGIN = 0.02
 
 #: A tangent escape gives up after this many escape distances (and the next one flips side).
 TANGENT_LIMIT = 25.0
@@ -222,7 +229,12 @@ class Planner:
         if not missions:
             raise ValueError("batch needs at least one mission")
         config = _config(missions[0], method)
-        goals, offsets, leader_of, dgroup, specs, ogroup = [], [], [], [], [], []
+        goals: list[FloatArray] = []
+        offsets: list[FloatArray] = []
+        leader_of: list[NDArray[np.intp]] = []
+        dgroup: list[NDArray[np.intp]] = []
+        ogroup: list[NDArray[np.intp]] = []
+        specs: list[Any] = []
         base = 0
         for g, m in enumerate(missions):
             k = len(m.vehicles)
@@ -312,9 +324,7 @@ class Planner:
         else:
             reach = max(cfg.rho_rep0, 2.0 * cfg.vehicle_radius + 2.0 * cfg.step)
             di, dk = geometry.drone_pairs(X, reach, self.drone_group)
-            u_rep, f_rep = fields.drone_repulsion(
-                X, di, dk, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0
-            )
+            u_rep, f_rep = fields.drone_repulsion(X, di, dk, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0)
         u_all = u_att + u_obs + u_rep
 
         # --- memory: distance flown on fresh samples --------------------------------------
@@ -323,7 +333,9 @@ class Planner:
         if state.step == 0:
             moved = np.zeros(n)
         else:
-            moved = np.where(fresh, np.linalg.norm(X - state.positions, axis=1), 0.0)
+            # A drone not seen yet has nan positions: it has flown nothing so far.
+            seen = fresh & ~np.isnan(state.positions[:, 0])
+            moved = np.where(seen, np.linalg.norm(X - np.nan_to_num(state.positions), axis=1), 0.0)
         new.travelled += moved
         escaping = new.escape != minima.NONE
         if escaping.any():
@@ -337,13 +349,26 @@ class Planner:
         f_pair = rep.force
         if sw.escapes and has_pairs:
             self._end_escapes(new, X, T, rho_g, f_obs_plain, n_active, away, follower, events)
-            self._detect(new, state, X, T, rho, pi, pj, rep.active, n_active, u_all, rho_g,
-                         fresh, away, follower, events)
+            self._detect(
+                new,
+                state,
+                X,
+                T,
+                rho,
+                pi,
+                pj,
+                rep.active,
+                n_active,
+                u_all,
+                rho_g,
+                fresh,
+                away,
+                follower,
+                events,
+            )
             f_pair = self._apply_pair_escapes(new, X, rho, pi, pj, rep)
-        if f_pair is rep.force:
-            f_obs = f_obs_plain
-        else:
-            f_obs = fields.sum_pairs(f_pair, pi, n, dense_m)
+        changed = f_pair is not rep.force
+        f_obs = fields.sum_pairs(f_pair, pi, n, dense_m) if changed else f_obs_plain
         f_all = f_att + f_obs + f_rep
 
         tangent = new.escape == minima.TANGENT
@@ -369,7 +394,7 @@ class Planner:
         direction[~moving] = 0.0
         step_length = np.minimum(cfg.step, rho_g)
         if sw.collision_guard:
-            direction = self._guard(X, direction, rho, pi, pj, sep, di, dk)
+            direction = self._guard(X, direction, step_length, rho, pi, pj, sep, di, dk)
 
         if fleet.fresh is None:
             new.potential, new.positions, new.goal_distance = u_all, X.copy(), rho_g
@@ -528,7 +553,9 @@ class Planner:
         return f
 
     @staticmethod
-    def _nearest_gap(rho: FloatArray, pi: NDArray[np.intp], active: BoolArray, n: int) -> FloatArray:
+    def _nearest_gap(
+        rho: FloatArray, pi: NDArray[np.intp], active: BoolArray, n: int
+    ) -> FloatArray:
         gap = np.full(n, np.inf)
         np.minimum.at(gap, pi[active], rho[active])
         return gap
@@ -555,9 +582,11 @@ class Planner:
     ) -> BoolArray | None:
         """Drones near their target whose straight way in is clear (goal_line_of_sight).
 
-        The segment is sampled every ``vehicle_radius``; a sample is clear when its paper
-        distance (capped above the top) divided by the obstacle's slant — a lower bound of
-        the true clearance — is at least vehicle_radius + step + half the sample spacing.
+        The segment is sampled every ``vehicle_radius``. A sample's clearance is bounded from
+        below by its paper distance (capped above the top) divided by the obstacle's slant;
+        the way is clear when every sample's bound is at least ``vehicle_radius`` +
+        CLEARANCE_MARGIN, or the target's own bound if that is smaller (a target may lie
+        closer to an obstacle than that, never inside ``vehicle_radius``).
         """
         cfg = self.config
         near = (rho_g <= LOS_RANGE_RHO0 * cfg.rho_0) & (n_active > 0)
@@ -568,23 +597,26 @@ class Planner:
         samples = int(np.ceil(LOS_RANGE_RHO0 * cfg.rho_0 / spacing)) + 1
         s = np.linspace(0.0, 1.0, samples)
         pts = (X[idx, None, :] + s[None, :, None] * (T[idx] - X[idx])[:, None, :]).reshape(-1, 3)
-        margin = cfg.vehicle_radius + cfg.step + 0.5 * spacing
+        reach = cfg.vehicle_radius + CLEARANCE_MARGIN
         groups = None if self.drone_group is None else np.repeat(self.drone_group[idx], samples)
-        qi, qj = self.index.pairs(pts, margin, groups)
+        qi, qj = self.index.pairs(pts, reach, groups)
         out = np.zeros(len(X), dtype=bool)
         if len(qi) == 0:
             out[idx] = True
             return out
         rho, _ = geometry.paper_distance(pts, self.obstacles, qi, qj, cap=True)
-        blocked = np.zeros(len(pts), dtype=bool)
-        blocked[qi[rho < margin * self.obstacles.slant[qj]]] = True
-        out[idx] = ~blocked.reshape(len(idx), samples).any(axis=1)
+        lowest = np.full(len(pts), np.inf)
+        np.minimum.at(lowest, qi, rho / self.obstacles.slant[qj])
+        bound = lowest.reshape(len(idx), samples)
+        need = np.minimum(reach, bound[:, -1])
+        out[idx] = (bound >= need[:, None]).all(axis=1)
         return out if out.any() else None
 
     def _guard(
         self,
         X: FloatArray,
         direction: FloatArray,
+        step_length: FloatArray,
         rho: FloatArray,
         pi: NDArray[np.intp],
         pj: NDArray[np.intp],
@@ -592,44 +624,57 @@ class Planner:
         di: NDArray[np.intp],
         dk: NDArray[np.intp],
     ) -> FloatArray:
-        """Remove the approaching component of steps that would end too close (collision_guard)."""
+        """Make the least change to each step that keeps it out of the keep-out zones.
+
+        A step of length s along D changes the clearance c to about c + s (D·n); where that
+        would fall below ``vehicle_radius`` + CLEARANCE_MARGIN, D gets just enough of the
+        outward normal n to stay there (collision_guard). The same holds between drones,
+        against twice ``vehicle_radius`` (each drone keeping half). Several constraints at
+        once (a crevice between two obstacles, a neighbour beside a wall) are met by
+        repeating the projections (alternating projections onto half-spaces).
+        """
         cfg = self.config
-        margin = cfg.vehicle_radius + 2.0 * cfg.step
-        out = direction
+        keep = cfg.vehicle_radius + CLEARANCE_MARGIN
+        reach = keep + cfg.step
+        constraints: list[tuple[int, FloatArray, float, float]] = []  # drone, n, dist, keep
         if len(pi):
             # rho / slant bounds the true clearance from below (rho is capped above the top
             # with cap_repulsion; without it, pairs above a top are checked directly).
-            cand = (rho < margin * self.obstacles.slant[pj]) | np.isinf(rho)
+            cand = (rho < reach * self.obstacles.slant[pj]) | np.isinf(rho)
             if cand.any():
                 ci, cj = pi[cand], pj[cand]
                 dist, normal = geometry.clearance(X, self.obstacles, ci, cj)
-                close = dist < margin
-                if close.any():
-                    out = out.copy()
-                    for p in np.flatnonzero(close):
-                        i = ci[p]
-                        dot = float(out[i] @ normal[p])
-                        if dot < 0:
-                            out[i] -= dot * normal[p]
-        limit = 2.0 * cfg.vehicle_radius + 2.0 * cfg.step
+                for p in np.flatnonzero(dist < reach):
+                    constraints.append((int(ci[p]), normal[p], float(dist[p]), keep))
+        keep2 = 2.0 * cfg.vehicle_radius + CLEARANCE_MARGIN
+        limit = keep2 + 2.0 * cfg.step
         if sep is not None:
             ii, kk = np.nonzero(np.triu(sep < limit, 1))
         else:
             diff = X[di] - X[dk]
             near = np.einsum("ij,ij->i", diff, diff) < limit * limit
             ii, kk = di[near], dk[near]
-        if len(ii):
-            if out is direction:
-                out = out.copy()
-            for i, k in zip(ii, kk, strict=True):
-                d = X[i] - X[k]
-                u = d / max(float(np.linalg.norm(d)), fields.RHO_FLOOR)
-                dot_i = float(out[i] @ u)
-                if dot_i < 0:
-                    out[i] -= dot_i * u
-                dot_k = float(out[k] @ u)
-                if dot_k > 0:
-                    out[k] -= dot_k * u
+        for i, k in zip(ii, kk, strict=True):
+            d = X[i] - X[k]
+            dist_ik = float(np.linalg.norm(d))
+            u = d / max(dist_ik, fields.RHO_FLOOR)
+            # Each drone keeps half of the margin: both may move in one step.
+            constraints.append((int(i), u, 0.5 * dist_ik, 0.5 * keep2))
+            constraints.append((int(k), -u, 0.5 * dist_ik, 0.5 * keep2))
+        if not constraints:
+            return direction
+        out = direction.copy()
+        for _ in range(GUARD_PASSES):
+            moved = False
+            for drone, unit, gap, kp in constraints:
+                length = max(float(step_length[drone]), FORCE_EPS)
+                required = (kp - gap) / length  # the least D·n that ends the step at `kp`
+                dot = float(out[drone] @ unit)
+                if dot < required - 1e-12:
+                    out[drone] += (required - dot) * unit
+                    moved = True
+            if not moved:
+                break
         return out
 
 

@@ -146,7 +146,7 @@ def simulate_batch(
             moved, stuck = np.zeros(n), np.zeros(n, dtype=bool)
         not_there = np.bincount(group, away, n_groups) > 0
         any_stuck = np.bincount(group, stuck, n_groups) > 0
-        for g in np.flatnonzero(running):
+        for g in map(int, np.flatnonzero(running)):
             hit = hits.get(int(g))
             if hit:
                 outcomes[g], details[g] = "collided", _local(hit, int(base[g]))
@@ -232,12 +232,16 @@ def _collisions(
             pi, pj = pi[near], pj[near]
             dist, _ = geometry.clearance(X, obs, pi, pj)
             for p in np.flatnonzero(dist < radius):
-                found.setdefault(group_of(int(pi[p])), ("obstacle", int(pi[p]), int(pj[p]), float(dist[p])))
+                found.setdefault(
+                    group_of(int(pi[p])), ("obstacle", int(pi[p]), int(pj[p]), float(dist[p]))
+                )
     di, dk = geometry.drone_pairs(X, 2.0 * radius, groups)
     if len(di):
         sep = np.linalg.norm(X[di] - X[dk], axis=1)
         for p in np.flatnonzero(sep < 2.0 * radius):
-            found.setdefault(group_of(int(di[p])), ("drones", int(di[p]), int(dk[p]), float(sep[p])))
+            found.setdefault(
+                group_of(int(di[p])), ("drones", int(di[p]), int(dk[p]), float(sep[p]))
+            )
     return found
 
 
@@ -251,7 +255,8 @@ def _trajectory_clearance(positions: FloatArray, obs: geometry.Obstacles) -> Flo
     chunk = max(1, 200_000 // max(len(obs), 1))
     for start in range(0, len(flat), chunk):
         best[start : start + chunk] = geometry.min_clearance(flat[start : start + chunk], obs)
-    return best.reshape(steps, n).min(axis=0)
+    per_drone: FloatArray = best.reshape(steps, n).min(axis=0)
+    return per_drone
 
 
 def _min_separation(positions: FloatArray) -> float:
