@@ -73,18 +73,12 @@ def test_slot_polar_inverts_slot_offset(l_i: float, a: float, b: float) -> None:
 def test_slot_offset_of_slot_polar_is_the_offset(v: tuple[float, float, float]) -> None:
     offset = np.array(v)
     back = formation.slot_offset(*formation.slot_polar(offset))
-    # β = arcsin(·) is ill-conditioned near ±90°: up to ~sqrt(eps)·l is lost there (see the
-    # xfail below); everywhere else the round trip is exact to rounding.
-    tol = 2e-8 * float(np.linalg.norm(offset)) + 1e-12
+    tol = 1e-12 * float(np.linalg.norm(offset)) + 1e-15
     np.testing.assert_allclose(back, offset, rtol=0, atol=tol)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: formation.slot_polar: β = arcsin(v_z/l) loses the horizontal part of a "
-    "near-vertical offset (use atan2(v_z, hypot(v_x, v_y)))",
-)
 def test_slot_polar_keeps_the_horizontal_part_of_a_near_vertical_offset() -> None:
+    """Regression: β = arcsin(v_z/l) lost up to ~sqrt(eps)·l here (now atan2)."""
     offset = np.array([0.0, 1e-9, 1.0])  # 1 nm sideways, 1 m up
     back = formation.slot_offset(*formation.slot_polar(offset))
     np.testing.assert_allclose(back, offset, rtol=1e-6, atol=1e-15)

@@ -294,12 +294,9 @@ def test_step_is_pure_for_a_formation_with_escapes() -> None:
 # Stale samples (DESIGN.md §4.10)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: planner.Planner.step: a drone whose first fresh sample comes after step 0 "
-    "gets travelled = nan forever (moved = |X − state.positions| with positions still nan)",
-)
 def test_a_drone_first_seen_late_has_finite_distance_flown() -> None:
+    """Regression: its travelled distance was nan forever (|X − nan| at its first sample),
+    which silently disabled its progress detector and its escapes' distance limit."""
     obs = to_obstacles([ref.Obstacle(10.0, 0.0, 2.0, 20.0, cone=False)])
     planner = Planner(
         config(method="robust"), obs, [30.0, 0.0, 5.0], np.array([[0, 0, 0], [-3, 0, 0.0]])
@@ -311,6 +308,8 @@ def test_a_drone_first_seen_late_has_finite_distance_flown() -> None:
     # Drone 1's first fresh sample: nothing flown yet, by definition.
     assert np.all(np.isfinite(state.travelled))
     assert state.travelled[1] == 0.0
+    _, state = planner.step(FleetState(X + 0.2, fresh=np.array([True, True])), state)
+    assert state.travelled[1] == pytest.approx(0.1 * math.sqrt(3), rel=1e-12)
 
 
 def test_stale_samples_do_not_count_as_flight() -> None:
