@@ -132,7 +132,7 @@ def cmd_evaluate(args: argparse.Namespace, out: Console) -> int:
     for row in rows:
         if row not in ev.ROWS:
             raise UsageError(f"--rows: unknown row {row!r} (choose from {', '.join(ev.ROWS)})")
-    methods: list[Method] = list(args.methods.split(",")) if args.methods else list(METHODS)  # type: ignore[arg-type]
+    methods: list[Any] = args.methods.split(",") if args.methods else list(METHODS)
     for m in methods:
         if m not in METHODS:
             raise UsageError(f"--methods: unknown method {m!r} (choose from {', '.join(METHODS)})")
@@ -198,7 +198,7 @@ def cmd_evaluate(args: argparse.Namespace, out: Console) -> int:
     return 0
 
 
-class UsageError(ApfMavError):  # noqa: N801 - a usage error of the CLI itself
+class UsageError(ApfMavError):
     """A bad command-line argument."""
 
 
@@ -234,25 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE", help="write every run and the table as JSON")
     p.set_defaults(handler=cmd_evaluate)
 
-    _add_fly(sub)
-    _add_replay(sub)
     return parser
-
-
-def _add_fly(sub: Any) -> None:
-    try:
-        from apf_mav.flight import add_fly_parser
-    except ImportError:  # the flight layer is optional at import time (mavsdk missing)
-        return
-    add_fly_parser(sub)
-
-
-def _add_replay(sub: Any) -> None:
-    try:
-        from apf_mav.replay import add_replay_parser
-    except ImportError:
-        return
-    add_replay_parser(sub)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
