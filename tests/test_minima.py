@@ -252,3 +252,35 @@ def test_breadcrumbs_flag_bouncing_with_longer_periods(period: int) -> None:
     offset = np.where(phase < period, phase, 2 * period - phase) * STEP
     path = np.column_stack([offset, np.zeros(200), np.zeros(200)])
     assert any(_fly(path))
+
+
+# ----------------------------------------------------------------------------------------
+# tangent_direction (robust's boundary following)
+
+
+def test_tangent_direction_follows_the_boundary_at_the_kept_distance() -> None:
+    rng = np.random.default_rng(SEED)
+    rep = rng.normal(size=(100, 3)) * rng.uniform(0.1, 50.0, (100, 1))
+    sign = np.where(rng.uniform(size=100) < 0.5, -1.0, 1.0)
+    keep = 1.5
+    n_hat = rep[:, :2] / np.linalg.norm(rep[:, :2], axis=1, keepdims=True)
+    at = minima.tangent_direction(rep, sign, np.full(100, keep), keep)
+    np.testing.assert_array_equal(at[:, 2], 0.0)  # horizontal
+    np.testing.assert_allclose(np.einsum("ij,ij->i", at[:, :2], n_hat), 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(at, axis=1), 1.0, rtol=1e-12)
+    # +1: the normal turned counter-clockwise by 90°; −1: clockwise.
+    turn = n_hat[:, 0] * at[:, 1] - n_hat[:, 1] * at[:, 0]
+    np.testing.assert_allclose(turn, sign, rtol=1e-12)
+    # Closer than `keep`: pushed out along the normal; farther: pulled in (both bounded).
+    near = minima.tangent_direction(rep, sign, np.full(100, 0.3), keep)
+    far = minima.tangent_direction(rep, sign, np.full(100, 2.9), keep)
+    assert np.all(np.einsum("ij,ij->i", near[:, :2], n_hat) > 0)
+    assert np.all(np.einsum("ij,ij->i", far[:, :2], n_hat) < 0)
+    very_far = minima.tangent_direction(rep, sign, np.full(100, 100.0), keep)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", very_far[:, :2], n_hat), -1.0)
+
+
+def test_tangent_direction_without_horizontal_repulsion_is_zero() -> None:
+    rep = np.array([[0.0, 0.0, 5.0], [0.0, 0.0, 0.0]])
+    out = minima.tangent_direction(rep, np.ones(2), np.full(2, 1.0), 1.5)
+    np.testing.assert_array_equal(out, 0.0)
