@@ -454,3 +454,40 @@ def test_planner_at_the_target_and_with_coincident_drones_stays_finite(method: M
     assert np.all(np.linalg.norm(c.direction, axis=1) <= 1.0 + 1e-12)
     c, _ = planner.step(FleetState(X), state)
     assert np.all(np.isfinite(c.force)) and np.all(np.isfinite(c.direction))
+
+
+def test_robust_steps_never_end_inside_the_keep_out_zones() -> None:
+    """From safe positions among cluttered obstacles, robust's guarded steps stay safe:
+    clearance ≥ vehicle_radius and separations ≥ 2 vehicle_radius after every step.
+
+    A coarse step d = 0.5 m makes the collision guard matter: with ``collision_guard: false``
+    4 of these 40 seeded flights collide (measured), with it none may.
+    """
+    rng = np.random.default_rng(SEED)
+    cfg = config(method="robust", step=0.5)
+    radius = cfg.vehicle_radius
+    for _ in range(40):
+        obs = [
+            ref.Obstacle(*rng.uniform(-5, 5, 2), rng.uniform(0.5, 2.5), rng.uniform(3, 12),
+                         cone=bool(rng.uniform() < 0.5))
+            for _ in range(6)
+        ]  # fmt: skip
+        X_list: list[FloatArray] = []
+        while len(X_list) < 4:
+            p = rng.uniform([-8, -8, -2], [8, 8, 14])
+            if all(ref.clearance(p, o)[0] > radius + 0.03 for o in obs) and all(
+                float(np.linalg.norm(p - q)) > 2 * radius + 0.03 for q in X_list
+            ):
+                X_list.append(p)
+        X = np.array(X_list)
+        offsets = rng.uniform(-2, 2, (4, 3))
+        offsets[0] = 0.0
+        goal = rng.uniform([-20, -20, 0], [20, 20, 16])
+        planner = Planner(cfg, to_obstacles(obs), goal, offsets)
+        state = planner.initial_state()
+        for _ in range(20):
+            c, state = planner.step(FleetState(X), state)
+            X = X + c.displacement
+            clear = min(ref.clearance(x, o)[0] for x in X.tolist() for o in obs)
+            sep = np.linalg.norm(X[:, None] - X[None], axis=2)[np.triu_indices(4, 1)].min()
+            assert clear >= radius and sep >= 2 * radius
