@@ -468,14 +468,19 @@ def test_robust_steps_never_end_inside_the_keep_out_zones() -> None:
     radius = cfg.vehicle_radius
     for _ in range(40):
         obs = [
-            ref.Obstacle(*rng.uniform(-5, 5, 2), rng.uniform(0.5, 2.5), rng.uniform(3, 12),
-                         cone=bool(rng.uniform() < 0.5))
+            ref.Obstacle(
+                cx=float(rng.uniform(-5, 5)),
+                cy=float(rng.uniform(-5, 5)),
+                r=float(rng.uniform(0.5, 2.5)),
+                h=float(rng.uniform(3, 12)),
+                cone=bool(rng.uniform() < 0.5),
+            )
             for _ in range(6)
-        ]  # fmt: skip
+        ]
         X_list: list[FloatArray] = []
         while len(X_list) < 4:
             p = rng.uniform([-8, -8, -2], [8, 8, 14])
-            if all(ref.clearance(p, o)[0] > radius + 0.03 for o in obs) and all(
+            if all(ref.clearance(p.tolist(), o)[0] > radius + 0.03 for o in obs) and all(
                 float(np.linalg.norm(p - q)) > 2 * radius + 0.03 for q in X_list
             ):
                 X_list.append(p)
