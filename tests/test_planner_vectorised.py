@@ -64,6 +64,33 @@ def reference_force(
     return out
 
 
+def reference_potential(
+    cfg: PlannerConfig,
+    X: FloatArray,
+    T: FloatArray,
+    obs: list[ref.Obstacle],
+    *,
+    improved: bool,
+    cap: bool = False,
+    floor: FloatArray | None = None,
+) -> FloatArray:
+    """U_all = U_att + Σ_j U_obs + Σ_k U_rep, drone by drone, from the scalar reference."""
+    pts = X.tolist()
+    out = np.zeros(len(X))
+    for i, (x, g) in enumerate(zip(pts, T.tolist(), strict=True)):
+        u = ref.u_att(x, g, cfg.k_att)
+        rho_g, _ = ref.goal_distance(x, g)
+        for ob in obs:
+            rho, _ = ref.paper_rho(x, ob, cap)
+            if improved:
+                fl = None if floor is None else float(floor[i])
+                u += ref.u_obs_improved(rho, rho_g, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, fl)
+            else:
+                u += ref.u_obs_traditional(rho, cfg.k_obs, cfg.rho_0)
+        out[i] = u + ref.u_rep(pts, i, cfg.k_rep, cfg.rho_rep0)
+    return out
+
+
 def scattered_fleet(
     rng: np.random.Generator, obs: list[ref.Obstacle], n: int
 ) -> tuple[FloatArray, FloatArray]:
@@ -115,6 +142,14 @@ def test_first_step_force_is_the_scalar_sum(method: Method, m: int, n: int) -> N
         cfg, X, T, obs, improved=sw.improved_repulsion, cap=sw.cap_repulsion, floor=floor
     )
     np.testing.assert_allclose(commands.force, want, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(
+        commands.potential,
+        reference_potential(
+            cfg, X, T, obs, improved=sw.improved_repulsion, cap=sw.cap_repulsion, floor=floor
+        ),
+        rtol=1e-9,
+        atol=1e-12,
+    )
     rho_g = np.linalg.norm(X - T, axis=1)
     np.testing.assert_allclose(commands.goal_distance, rho_g, rtol=1e-14)
     np.testing.assert_allclose(commands.step_length, np.minimum(cfg.step, rho_g), rtol=1e-14)
