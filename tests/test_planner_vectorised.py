@@ -158,9 +158,11 @@ def test_first_step_force_is_the_scalar_sum(method: Method, m: int, n: int) -> N
         np.testing.assert_allclose(commands.direction, unit, rtol=1e-9, atol=1e-9)
 
 
-def _single_drone_near_one_obstacle() -> tuple[list[ref.Obstacle], FloatArray, FloatArray]:
+def _single_drone_near_one_obstacle(
+    cone: bool = False,
+) -> tuple[list[ref.Obstacle], FloatArray, FloatArray]:
     obs = [
-        ref.Obstacle(10.0, 0.5, 2.0, 30.0, cone=False),  # in range: ρ ≈ 1.06 m
+        ref.Obstacle(10.0, 0.5, 2.0, 30.0, cone=cone),  # in range: ρ ≈ 1.06 m (cone: 1.6)
         ref.Obstacle(-20.0, 15.0, 3.0, 20.0, cone=True),  # far away
         ref.Obstacle(6.0, 12.0, 1.0, 5.0, cone=False),  # far away
     ]
@@ -169,8 +171,9 @@ def _single_drone_near_one_obstacle() -> tuple[list[ref.Obstacle], FloatArray, F
     return obs, X, goal
 
 
-def test_traditional_and_paper_differ_by_the_reach_factor_and_f_obs2() -> None:
-    obs, X, goal = _single_drone_near_one_obstacle()
+@pytest.mark.parametrize("cone", [False, True], ids=["cylinder", "cone"])
+def test_traditional_and_paper_differ_by_the_reach_factor_and_f_obs2(cone: bool) -> None:
+    obs, X, goal = _single_drone_near_one_obstacle(cone)
     x, g = X[0].tolist(), goal.tolist()
     in_range = [ob for ob in obs if ref.paper_rho(x, ob)[0] <= 3.0]
     assert len(in_range) == 1
@@ -375,8 +378,9 @@ def _trap_twice(
     return planner.step(FleetState(X), state)
 
 
-def test_type1_escape_rotates_the_one_obstacles_force_by_theta() -> None:
-    obs, X, goal = _single_drone_near_one_obstacle()
+@pytest.mark.parametrize("cone", [False, True], ids=["cylinder", "cone"])
+def test_type1_escape_rotates_the_one_obstacles_force_by_theta(cone: bool) -> None:
+    obs, X, goal = _single_drone_near_one_obstacle(cone)
     c, state = _trap_twice(obs, X, goal)
     assert c.escape[0] == minima.TYPE1
     assert [e.kind for e in c.events] == ["trapped", "escape_start"]
