@@ -83,6 +83,11 @@ OFFBOARD_STREAM_MAX_GAP = 0.5
 TAKEOFF_DETECT_HEIGHT = 0.1
 #: Takeoff ends within this many metres of the takeoff altitude.
 TAKEOFF_DONE_TOL = 0.1
+#: Gain (1/s) of the position loop near its target, and the share of the acceleration limit
+#: used to brake toward a position. Not PX4's cascaded MPC_*_P gains: a point mass with one
+#: velocity lag needs a single loop, tuned to arrive without overshoot.
+POS_GAIN = 2.0
+BRAKE_SHARE = 0.5
 #: Battery levels the low/critical faults force (below BAT_LOW_THR / BAT_CRIT_THR).
 BATTERY_LOW_LEVEL = 0.12
 BATTERY_CRITICAL_LEVEL = 0.06
@@ -111,8 +116,6 @@ PARAM_DEFAULTS: dict[str, tuple[float, int]] = {
     "MPC_XY_CRUISE": (5.0, PARAM_REAL32),
     "MPC_TKO_SPEED": (1.5, PARAM_REAL32),
     "MPC_LAND_SPEED": (0.7, PARAM_REAL32),
-    "MPC_XY_P": (0.95, PARAM_REAL32),
-    "MPC_Z_P": (1.0, PARAM_REAL32),
     "MAV_SYS_ID": (1, PARAM_INT32),
 }
 
@@ -601,23 +604,22 @@ class Vehicle:
 
     # ---------------------------------------------------------------- the step
     def _toward(self, target: list[float], speed_xy: float, speed_z: float) -> list[float]:
-        """Velocity command of a P position controller toward ``target``, speed-limited."""
+        """Velocity command toward ``target``: cruise, brake on a √(2·A·d) profile, then a
+        proportional finish (gain :data:`POS_GAIN`); horizontal and vertical separately."""
         pos = self.state.pos
-        kxy = self.params["MPC_XY_P"]
-        kz = self.params["MPC_Z_P"]
-        vx = kxy * (target[0] - pos[0])
-        vy = kxy * (target[1] - pos[1])
-        vz = kz * (target[2] - pos[2])
-        h = math.hypot(vx, vy)
-        if h > speed_xy:
-            vx, vy = vx * speed_xy / h, vy * speed_xy / h
-        vz = min(max(vz, -speed_z), speed_z)
+        brake = 2.0 * BRAKE_SHARE * self.airframe.max_accel
+        dx, dy, dz = target[0] - pos[0], target[1] - pos[1], target[2] - pos[2]
+        h = math.hypot(dx, dy)
+        vx = vy = 0.0
+        if h > 0.0:
+            sh = min(speed_xy, math.sqrt(brake * h), POS_GAIN * h)
+            vx, vy = dx / h * sh, dy / h * sh
+        az = abs(dz)
+        vz = math.copysign(min(speed_z, math.sqrt(brake * az), POS_GAIN * az), dz)
         return [vx, vy, vz]
 
     def _offboard_cmd(self) -> list[float]:
         pos, vel = self.state.pos, self.state.vel
-        kxy = self.params["MPC_XY_P"]
-        kz = self.params["MPC_Z_P"]
         tau = self.airframe.tau
         out = [0.0, 0.0, 0.0]
         for i in range(3):
@@ -626,7 +628,7 @@ class Vehicle:
             if sp_v is not None:
                 c += sp_v
             if sp_p is not None:
-                c += (kz if i == 2 else kxy) * (sp_p - pos[i])
+                c += POS_GAIN * (sp_p - pos[i])
             if sp_p is None and sp_v is None and sp_a is not None:
                 c = vel[i] + sp_a * tau
             out[i] = c

@@ -63,8 +63,18 @@ class RawClient:
         return out
 
     def wait_for(
-        self, mtype: str, cond: Callable[[Any], bool] = lambda m: True, timeout: float = 5.0
+        self,
+        mtype: str,
+        cond: Callable[[Any], bool] = lambda m: True,
+        timeout: float = 5.0,
+        since: int | None = None,
     ) -> Any:
+        """The first matching message; with ``since`` (an index into :attr:`received`) also
+        those already received from there on."""
+        if since is not None:
+            for m in self.received[since:]:
+                if m.get_type() == mtype and cond(m):
+                    return m
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             for m in self.poll(0.05):
@@ -175,3 +185,20 @@ async def until(
     finally:
         await gen.aclose()
     raise AssertionError(f"subscription ended while waiting for {what}")
+
+
+HOLD_MODE = (4 << 16) | (3 << 24)
+LAND_MODE = (4 << 16) | (6 << 24)
+RTL_MODE = (4 << 16) | (5 << 24)
+OFFBOARD_MODE = 6 << 16
+PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+
+
+def raw_takeoff(client: RawClient, fleet: MockFleet, sid: int = 1) -> None:
+    """Connect, wait armable, arm, take off, wait for HOLD at altitude."""
+    client.connect()
+    fleet.wait_ready()
+    assert client.command(sid, 400, 1.0) == 0
+    assert client.command(sid, 22, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == 0
+    client.wait_for("HEARTBEAT", lambda m: m.custom_mode == HOLD_MODE, 10)
+    assert fleet.state(sid).in_air
