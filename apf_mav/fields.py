@@ -98,7 +98,7 @@ def obstacle_repulsion(
         return Repulsion(half_sq, slope[:, None] * grad_rho, active)
     rg = rho_g if rho_g_floor is None else np.maximum(rho_g, rho_g_floor)
     rg_safe = np.maximum(rg, GOAL_EPS)
-    factor = rg_safe**reach_exponent  # ρ_g^ℜ
+    factor = rg**reach_exponent  # ρ_g^ℜ, exactly 0 at the target
     # d(ρ_g^ℜ)/dρ_g = ℜ ρ_g^(ℜ−1); zero where the floor binds.
     dfactor = reach_exponent * rg_safe ** (reach_exponent - 1.0)
     if rho_g_floor is not None:

@@ -109,49 +109,65 @@ class Breadcrumbs:
 
     SLOTS = 17
 
-    __slots__ = ("count", "dist", "head", "pos")
+    __slots__ = ("count", "dist", "due", "head", "pos")
 
     def __init__(self, n: int) -> None:
         self.pos = np.zeros((n, self.SLOTS, 3))
         self.dist = np.zeros((n, self.SLOTS))
         self.head = np.zeros(n, dtype=np.intp)  # next slot to write
         self.count = np.zeros(n, dtype=np.intp)
+        self.due = np.zeros(n)  # distance flown at which the next crumb drops
 
     def copy(self) -> Breadcrumbs:
         out = Breadcrumbs.__new__(Breadcrumbs)
         out.pos, out.dist = self.pos.copy(), self.dist.copy()
-        out.head, out.count = self.head.copy(), self.count.copy()
+        out.head, out.count, out.due = self.head.copy(), self.count.copy(), self.due.copy()
         return out
 
     def update(
         self, positions: FloatArray, travelled: FloatArray, fresh: np.ndarray, spacing: float
-    ) -> None:
-        """Drop a crumb for every fresh drone that has flown ``spacing`` since its last one."""
-        n = len(positions)
-        last = (self.head - 1) % self.SLOTS
-        rows = np.arange(n)
-        due = fresh & ((self.count == 0) | (travelled - self.dist[rows, last] >= spacing))
-        if not due.any():
-            return
-        idx = rows[due]
+    ) -> np.ndarray | None:
+        """Drop a crumb for every fresh drone that has flown ``spacing`` since its last one.
+
+        Returns the drones that got one (their trap test may have changed), or None.
+        """
+        dropped = fresh & (travelled >= self.due)
+        if not dropped.any():
+            return None
+        idx = np.flatnonzero(dropped)
         h = self.head[idx]
         self.pos[idx, h] = positions[idx]
         self.dist[idx, h] = travelled[idx]
         self.head[idx] = (h + 1) % self.SLOTS
         self.count[idx] = np.minimum(self.count[idx] + 1, self.SLOTS)
+        self.due[idx] = travelled[idx] + spacing
+        return dropped
 
     def trapped(
-        self, positions: FloatArray, travelled: FloatArray, window: float, ratio: float
+        self,
+        positions: FloatArray,
+        travelled: FloatArray,
+        window: float,
+        ratio: float,
+        only: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Drones whose net displacement over ≥ ``window`` metres flown is < ratio × flown."""
+        """Drones whose net displacement over ≥ ``window`` metres flown is < ratio × flown.
+
+        ``only`` restricts the test to some drones (the others are reported not trapped).
+        """
         n = len(positions)
-        rows = np.arange(n)
+        stuck = np.zeros(n, dtype=bool)
         full = self.count == self.SLOTS
-        oldest = np.where(full, self.head, 0)
-        span = travelled - self.dist[rows, oldest]
-        net = np.linalg.norm(positions - self.pos[rows, oldest], axis=1)
-        stuck: np.ndarray = full & (span >= window) & (net < ratio * span)
+        rows = np.flatnonzero(full if only is None else full & only)
+        if len(rows) == 0:
+            return stuck
+        oldest = self.head[rows]  # the slot written next holds the oldest crumb
+        span = travelled[rows] - self.dist[rows, oldest]
+        diff = positions[rows] - self.pos[rows, oldest]
+        net = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        stuck[rows] = (span >= window) & (net < ratio * span)
         return stuck
 
     def reset(self, mask: np.ndarray) -> None:
         self.count[mask] = 0
+        self.due[mask] = 0.0

@@ -30,6 +30,10 @@ FORCE_EPS = 1e-12
 #: The line-of-sight fix looks this many ρ_0 around the target.
 LOS_RANGE_RHO0 = 3.0
 
+#: Sample spacing along a line of sight (m) and the clearance a sample may hide between two.
+LOS_SPACING = 0.5
+LOS_SPACING_DIP = LOS_SPACING**2 / 4.0
+
 #: Rounds of projections the collision guard makes to meet several constraints at once.
 GUARD_PASSES = 8
 
@@ -74,7 +78,7 @@ class PlannerState:
     """The planner's memory. Treat as immutable: :meth:`Planner.step` returns a new one."""
 
     step: int
-    potential: FloatArray  # (n,) U_all at the last fresh sample (nan before the first)
+    potential: FloatArray  # (n,) U_all at the last fresh sample (inf before the first)
     positions: FloatArray  # (n, 3) last fresh positions (nan before the first)
     goal_distance: FloatArray  # (n,) ρ_g at the last fresh sample
     travelled: FloatArray  # (n,) metres flown (fresh samples)
@@ -90,7 +94,7 @@ class PlannerState:
     def initial(cls, n: int) -> PlannerState:
         return cls(
             step=0,
-            potential=np.full(n, np.nan),
+            potential=np.full(n, np.inf),  # |ΔU| = ∞ on the first sample
             positions=np.full((n, 3), np.nan),
             goal_distance=np.full(n, np.inf),
             travelled=np.zeros(n),
@@ -334,14 +338,20 @@ class Planner:
             moved = np.zeros(n)
         else:
             # A drone not seen yet has nan positions: it has flown nothing so far.
-            seen = fresh & ~np.isnan(state.positions[:, 0])
-            moved = np.where(seen, np.linalg.norm(X - np.nan_to_num(state.positions), axis=1), 0.0)
+            unseen = np.isnan(state.positions[:, 0])
+            if unseen.any():
+                prev = np.where(unseen[:, None], X, state.positions)
+            else:
+                prev = state.positions
+            step_len = np.sqrt(np.einsum("ij,ij->i", X - prev, X - prev))
+            moved = step_len if fleet.fresh is None else np.where(fresh, step_len, 0.0)
         new.travelled += moved
         escaping = new.escape != minima.NONE
         if escaping.any():
             new.escape_flown += np.where(escaping, moved, 0.0)
+        dropped = None
         if sw.progress_detector:
-            new.crumbs.update(
+            dropped = new.crumbs.update(
                 X, new.travelled, fresh, cfg.trap_window / (minima.Breadcrumbs.SLOTS - 1)
             )
         away = rho_g > tol
@@ -364,6 +374,7 @@ class Planner:
                 fresh,
                 away,
                 follower,
+                dropped,
                 events,
             )
             f_pair = self._apply_pair_escapes(new, X, rho, pi, pj, rep)
@@ -383,7 +394,9 @@ class Planner:
             f_all[idx, 2] += f_att[idx, 2]
 
         if sw.goal_line_of_sight and has_pairs:
-            clear = self._line_of_sight(X, T, rho_g, n_active)
+            # Only where the obstacles hold the drone back from its target.
+            held = np.einsum("ij,ij->i", f_obs, f_att) < 0
+            clear = self._line_of_sight(X, T, rho_g, n_active, held)
             if clear is not None:
                 f_all[clear] = f_att[clear] + f_rep[clear]
                 self._stop_escapes(new, clear, "line of sight to target", events)
@@ -397,7 +410,8 @@ class Planner:
             direction = self._guard(X, direction, step_length, rho, pi, pj, sep, di, dk)
 
         if fleet.fresh is None:
-            new.potential, new.positions, new.goal_distance = u_all, X.copy(), rho_g
+            # Copies: the commands must not share memory with the planner's state.
+            new.potential, new.positions, new.goal_distance = u_all.copy(), X.copy(), rho_g.copy()
         else:
             new.potential = np.where(fresh, u_all, state.potential)
             new.positions = np.where(fresh[:, None], X, state.positions)
@@ -431,20 +445,23 @@ class Planner:
         fresh: BoolArray,
         away: BoolArray,
         follower: BoolArray,
+        dropped: BoolArray | None,
         events: list[Event],
     ) -> None:
         cfg, sw = self.config, self.switches
         free = away & fresh & (new.escape == minima.NONE)
         if not free.any():
             return
-        with np.errstate(invalid="ignore"):
-            trig = np.abs(u_all - old.potential) < cfg.u_min  # nan (first sample) → False
+        trig = np.abs(u_all - old.potential) < cfg.u_min  # ∞ on the first sample → False
         if sw.follower_slot_progress:
             # A follower's ΔU moves with its slot: only trust it while it is not closing in.
             closing = rho_g < old.goal_distance
             trig &= ~follower | ~closing
-        if sw.progress_detector:
-            trig |= new.crumbs.trapped(X, new.travelled, cfg.trap_window, cfg.trap_ratio)
+        if dropped is not None:
+            # The progress test only changes when a crumb drops (every trap_window / 16).
+            trig |= new.crumbs.trapped(
+                X, new.travelled, cfg.trap_window, cfg.trap_ratio, only=dropped & free
+            )
         if sw.follower_slot_progress:
             trig &= ~follower | (n_active >= 1)
         trig &= free
@@ -578,26 +595,33 @@ class Planner:
 
     # --- robust fixes ----------------------------------------------------------------------
     def _line_of_sight(
-        self, X: FloatArray, T: FloatArray, rho_g: FloatArray, n_active: FloatArray
+        self,
+        X: FloatArray,
+        T: FloatArray,
+        rho_g: FloatArray,
+        n_active: FloatArray,
+        held: BoolArray,
     ) -> BoolArray | None:
         """Drones near their target whose straight way in is clear (goal_line_of_sight).
 
-        The segment is sampled every ``vehicle_radius``. A sample's clearance is bounded from
+        The segment is sampled every LOS_SPACING. A sample's clearance is bounded from
         below by its paper distance (capped above the top) divided by the obstacle's slant;
         the way is clear when every sample's bound is at least ``vehicle_radius`` +
         CLEARANCE_MARGIN, or the target's own bound if that is smaller (a target may lie
         closer to an obstacle than that, never inside ``vehicle_radius``).
         """
         cfg = self.config
-        near = (rho_g <= LOS_RANGE_RHO0 * cfg.rho_0) & (n_active > 0)
+        near = (rho_g <= LOS_RANGE_RHO0 * cfg.rho_0) & (n_active > 0) & held
         if not near.any():
             return None
         idx = np.flatnonzero(near)
-        spacing = cfg.vehicle_radius
+        spacing = LOS_SPACING
         samples = int(np.ceil(LOS_RANGE_RHO0 * cfg.rho_0 / spacing)) + 1
+        # Between two samples a straight segment passing a convex surface of radius R dips
+        # by at most spacing² / (8 R): LOS_SPACING_DIP covers R ≥ 0.5 m.
         s = np.linspace(0.0, 1.0, samples)
         pts = (X[idx, None, :] + s[None, :, None] * (T[idx] - X[idx])[:, None, :]).reshape(-1, 3)
-        reach = cfg.vehicle_radius + CLEARANCE_MARGIN
+        reach = cfg.vehicle_radius + CLEARANCE_MARGIN + LOS_SPACING_DIP
         groups = None if self.drone_group is None else np.repeat(self.drone_group[idx], samples)
         qi, qj = self.index.pairs(pts, reach, groups)
         out = np.zeros(len(X), dtype=bool)
@@ -649,7 +673,9 @@ class Planner:
         keep2 = 2.0 * cfg.vehicle_radius + CLEARANCE_MARGIN
         limit = keep2 + 2.0 * cfg.step
         if sep is not None:
-            ii, kk = np.nonzero(np.triu(sep < limit, 1))
+            ii, kk = np.nonzero(sep < limit)
+            upper = ii < kk
+            ii, kk = ii[upper], kk[upper]
         else:
             diff = X[di] - X[dk]
             near = np.einsum("ij,ij->i", diff, diff) < limit * limit

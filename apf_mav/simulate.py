@@ -130,6 +130,7 @@ def simulate_batch(
     details = [""] * n_groups
     events: list[list[Event]] = [[] for _ in missions]
     step = 0
+    budget = 0.0  # a lower bound of every clearance and half-separation since the last check
     while True:
         commands, state = planner.step(FleetState(X), state)
         goal_distance[step] = commands.goal_distance
@@ -137,7 +138,12 @@ def simulate_batch(
             g = int(group[e.drone])
             if running[g]:
                 events[g].append(Event(e.step, e.drone - int(base[g]), e.kind, e.detail))
-        hits = _collisions(X, obs, index, radius, groups)
+        # Clearances change by at most the distance flown: re-check only when the bound
+        # from the last exact check could have fallen below the collision radius.
+        if budget <= radius:
+            hits, budget = _collisions(X, obs, index, radius, groups)
+        else:
+            hits = {}
         away = commands.goal_distance > planner.tolerance
         if step >= TRAP_STEPS:
             moved = np.linalg.norm(X - positions[step - TRAP_STEPS], axis=1)
@@ -170,6 +176,7 @@ def simulate_batch(
         disp = commands.displacement
         disp[~running[group]] = 0.0
         X = X + disp
+        budget -= float(np.sqrt(np.einsum("ij,ij->i", disp, disp).max()))
         step += 1
         positions[step] = X
 
@@ -209,40 +216,51 @@ def _local(hit: tuple[str, int, int | None, float], base: int) -> str:
     return f"drones {a - base} and {b - base} collided (separation {value:.3f} m)"
 
 
+#: How far beyond the collision radius an exact check looks; it sets how many steps may
+#: pass before the next check.
+CHECK_REACH = 2.0
+
+
 def _collisions(
     X: FloatArray,
     obs: Obstacles,
     index: geometry.PairIndex,
     radius: float,
     groups: NDArray[np.intp] | None,
-) -> dict[int, tuple[str, int, int | None, float]]:
-    """First collision of each group at positions X: group -> (kind, drone, other, value).
+) -> tuple[dict[int, tuple[str, int, int | None, float]], float]:
+    """First collision of each group at positions X: group -> (kind, drone, other, value),
+    and a lower bound on every obstacle clearance and half drone separation (capped at
+    ``radius + CHECK_REACH``).
 
     For an obstacle hit, ``other`` is the obstacle index within the batch's obstacle set.
     """
     found: dict[int, tuple[str, int, int | None, float]] = {}
+    reach = radius + CHECK_REACH
+    bound = reach
 
     def group_of(i: int) -> int:
         return 0 if groups is None else int(groups[i])
 
     if len(obs):
-        pi, pj = index.pairs(X, radius, groups)
-        near = geometry.near_pairs(X, obs, pi, pj, radius)
+        pi, pj = index.pairs(X, reach, groups)
+        near = geometry.near_pairs(X, obs, pi, pj, reach)
         if near.any():
             pi, pj = pi[near], pj[near]
             dist, _ = geometry.clearance(X, obs, pi, pj)
+            bound = min(bound, float(dist.min()))
             for p in np.flatnonzero(dist < radius):
                 found.setdefault(
                     group_of(int(pi[p])), ("obstacle", int(pi[p]), int(pj[p]), float(dist[p]))
                 )
-    di, dk = geometry.drone_pairs(X, 2.0 * radius, groups)
+    di, dk = geometry.drone_pairs(X, 2.0 * reach, groups)
     if len(di):
         sep = np.linalg.norm(X[di] - X[dk], axis=1)
+        bound = min(bound, 0.5 * float(sep.min()) if len(sep) else bound)
         for p in np.flatnonzero(sep < 2.0 * radius):
             found.setdefault(
                 group_of(int(di[p])), ("drones", int(di[p]), int(dk[p]), float(sep[p]))
             )
-    return found
+    return found, bound
 
 
 def _trajectory_clearance(positions: FloatArray, obs: geometry.Obstacles) -> FloatArray:

@@ -1,0 +1,156 @@
+"""Planner speed: one ``Planner.step`` for 6×6, 100×1000 and 1000×1000 (drones × obstacles)
+and the full paper-formation simulation, each against a straightforward per-drone
+Python-loop implementation of the same forces, run in the same process.
+
+    python benchmarks/bench_planner.py [--quick]
+
+Targets (issue 2): 6 × 6 ≤ 100 µs, 100 × 1000 ≤ 3 ms per step, paper formation ≤ 0.2 s.
+The loop baseline computes only the paper's forces (attraction, improved repulsion,
+inter-drone repulsion) with no detector, escape or fix, so the ratio understates the work
+the vectorised step does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from apf_mav.config import PlannerConfig
+from apf_mav.geometry import FloatArray, Obstacles
+from apf_mav.mission import Mission
+from apf_mav.planner import FleetState, Planner
+from apf_mav.simulate import simulate
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def loop_step(
+    cfg: PlannerConfig, obs: Obstacles, X: FloatArray, T: FloatArray
+) -> list[tuple[float, float, float]]:
+    """The paper's F_all per drone with plain Python loops: the baseline."""
+    out = []
+    k, r0, R = cfg.k_obs, cfg.rho_0, cfg.reach_exponent
+    centers = obs.center.tolist()
+    radii = obs.radius.tolist()
+    heights = obs.height.tolist()
+    cones = obs.is_cone.tolist()
+    pts = X.tolist()
+    tgt = T.tolist()
+    for i, (x, y, z) in enumerate(pts):
+        gx, gy, gz = x - tgt[i][0], y - tgt[i][1], z - tgt[i][2]
+        rg = math.sqrt(gx * gx + gy * gy + gz * gz)
+        fx, fy, fz = -cfg.k_att * gx, -cfg.k_att * gy, -cfg.k_att * gz
+        rgs = max(rg, 1e-9)
+        for (cx, cy), r, h, cone in zip(centers, radii, heights, cones, strict=True):
+            if z > h:
+                continue
+            dx, dy = x - cx, y - cy
+            rxy = math.hypot(dx, dy)
+            reff = r * (h - z) / h if cone else r
+            rho = rxy - reff
+            if rho > r0:
+                continue
+            rho = max(rho, 1e-6)
+            inv = 1.0 / max(rxy, 1e-12)
+            gradz = r / h if cone else 0.0
+            a = 1.0 / rho - 1.0 / r0
+            f1 = k * a * rgs**R / (rho * rho)
+            f2 = 0.5 * R * k * a * a * rgs ** (R - 1.0) / rgs
+            fx += f1 * dx * inv - f2 * gx
+            fy += f1 * dy * inv - f2 * gy
+            fz += f1 * gradz - f2 * gz
+        for kk, (ox, oy, oz) in enumerate(pts):
+            if kk == i:
+                continue
+            dx, dy, dz = x - ox, y - oy, z - oz
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if 0 < d <= cfg.rho_rep0:
+                c = cfg.k_rep * (1.0 / d - 1.0 / cfg.rho_rep0) / (d * d * d)
+                fx, fy, fz = fx + c * dx, fy + c * dy, fz + c * dz
+        out.append((fx, fy, fz))
+    return out
+
+
+def field(n: int, m: int, seed: int = 7) -> tuple[Obstacles, FloatArray, FloatArray]:
+    """m obstacles on a square sized for ~1 obstacle per 100 m², n drones among them."""
+    rng = np.random.default_rng(seed)
+    side = math.sqrt(m * 100.0)
+    obs = Obstacles.from_arrays(
+        rng.uniform(0, side, (m, 2)),
+        rng.uniform(1.0, 3.0, m),
+        rng.uniform(20.0, 60.0, m),
+        rng.random(m) < 0.3,
+    )
+    X = np.column_stack((rng.uniform(0, side, (n, 2)), rng.uniform(5, 40, n)))
+    T = X + rng.uniform(-50, 50, (n, 3))
+    return obs, X, T
+
+
+def timed(fn: Callable[[], object], repeat: int, budget: float = 2.0) -> float:
+    """Best-of-3 mean seconds per call of ``fn`` (repeat calls per round, capped by budget)."""
+    fn()
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        count = 0
+        while count < repeat and (count == 0 or time.perf_counter() - t0 < budget):
+            fn()
+            count += 1
+        best = min(best, (time.perf_counter() - t0) / count)
+    return best
+
+
+def bench_step(n: int, m: int, method: str, repeat: int) -> tuple[float, float]:
+    obs, X, T = field(n, m)
+    cfg = PlannerConfig.model_validate({"method": method})
+    # Every drone is a leader of its own: explicit targets, the same work per drone.
+    planner = Planner(cfg, obs, T[0], np.zeros((n, 3)), 0)
+    state = planner.initial_state()
+    fleet = FleetState(X, targets=T)
+    vec = timed(lambda: planner.step(fleet, state), repeat)
+    loop = timed(lambda: loop_step(cfg, obs, X, T), max(1, repeat // 50), budget=3.0)
+    return vec, loop
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions")
+    args = parser.parse_args()
+    reps = 200 if args.quick else 2000
+    print(f"{'case':34s} {'vectorised':>12s} {'python loop':>12s} {'speed-up':>9s}  target")
+    for n, m, target in ((6, 6, 100e-6), (100, 1000, 3e-3), (1000, 1000, None)):
+        for method in ("paper", "robust"):
+            vec, loop = bench_step(n, m, method, reps if n < 1000 else max(5, reps // 100))
+            goal = f"≤ {target * 1e6:.0f} µs" if target else ""
+            ok = "" if target is None else (" ok" if vec <= target else " MISSED")
+            print(
+                f"step {n:4d} × {m:4d} {method:11s}      {vec * 1e6:9.0f} µs {loop * 1e6:9.0f} µs "
+                f"{loop / vec:8.1f}×  {goal}{ok}"
+            )
+    mission = Mission.from_yaml(ROOT / "missions" / "paper_formation.yaml")
+    for method in ("paper", "robust"):
+        result = simulate(mission, method)  # type: ignore[arg-type]
+        sim = timed(lambda m=method: simulate(mission, m), 1 if args.quick else 5, budget=5.0)  # type: ignore[misc]
+        planner = Planner.from_mission(mission, method)  # type: ignore[arg-type]
+        X = np.array(result.positions)
+        T = np.array([planner.targets_for(x) for x in X])
+
+        def loop_sim() -> None:
+            for x, t in zip(X, T, strict=True):
+                loop_step(planner.config, planner.obstacles, x, t)
+
+        loop = timed(loop_sim, 1, budget=5.0)
+        print(
+            f"paper formation, {method:6s} ({result.steps} steps, {result.outcome}) "
+            f"{sim * 1e3:7.0f} ms {loop * 1e3:9.0f} ms {loop / sim:8.1f}×  ≤ 200 ms"
+            f"{' ok' if sim <= 0.2 else ' MISSED'}"
+        )
+
+
+if __name__ == "__main__":
+    main()
