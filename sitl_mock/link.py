@@ -318,7 +318,7 @@ class VehicleLink:
             health |= _SENSORS | _BATTERY
             if v.gps_ok:
                 health |= _GPS
-        if v.armable() and not v.deny_arming:
+        if v.armable():  # deny_arming refuses the command, not the checks
             health |= _PREARM
         if v.battery_critical():
             health &= ~_BATTERY
