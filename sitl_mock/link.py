@@ -42,6 +42,9 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
     M.MAVLINK_MSG_ID_ALTITUDE: 1.0,
 }
+#: Receive buffer asked for (the kernel caps it at net.core.rmem_max): bursts from many
+#: clients must not be lost before the loop reads them.
+RCVBUF = 1 << 20
 #: The fastest any stream may be set to (Hz).
 MAX_RATE_HZ = 200.0
 
@@ -82,6 +85,8 @@ _SIGNATURE_LEN = 13
 class LinkStats:
     """Packet counters of one vehicle's link."""
 
+    rx_datagrams: int = 0
+    """UDP datagrams read from the socket."""
     rx_packets: int = 0
     """Frames decoded and accepted."""
     rx_malformed: int = 0
@@ -106,6 +111,7 @@ class LinkStats:
 
     def as_dict(self) -> dict[str, int]:
         return {
+            "rx_datagrams": self.rx_datagrams,
             "rx_packets": self.rx_packets,
             "rx_malformed": self.rx_malformed,
             "rx_unknown": self.rx_unknown,
@@ -228,6 +234,7 @@ class VehicleLink:
         self.stats = LinkStats()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF)
             self.sock.bind(("127.0.0.1", 0))
             self.sock.setblocking(False)
         except OSError:
@@ -487,6 +494,7 @@ class VehicleLink:
             self.handle_datagram(data)
 
     def handle_datagram(self, data: bytes) -> None:
+        self.stats.rx_datagrams += 1
         now = self._clock()
         if self.faults.drop(now):
             self.stats.rx_fault_dropped += 1
