@@ -401,12 +401,6 @@ def test_drone_exactly_at_its_target() -> None:
     np.testing.assert_allclose(rep_near.force[0], want, rtol=1e-8)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG (minor): fields.obstacle_repulsion floors ρ_g at GOAL_EPS in the factor "
-    "ρ_g^ℜ too (documented only for ρ_g^(ℜ−1) and ∂ρ_g/∂X), so at the target U_obs and "
-    "F_obs are GOAL_EPS^ℜ ≈ 5e-7 times the traditional ones instead of exactly 0",
-)
 def test_improved_repulsion_is_exactly_zero_at_the_target() -> None:
     point = (4.0, 0.0, 2.0)
     rep = _single(ref.Obstacle(0.0, 0.0, 3.0, 10.0, cone=False), point, point, improved=True)

@@ -328,12 +328,6 @@ def test_step_is_pure_for_a_formation_with_escapes() -> None:
     _assert_same(_snapshot(s1), _snapshot(s2))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG (latent): planner.Planner.step with fleet.fresh=None returns Commands whose "
-    "potential and goal_distance arrays are the new state's own (new.potential = u_all, "
-    "new.goal_distance = rho_g), so editing the commands edits the planner's memory",
-)
 def test_commands_do_not_share_memory_with_the_returned_state() -> None:
     obs, X, goal = _single_drone_near_one_obstacle()
     planner = Planner(config(method="paper"), to_obstacles(obs), goal, np.zeros((1, 3)))
