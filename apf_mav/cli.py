@@ -234,6 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE", help="write every run and the table as JSON")
     p.set_defaults(handler=cmd_evaluate)
 
+    __import__("apf_mav.flight").flight.add_fly_parser(sub)
     return parser
 
 

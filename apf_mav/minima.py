@@ -131,9 +131,13 @@ class Breadcrumbs:
 
         Returns the drones that got one (their trap test may have changed), or None.
         """
-        dropped = fresh & (travelled >= self.due)
-        if not dropped.any():
-            return None
+        due = fresh & (travelled >= self.due)
+        return self.drop(positions, travelled, due, spacing) if due.any() else None
+
+    def drop(
+        self, positions: FloatArray, travelled: FloatArray, dropped: np.ndarray, spacing: float
+    ) -> np.ndarray:
+        """Drop a crumb for the ``dropped`` drones (in place); returns ``dropped``."""
         idx = np.flatnonzero(dropped)
         h = self.head[idx]
         self.pos[idx, h] = positions[idx]

@@ -73,6 +73,16 @@ class Event:
     detail: str
 
 
+ESCAPE_FIELDS = (
+    "escape",
+    "escape_flown",
+    "escape_obstacle",
+    "escape_sign",
+    "escape_goal_distance",
+    "escape_gave_up",
+)
+
+
 @dataclass(slots=True)
 class PlannerState:
     """The planner's memory. Treat as immutable: :meth:`Planner.step` returns a new one."""
@@ -89,6 +99,8 @@ class PlannerState:
     escape_sign: FloatArray  # (n,) ±1, the side
     escape_goal_distance: FloatArray  # (n,) ρ_g where the drone was trapped
     escape_gave_up: BoolArray  # (n,) last tangent escape hit its limit: flip side next time
+    # Copy-on-write bookkeeping of :meth:`successor`: the arrays this state may write.
+    _owned: set[str] = field(default_factory=set, repr=False, compare=False)
 
     @classmethod
     def initial(cls, n: int) -> PlannerState:
@@ -106,6 +118,33 @@ class PlannerState:
             escape_goal_distance=np.zeros(n),
             escape_gave_up=np.zeros(n, dtype=bool),
         )
+
+    def successor(self) -> PlannerState:
+        """A new state sharing this one's arrays; call :meth:`own` before writing one."""
+        return PlannerState(
+            self.step,
+            self.potential,
+            self.positions,
+            self.goal_distance,
+            self.travelled,
+            self.crumbs,
+            self.escape,
+            self.escape_flown,
+            self.escape_obstacle,
+            self.escape_sign,
+            self.escape_goal_distance,
+            self.escape_gave_up,
+        )
+
+    def own(self, *names: str) -> None:
+        """Give this state its own copy of the named arrays (once) so it may write them."""
+        for name in names:
+            if name not in self._owned:
+                setattr(self, name, getattr(self, name).copy())
+                self._owned.add(name)
+
+    def own_escapes(self) -> None:
+        self.own(*ESCAPE_FIELDS, "crumbs")
 
     def copy(self) -> PlannerState:
         return PlannerState(
@@ -212,6 +251,9 @@ class Planner:
         self.tolerance = np.where(self.is_follower, config.slot_tolerance, config.goal_tolerance)
         self._reach_floor = np.where(self.is_follower, config.rho_0, 0.0)
         self._dense_drones = self.n <= 64 and drone_group is None
+        self._all_fresh = np.ones(self.n, dtype=bool)
+        self._los_range = LOS_RANGE_RHO0 * config.rho_0
+        self._slant_max = float(obstacles.slant.max()) if len(obstacles) else 1.0
 
     @classmethod
     def from_mission(cls, mission: Mission, method: Method | None = None) -> Planner:
@@ -286,7 +328,7 @@ class Planner:
             T = self.targets_for(X)
             follower = self.is_follower
             tol = self.tolerance
-        fresh = np.ones(n, dtype=bool) if fleet.fresh is None else fleet.fresh
+        fresh = self._all_fresh if fleet.fresh is None else fleet.fresh
         events: list[Event] = []
 
         rho_g, grad_g = fields.goal_terms(X, T)
@@ -332,7 +374,7 @@ class Planner:
         u_all = u_att + u_obs + u_rep
 
         # --- memory: distance flown on fresh samples --------------------------------------
-        new = state.copy()
+        new = state.successor()
         new.step = state.step + 1
         if state.step == 0:
             moved = np.zeros(n)
@@ -345,15 +387,18 @@ class Planner:
                 prev = state.positions
             step_len = np.sqrt(np.einsum("ij,ij->i", X - prev, X - prev))
             moved = step_len if fleet.fresh is None else np.where(fresh, step_len, 0.0)
-        new.travelled += moved
+        new.travelled = state.travelled + moved
         escaping = new.escape != minima.NONE
         if escaping.any():
-            new.escape_flown += np.where(escaping, moved, 0.0)
+            new.escape_flown = new.escape_flown + np.where(escaping, moved, 0.0)
+            new._owned.add("escape_flown")
         dropped = None
         if sw.progress_detector:
-            dropped = new.crumbs.update(
-                X, new.travelled, fresh, cfg.trap_window / (minima.Breadcrumbs.SLOTS - 1)
-            )
+            due = fresh & (new.travelled >= new.crumbs.due)
+            if due.any():
+                new.own("crumbs")
+                spacing = cfg.trap_window / (minima.Breadcrumbs.SLOTS - 1)
+                dropped = new.crumbs.drop(X, new.travelled, due, spacing)
         away = rho_g > tol
 
         f_pair = rep.force
@@ -393,7 +438,7 @@ class Planner:
             f_all[idx] = mag[:, None] * along + f_rep[idx]
             f_all[idx, 2] += f_att[idx, 2]
 
-        if sw.goal_line_of_sight and has_pairs:
+        if sw.goal_line_of_sight and has_pairs and rho_g.min() <= self._los_range:
             # Only where the obstacles hold the drone back from its target.
             held = np.einsum("ij,ij->i", f_obs, f_att) < 0
             clear = self._line_of_sight(X, T, rho_g, n_active, held)
@@ -426,6 +471,7 @@ class Planner:
             escape=new.escape.copy(),
             events=tuple(events),
         )
+        new._owned.clear()
         return commands, new
 
     # --- local minima ----------------------------------------------------------------------
@@ -468,6 +514,7 @@ class Planner:
         if not trig.any():
             return
         idx = np.flatnonzero(trig)
+        new.own_escapes()
         new.crumbs.reset(trig)
         nearest = self._nearest_obstacle(rho, pi, pj, active, len(X))
         for i in idx:
@@ -537,6 +584,9 @@ class Planner:
     @staticmethod
     def _stop_escapes(new: PlannerState, mask: BoolArray, why: str, events: list[Event]) -> None:
         stop = mask & (new.escape != minima.NONE)
+        if not stop.any():
+            return
+        new.own_escapes()
         for i in np.flatnonzero(stop):
             kind = minima.ESCAPE_NAMES[int(new.escape[i])]
             events.append(Event(new.step, int(i), "escape_end", f"{kind}: {why}"))
@@ -661,7 +711,7 @@ class Planner:
         keep = cfg.vehicle_radius + CLEARANCE_MARGIN
         reach = keep + cfg.step
         constraints: list[tuple[int, FloatArray, float, float]] = []  # drone, n, dist, keep
-        if len(pi):
+        if len(pi) and (rho.min() < reach * self._slant_max or np.isinf(rho).any()):
             # rho / slant bounds the true clearance from below (rho is capped above the top
             # with cap_repulsion; without it, pairs above a top are checked directly).
             cand = (rho < reach * self.obstacles.slant[pj]) | np.isinf(rho)
@@ -673,9 +723,12 @@ class Planner:
         keep2 = 2.0 * cfg.vehicle_radius + CLEARANCE_MARGIN
         limit = keep2 + 2.0 * cfg.step
         if sep is not None:
-            ii, kk = np.nonzero(sep < limit)
-            upper = ii < kk
-            ii, kk = ii[upper], kk[upper]
+            if sep.min() < limit:
+                ii, kk = np.nonzero(sep < limit)
+                upper = ii < kk
+                ii, kk = ii[upper], kk[upper]
+            else:
+                ii = kk = np.zeros(0, dtype=np.intp)
         else:
             diff = X[di] - X[dk]
             near = np.einsum("ij,ij->i", diff, diff) < limit * limit

@@ -53,9 +53,7 @@ def reference_force(
         for ob in obs:
             if improved:
                 fl = None if floor is None else float(floor[i])
-                f += ref.f_obs_improved(
-                    x, g, ob, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, cap, fl
-                )
+                f += ref.f_obs_improved(x, g, ob, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, cap, fl)
             else:
                 rho, grad = ref.paper_rho(x, ob, cap)
                 f += ref.f_obs_traditional(rho, grad, cfg.k_obs, cfg.rho_0)
@@ -239,9 +237,7 @@ def test_batch_of_missions_equals_each_planned_alone() -> None:
         together, _ = batch.step(FleetState(X), batch.initial_state())
         for g, mission in enumerate(missions):
             alone_planner = Planner.from_mission(mission, method)
-            alone, _ = alone_planner.step(
-                FleetState(mission.starts), alone_planner.initial_state()
-            )
+            alone, _ = alone_planner.step(FleetState(mission.starts), alone_planner.initial_state())
             rows = slice(3 * g, 3 * g + 3)
             np.testing.assert_allclose(together.force[rows], alone.force, rtol=1e-10, atol=1e-10)
             np.testing.assert_allclose(
@@ -313,7 +309,13 @@ def test_step_is_pure(method: Method) -> None:
         np.testing.assert_array_equal(X_in, X_copy)  # so are the positions
         _assert_same(_commands_dict(c1), _commands_dict(c2))
         _assert_same(_snapshot(s1), _snapshot(s2))
-        assert s1 is not state and s1.crumbs is not state.crumbs
+        assert s1 is not state
+        # The new state may share unchanged arrays with the old one (copy-on-write), but
+        # stepping on from it must leave both untouched.
+        after_s1 = _snapshot(s1)
+        planner.step(FleetState(X_in + 0.05, fresh=fresh), s1)
+        _assert_same(_snapshot(s1), after_s1)
+        _assert_same(_snapshot(state), before)
 
 
 def test_step_is_pure_for_a_formation_with_escapes() -> None:
