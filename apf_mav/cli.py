@@ -170,7 +170,7 @@ def cmd_evaluate(args: argparse.Namespace, out: Console) -> int:
             lo, hi = c.interval
             cols.append(
                 f"{c.rate * 100:5.1f} % [{lo * 100:.0f}–{hi * 100:.0f}]\n"
-                f"coll {c.collided}, path {c.mean_path:.1f} m"
+                f"coll {c.collided}, path " + ("—" if c.reached == 0 else f"{c.mean_path:.1f} m")
             )
         table.add_row(ev.ROW_TITLES[row], f"{trad * 100:.0f} %", f"{impr * 100:.0f} %", *cols)
     out.print(table)

@@ -41,6 +41,10 @@ GUARD_PASSES = 8
 #: line of sight (metres).
 CLEARANCE_MARGIN = 0.02
 
+#: A follower's tangent escape may end on a clear way alone after this many escape
+#: distances (its target moves, so "closer than where it was trapped" may never come).
+FOLLOWER_ESCAPE_SPAN = 4.0
+
 #: A tangent escape gives up after this many escape distances (and the next one flips side).
 TANGENT_LIMIT = 25.0
 
@@ -572,9 +576,12 @@ class Planner:
             to_goal = T[:, :2] - X[:, :2]
             into = np.einsum("ij,ij->i", f_obs[:, :2], to_goal) < 0
             clear_way = (n_active == 0) | ~into
-            # A leader must also have gained on where it was trapped; a follower's target
-            # moves with the leader, so for it a clear way is enough.
-            closer = follower | (rho_g < new.escape_goal_distance - cfg.step)
+            # A drone must also have gained on where it was trapped. A follower's target
+            # moves with the leader, so after FOLLOWER_ESCAPE_SPAN escape distances a clear
+            # way is enough for it.
+            closer = rho_g < new.escape_goal_distance - cfg.step
+            long_enough = new.escape_flown >= FOLLOWER_ESCAPE_SPAN * cfg.escape_distance
+            closer |= follower & long_enough
             done |= tan & flown & closer & clear_way
             gave_up = tan & (new.escape_flown >= TANGENT_LIMIT * cfg.escape_distance)
             new.escape_gave_up = new.escape_gave_up | gave_up
