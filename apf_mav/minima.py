@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from apf_mav.fields import RHO_FLOOR
 from apf_mav.geometry import FloatArray
 
 #: Escape kinds recorded in the planner state.
@@ -68,7 +69,9 @@ def side_sign(positions: FloatArray, targets: FloatArray, centers: FloatArray) -
 
 def type2_weights(rho: FloatArray, pi: np.ndarray, n: int, active: np.ndarray) -> FloatArray:
     """The paper's weights ρ_j / Σ_k ρ_k over active pairs of each drone (0 for inactive)."""
-    r = np.where(active, rho, 0.0)
+    # Floored like the potentials: inside an obstacle (ρ ≤ 0) a weight must not turn negative
+    # and flip that obstacle's push inwards.
+    r = np.where(active, np.maximum(rho, RHO_FLOOR), 0.0)
     total = np.bincount(pi, r, n)[pi]
     return np.where(active & (total > 0), r / np.where(total > 0, total, 1.0), 0.0)
 
