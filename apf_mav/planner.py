@@ -257,6 +257,7 @@ class Planner:
         self._dense_drones = self.n <= 64 and drone_group is None
         self._all_fresh = np.ones(self.n, dtype=bool)
         self._los_range = LOS_RANGE_RHO0 * config.rho_0
+        self._los_samples = np.linspace(0.0, 1.0, int(np.ceil(self._los_range / LOS_SPACING)) + 1)
         self._slant_max = float(obstacles.slant.max()) if len(obstacles) else 1.0
 
     @classmethod
@@ -672,11 +673,10 @@ class Planner:
         if not near.any():
             return None
         idx = np.flatnonzero(near)
-        spacing = LOS_SPACING
-        samples = int(np.ceil(LOS_RANGE_RHO0 * cfg.rho_0 / spacing)) + 1
         # Between two samples a straight segment passing a convex surface of radius R dips
         # by at most spacing² / (8 R): LOS_SPACING_DIP covers R ≥ 0.5 m.
-        s = np.linspace(0.0, 1.0, samples)
+        s = self._los_samples
+        samples = len(s)
         pts = (X[idx, None, :] + s[None, :, None] * (T[idx] - X[idx])[:, None, :]).reshape(-1, 3)
         reach = cfg.vehicle_radius + CLEARANCE_MARGIN + LOS_SPACING_DIP
         groups = None if self.drone_group is None else np.repeat(self.drone_group[idx], samples)
@@ -686,9 +686,13 @@ class Planner:
             out[idx] = True
             return out
         rho, _ = geometry.paper_distance(pts, self.obstacles, qi, qj, cap=True)
-        lowest = np.full(len(pts), np.inf)
-        np.minimum.at(lowest, qi, rho / self.obstacles.slant[qj])
-        bound = lowest.reshape(len(idx), samples)
+        scaled = rho / self.obstacles.slant[qj]
+        if self.index.dense:
+            bound = scaled.reshape(len(idx), samples, len(self.obstacles)).min(axis=2)
+        else:
+            lowest = np.full(len(pts), np.inf)
+            np.minimum.at(lowest, qi, scaled)
+            bound = lowest.reshape(len(idx), samples)
         need = np.minimum(reach, bound[:, -1])
         out[idx] = (bound >= need[:, None]).all(axis=1)
         return out if out.any() else None
