@@ -33,8 +33,10 @@ from sitl_mock.vehicle import Vehicle, VehicleConfig
 
 __all__ = ["Fleet"]
 
-#: Longest physics sub-step (s): keeps the first-order dynamics stable when ticks are late.
-MAX_SUBSTEP = 0.02
+#: Longest physics sub-step (s): keeps the first-order dynamics accurate when ticks are late
+#: (Euler on the fastest airframe's 0.2 s time constant: dt/tau ≤ 0.2). A nominal 50 Hz tick
+#: that arrives a little late stays one step.
+MAX_SUBSTEP = 0.04
 #: A tick later than this (s) is clipped: the simulation slips rather than jumps.
 MAX_TICK_DT = 0.5
 #: Fastest tick rate (Hz).

@@ -27,11 +27,10 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from importlib.util import find_spec
 from pathlib import Path
 from types import TracebackType
-from typing import Any
-
-import pytest
+from typing import TYPE_CHECKING, Any
 
 from sitl_mock.faults import VehicleFaults
 from sitl_mock.fleet import Fleet
@@ -437,20 +436,23 @@ class MockFleetProcess:
             self.kill()
 
 
-@pytest.fixture
-def mock_fleet() -> Iterator[Callable[..., MockFleet]]:
-    """A factory: ``fleet = mock_fleet(count=3, config=VehicleConfig.fast())``; all started
-    fleets are stopped at teardown, and a fleet that logged internal errors fails the test."""
-    started: list[MockFleet] = []
+if TYPE_CHECKING or find_spec("pytest") is not None:  # the launcher must not need pytest
+    import pytest
 
-    def start(count: int | None = None, **kw: Any) -> MockFleet:
-        f = MockFleet.start(count, **kw)
-        started.append(f)
-        return f
+    @pytest.fixture
+    def mock_fleet() -> Iterator[Callable[..., MockFleet]]:
+        """A factory: ``fleet = mock_fleet(count=3, config=VehicleConfig.fast())``; every
+        fleet started is stopped at teardown, and internal errors of a fleet fail the test."""
+        started: list[MockFleet] = []
 
-    yield start
-    errors: list[str] = []
-    for f in started:
-        errors += f.stop()["errors"]
-    if errors:
-        raise MockFleetError(f"mock fleet errors: {errors}")
+        def start(count: int | None = None, **kw: Any) -> MockFleet:
+            f = MockFleet.start(count, **kw)
+            started.append(f)
+            return f
+
+        yield start
+        errors: list[str] = []
+        for f in started:
+            errors += f.stop()["errors"]
+        if errors:
+            raise MockFleetError(f"mock fleet errors: {errors}")

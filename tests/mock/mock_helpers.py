@@ -38,6 +38,7 @@ class RawClient:
         self.rx.robust_parsing = True
         self.peer: tuple[str, int] | None = None
         self.received: list[Any] = []
+        self.last_setpoint = 0.0
 
     def close(self) -> None:
         self.sock.close()
@@ -109,6 +110,7 @@ class RawClient:
         return self.command(target, 176, 1.0, float(main), float(sub))
 
     def velocity(self, target: int, vn: float, ve: float, vd: float, frame: int = 1) -> None:
+        self.last_setpoint = time.monotonic()
         self.send(
             self.mav.set_position_target_local_ned_encode(
                 0, target, 1, frame, 0x9C7, 0, 0, 0, vn, ve, vd, 0, 0, 0, 0.0, 0

@@ -53,12 +53,15 @@ def test_link_loss_window(mock_fleet: Start, raw_client: Client) -> None:
 def test_drop_probability(mock_fleet: Start, raw_client: Client) -> None:
     fleet = mock_fleet(1, faults={1: VehicleFaults(drop_probability=0.5, seed=3)})
     c = raw_client(fleet.base_port)
+    s0 = fleet.stats(1)  # what was sent before the client listened is lost anyway
     got = c.poll(3.0)
-    s = fleet.stats(1)
-    sent = s.tx_packets + s.tx_fault_dropped
-    assert sent > 80
-    assert 0.35 <= s.tx_fault_dropped / sent <= 0.65
-    assert abs(len(got) - s.tx_packets) <= 3, "what was not dropped arrived"
+    s1 = fleet.stats(1)
+    tx = s1.tx_packets - s0.tx_packets
+    lost = s1.tx_fault_dropped - s0.tx_fault_dropped
+    assert tx + lost > 80
+    assert 0.35 <= lost / (tx + lost) <= 0.65
+    # a tick's worth of packets may fall either side of the two snapshots
+    assert abs(len(got) - tx) <= 6, "what was not dropped arrived"
 
 
 @pytest.mark.timeout(60)

@@ -121,6 +121,8 @@ async def test_one_vehicle_full_flow() -> None:
         MockFleet.start(1, config=VehicleConfig.fast()) as fleet,
         mavsdk_fleet(fleet) as (_, systems),
     ):
+        await TelemetryAsync(systems[1]).set_rate_position(20.0)  # SET_MESSAGE_INTERVAL, acked
+        assert fleet.fleet.link(1).intervals[33] == pytest.approx(0.05)
         await fly_flow(fleet, 1, systems[1], (1.5, -1.0))
     summary = fleet.summary
     assert summary is not None

@@ -49,13 +49,14 @@ def test_offboard_refused_without_stream_then_loss_failsafe(
     assert c.set_mode(1, 6) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
     assert fleet.state(1).mode is Mode.HOLD
     c.stream(1, (0.0, 0.0, 0.0), rate=10.0, seconds=0.5)
-    t_stop = time.monotonic()  # the last setpoint
+    t_stop = c.last_setpoint
     mark = len(c.received)
     assert c.set_mode(1, 6) == mavlink.MAV_RESULT_ACCEPTED
     c.wait_for("HEARTBEAT", lambda m: m.custom_mode == OFFBOARD_MODE, 1, since=mark)
     c.wait_for("HEARTBEAT", lambda m: m.custom_mode == LAND_MODE, 3)
     lag = time.monotonic() - t_stop
-    assert 0.45 <= lag <= 1.0, f"LAND {lag:.2f} s after the last setpoint, COM_OF_LOSS_T 0.5"
+    # one 50 Hz tick of slack below; scheduling on a busy machine above
+    assert 0.48 <= lag <= 1.0, f"LAND {lag:.2f} s after the last setpoint, COM_OF_LOSS_T 0.5"
     assert any("offboard setpoints lost" in t for t in fleet.state(1).statustexts)
     assert any(m.get_type() == "STATUSTEXT" and "offboard" in m.text for m in c.received)
 

@@ -82,6 +82,7 @@ def test_mavutil_reads_stream_and_tlog(tmp_path: Path, mock_fleet: Start) -> Non
         conn.mav.param_request_read_send(1, 1, b"MIS_TAKEOFF_ALT", -1)
         pv = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
         assert pv is not None and pv.param_value == pytest.approx(5.0)
+        fleet.wait_ready()
         conn.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
         ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
         assert ack is not None and ack.result == 0
