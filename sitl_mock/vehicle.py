@@ -244,6 +244,7 @@ class Vehicle:
         for name, value in self.config.params.items():
             self.set_param(name, value)
         self._rng = random.Random(self.config.seed * 1000003 + system_id)
+        self._noise = (0.0, 0.0, 0.0)
         self.state = PointMass()
         self.t = 0.0
         self.mode = Mode.HOLD
@@ -350,11 +351,8 @@ class Vehicle:
     def reported_position(self) -> tuple[float, float, float]:
         """Local NED position as the estimator reports it (with noise, if configured)."""
         n, e, d = self.state.pos
-        s = self.config.position_noise
-        if s > 0.0:
-            g = self._rng.gauss
-            return (n + g(0.0, s), e + g(0.0, s), d + g(0.0, s))
-        return (n, e, d)
+        w = self._noise
+        return (n + w[0], e + w[1], d + w[2])
 
     def geodetic(self, ned: tuple[float, float, float]) -> tuple[float, float, float]:
         """Local NED (relative to home) to (lat°, lon°, alt m)."""
@@ -732,6 +730,10 @@ class Vehicle:
         if dt <= 0.0:
             return
         self.t += dt
+        sigma = self.config.position_noise
+        if sigma > 0.0:  # one estimate per step: every position message agrees
+            g = self._rng.gauss
+            self._noise = (g(0.0, sigma), g(0.0, sigma), g(0.0, sigma))
         self._check_failsafes()
         vel_cmd, yaw_cmd, yaw_rate_cmd = self._mode_cmd()
         s = self.state

@@ -86,12 +86,17 @@ def test_fuzz_vehicle_keeps_flying_and_answering(
     rng = random.Random(20241214)
     valid = corpus(rng)
     target = fleet.vehicle(1).address
+    live = fleet.fleet.link(1).stats  # read without the lock: one int, a pacing hint only
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as fuzz:
         t0 = time.monotonic()
         for i in range(N_DATAGRAMS):
             fuzz.sendto(mutate(rng, valid), target)
             if i % BURST == BURST - 1:
-                c.poll(0.001)  # let the vehicle's loop drain its socket; keep ours drained
+                # pace to the vehicle's loop so the kernel's socket buffer never overflows
+                c.poll(0.0002)
+                deadline = time.monotonic() + 2.0
+                while live.rx_datagrams < i + 1 - BURST and time.monotonic() < deadline:
+                    time.sleep(0.0005)
         elapsed = time.monotonic() - t0
     c.poll(0.5)
     s = fleet.stats(1)
@@ -101,7 +106,7 @@ def test_fuzz_vehicle_keeps_flying_and_answering(
         f"{s.rx_other_target}, accepted {s.rx_packets} (unhandled {s.rx_unhandled}); "
         f"dropped total {s.dropped}"
     )
-    assert s.rx_datagrams >= 0.9 * N_DATAGRAMS, "the loop kept up (kernel drops are not ours)"
+    assert s.rx_datagrams >= 0.99 * N_DATAGRAMS, "every datagram reached the vehicle's loop"
     assert s.rx_malformed > 0.3 * N_DATAGRAMS
     assert s.rx_unknown > 0.05 * N_DATAGRAMS
     assert s.rx_other_target > 0.02 * N_DATAGRAMS

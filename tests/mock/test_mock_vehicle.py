@@ -244,7 +244,16 @@ def test_wind_drift_and_noise_are_seeded() -> None:
     af = AirframeParams(wind_ned=(0.0, 4.0, 0.0), wind_susceptibility=0.1)
     a = Vehicle(1, HOME, config=VehicleConfig(airframe=af, position_noise=0.3, seed=7))
     b = Vehicle(1, HOME, config=VehicleConfig(airframe=af, position_noise=0.3, seed=7))
-    assert [a.reported_position() for _ in range(5)] == [b.reported_position() for _ in range(5)]
+    seq_a, seq_b = [], []
+    for _ in range(5):
+        a.step(DT)
+        b.step(DT)
+        seq_a.append(a.reported_position())
+        seq_b.append(b.reported_position())
+    assert seq_a == seq_b and len(set(seq_a)) == 5, "seeded, fresh each step"
+    assert a.reported_position() == seq_a[-1], "one estimate per step"
+    spread = [p[0] - a.state.pos[0] for p in seq_a]
+    assert max(abs(x) for x in spread) < 5 * 0.3
     s = PointMass(pos=[0.0, 0.0, -10.0])
     for _ in range(200):
         step(s, af, (0.0, 0.0, 0.0), None, None, DT)
