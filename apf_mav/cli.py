@@ -235,6 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=cmd_evaluate)
 
     __import__("apf_mav.flight").flight.add_fly_parser(sub)
+    __import__("apf_mav.replay").replay.add_replay_parser(sub)
     return parser
 
 
