@@ -321,7 +321,27 @@ class MockFleetProcess:
         self.summary_path = summary
         self.summary: dict[str, Any] | None = None
         self.ready_line = ""
+        self.stdout_lines: list[str] = []
+        """Everything the fleet printed on stdout (the ready line, the summary)."""
+        self.stderr_lines: list[str] = []
+        """Its log: referee contacts, errors."""
+        self._ready = threading.Event()
         self._tmp = tmp
+        # Drain both pipes all along: a fleet blocked on a full pipe would stop flying.
+        self._readers = [
+            threading.Thread(target=self._drain, args=(proc.stdout, self.stdout_lines, True)),
+            threading.Thread(target=self._drain, args=(proc.stderr, self.stderr_lines, False)),
+        ]
+        for t in self._readers:
+            t.daemon = True
+            t.start()
+
+    def _drain(self, pipe: Any, lines: list[str], watch_ready: bool) -> None:
+        for line in pipe:
+            lines.append(line.rstrip("\n"))
+            if watch_ready and not self._ready.is_set() and line.startswith("sitl_mock ready"):
+                self.ready_line = line.strip()
+                self._ready.set()
 
     @classmethod
     def start(
@@ -372,25 +392,12 @@ class MockFleetProcess:
         return self
 
     def _wait_ready(self, timeout: float) -> None:
-        assert self.proc.stdout is not None
-        box: list[str] = []
-
-        def reader() -> None:
-            assert self.proc.stdout is not None
-            for line in self.proc.stdout:
-                if line.startswith("sitl_mock ready"):
-                    box.append(line.strip())
-                    return
-
-        t = threading.Thread(target=reader, daemon=True)
-        t.start()
-        t.join(timeout)
-        if not box:
-            err = ""
-            if self.proc.poll() is not None and self.proc.stderr is not None:
-                err = self.proc.stderr.read()[-2000:]
-            raise MockFleetError(f"mock fleet not ready within {timeout} s {err}".strip())
-        self.ready_line = box[0]
+        end = time.monotonic() + timeout
+        while not self._ready.wait(0.05):
+            if self.proc.poll() is not None or time.monotonic() > end:
+                self._readers[1].join(1.0)
+                err = " | ".join(self.stderr_lines[-5:])
+                raise MockFleetError(f"mock fleet not ready within {timeout} s {err}".strip())
 
     @property
     def urls(self) -> list[str]:
@@ -403,10 +410,11 @@ class MockFleetProcess:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
         try:
-            self.proc.communicate(timeout=timeout)
+            self.proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             self.kill()
             raise MockFleetError(f"mock fleet did not stop within {timeout} s") from None
+        self._close_pipes()
         try:
             self.summary = json.loads(self.summary_path.read_text())
         except (OSError, ValueError) as e:
@@ -418,8 +426,16 @@ class MockFleetProcess:
     def kill(self) -> None:
         if self.proc.poll() is None:
             self.proc.kill()
-        self.proc.communicate()
+        self.proc.wait()
+        self._close_pipes()
         self._tmp.cleanup()
+
+    def _close_pipes(self) -> None:
+        for t in self._readers:
+            t.join(5.0)
+        for pipe in (self.proc.stdout, self.proc.stderr):
+            if pipe is not None:
+                pipe.close()
 
     def __enter__(self) -> MockFleetProcess:
         return self

@@ -13,7 +13,7 @@ import pytest
 from mock_helpers import RawClient, raw_client
 from pymavlink import mavutil
 
-from sitl_mock.testing import MockFleetProcess, free_base_port
+from sitl_mock.testing import MockFleetError, MockFleetProcess, free_base_port
 
 __all__ = ["raw_client"]
 
@@ -40,6 +40,7 @@ def test_subprocess_fleet_with_fault_flags(tmp_path: Path, raw_client: Client) -
         assert c2.command(2, 400, 1.0) == 1, "--deny-arming 2: TEMPORARILY_REJECTED"
         summary = proc.stop()
     assert proc.proc.returncode == 0
+    assert json.loads("\n".join(proc.stdout_lines[1:])) == summary, "printed = written"
     assert [v["system_id"] for v in summary["vehicles"]] == [1, 2]
     assert summary["vehicles"][0]["armed"] is True and summary["vehicles"][1]["armed"] is False
     for key in ("flight_time_s", "distance_m", "collisions", "dropped_packets"):
@@ -96,3 +97,8 @@ def test_bad_arguments_are_one_line_errors(args: list[str], message: str) -> Non
     )
     assert r.returncode == 1
     assert message in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_subprocess_start_failure_raises_with_the_reason() -> None:
+    with pytest.raises(MockFleetError, match="no vehicle with system id 9"):
+        MockFleetProcess.start(2, args=["--deny-arming", "9"], timeout=10)
