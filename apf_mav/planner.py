@@ -30,6 +30,10 @@ FORCE_EPS = 1e-12
 #: The line-of-sight fix looks this many ρ_0 around the target.
 LOS_RANGE_RHO0 = 3.0
 
+#: A line of sight is clear at this many rho_0 from every obstacle (or as close as its
+#: target is).
+LOS_COMFORT_RHO0 = 0.5
+
 #: Sample spacing along a line of sight (m) and the clearance a sample may hide between two.
 LOS_SPACING = 0.5
 LOS_SPACING_DIP = LOS_SPACING**2 / 4.0
@@ -446,6 +450,11 @@ class Planner:
         if sw.goal_line_of_sight and has_pairs and rho_g.min() <= self._los_range:
             # Only where the obstacles hold the drone back from its target.
             held = np.einsum("ij,ij->i", f_obs, f_att) < 0
+            if follower.any():
+                # A follower's slot moves with its leader and may skim an obstacle the leader
+                # passes: its way in is only taken once the leader has arrived.
+                arrived = rho_g[self.leader_of] <= cfg.goal_tolerance
+                held &= ~follower | arrived
             clear = self._line_of_sight(X, T, rho_g, n_active, held)
             if clear is not None:
                 f_all[clear] = f_att[clear] + f_rep[clear]
@@ -664,9 +673,9 @@ class Planner:
 
         The segment is sampled every LOS_SPACING. A sample's clearance is bounded from
         below by its paper distance (capped above the top) divided by the obstacle's slant;
-        the way is clear when every sample's bound is at least ``vehicle_radius`` +
-        CLEARANCE_MARGIN, or the target's own bound if that is smaller (a target may lie
-        closer to an obstacle than that, never inside ``vehicle_radius``).
+        the way is clear when every sample's bound is at least LOS_COMFORT_RHO0 · rho_0, or
+        the target's own bound if that is smaller (a target may lie closer to an obstacle
+        than that, never inside ``vehicle_radius``).
         """
         cfg = self.config
         near = (rho_g <= LOS_RANGE_RHO0 * cfg.rho_0) & (n_active > 0) & held
@@ -693,8 +702,15 @@ class Planner:
             lowest = np.full(len(pts), np.inf)
             np.minimum.at(lowest, qi, scaled)
             bound = lowest.reshape(len(idx), samples)
-        need = np.minimum(reach, bound[:, -1])
-        out[idx] = (bound >= need[:, None]).all(axis=1)
+        # The shortcut may come as close to an obstacle as the target itself is, and no closer
+        # than LOS_COMFORT_RHO0 · rho_0 otherwise: followers flying past obstacles next to
+        # their slots keep their avoidance.
+        # A target inside or against an obstacle (a slot the leader dragged into one) has no
+        # line of sight at all.
+        at_target = bound[:, -1]
+        comfort = max(reach, LOS_COMFORT_RHO0 * cfg.rho_0)
+        need = np.minimum(comfort, at_target)
+        out[idx] = (at_target >= cfg.vehicle_radius) & (bound >= need[:, None]).all(axis=1)
         return out if out.any() else None
 
     def _guard(
