@@ -260,6 +260,7 @@ class Planner:
         self._reach_floor = np.where(self.is_follower, config.rho_0, 0.0)
         self._dense_drones = self.n <= 64 and drone_group is None
         self._all_fresh = np.ones(self.n, dtype=bool)
+        self._no_repulsion = fields.Repulsion(np.zeros(0), np.zeros((0, 3)), np.zeros(0, bool))
         self._los_range = LOS_RANGE_RHO0 * config.rho_0
         self._los_samples = np.linspace(0.0, 1.0, int(np.ceil(self._los_range / LOS_SPACING)) + 1)
         self._slant_max = float(obstacles.slant.max()) if len(obstacles) else 1.0
@@ -346,21 +347,29 @@ class Planner:
         # --- obstacle repulsion, per (drone, obstacle) pair ------------------------------
         obs = self.obstacles
         pi, pj = self.index.pairs(X, cfg.rho_0, self.drone_group)
-        has_pairs = len(pi) > 0
-        dense_m = len(obs) if self.index.dense and has_pairs else None
         rho, grad = geometry.paper_distance(X, obs, pi, pj, cap=sw.cap_repulsion)
+        # With no obstacle within rho_0 of any drone (and no escape under way) the step is
+        # attraction and inter-drone repulsion only: skip the obstacle machinery.
+        has_pairs = len(pi) > 0 and (
+            float(rho.min()) <= cfg.rho_0 or bool((state.escape != minima.NONE).any())
+        )
+        dense_m = len(obs) if self.index.dense and has_pairs else None
         floor = self._reach_floor if sw.follower_reach_floor and not explicit else None
-        rep = fields.obstacle_repulsion(
-            rho,
-            grad,
-            pi,
-            rho_g,
-            grad_g,
-            k_obs=cfg.k_obs,
-            rho_0=cfg.rho_0,
-            reach_exponent=cfg.reach_exponent,
-            improved=sw.improved_repulsion,
-            rho_g_floor=floor,
+        rep = (
+            self._no_repulsion
+            if not has_pairs
+            else fields.obstacle_repulsion(
+                rho,
+                grad,
+                pi,
+                rho_g,
+                grad_g,
+                k_obs=cfg.k_obs,
+                rho_0=cfg.rho_0,
+                reach_exponent=cfg.reach_exponent,
+                improved=sw.improved_repulsion,
+                rho_g_floor=floor,
+            )
         )
         if has_pairs:
             u_obs = fields.sum_pairs(rep.potential, pi, n, dense_m)
