@@ -393,13 +393,23 @@ class Vehicle:
         self.mode = mode
         p = self.state.pos
         if mode is Mode.HOLD or mode is Mode.LAND:
-            self._hold_target = [p[0], p[1], p[2]]
+            self._hold_target = self.stopping_point()
         elif mode is Mode.RTL:
             self._rtl_phase = "climb"
             self._rtl_alt = max(self.params["RTL_RETURN_ALT"], self.state.height())
             self._hold_target = [p[0], p[1], p[2]]
         elif mode is Mode.TAKEOFF:
             self._hold_target = [p[0], p[1], p[2]]
+
+    def stopping_point(self) -> list[float]:
+        """Where braking from the current velocity ends (PX4 holds there, not where the
+        switch happened): the velocity lag plus v²/2A on the braking profile."""
+        p, v = self.state.pos, self.state.vel
+        if not self.in_air:
+            return [p[0], p[1], p[2]]
+        a = BRAKE_SHARE * self.airframe.max_accel
+        tau = self.airframe.tau
+        return [p[i] + v[i] * tau + v[i] * abs(v[i]) / (2.0 * a) for i in range(3)]
 
     def _arm(self) -> None:
         self.armed = True

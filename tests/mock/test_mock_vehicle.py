@@ -265,3 +265,15 @@ def test_ground_contact_no_sinking() -> None:
     for _ in range(50):
         step(s, AirframeParams(), (1.0, 0.0, 2.0), None, None, DT)
     assert s.pos[2] == 0.0 and s.vel == [0.0, 0.0, 0.0]
+
+
+def test_hold_stops_at_the_stopping_point_without_backtracking() -> None:
+    v = in_offboard()
+    run(v, 2.0, lambda x: sp_vel(x, 3.0, 0.0, 0.0))
+    n_switch = v.state.pos[0]
+    assert v.command(CMD_DO_SET_MODE, (1, 4, 3, 0, 0, 0, 0)) is Result.ACCEPTED
+    track: list[float] = []
+    run(v, 4.0, lambda x: track.append(x.state.pos[0]))
+    assert abs(v.state.vel[0]) < 0.01
+    assert track[-1] > n_switch + 0.5, "it brakes forward, as PX4 does"
+    assert max(track) - track[-1] < 0.05, "and does not fly back to where HOLD was asked"
