@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import pymap3d
 import pytest
 from mock_helpers import RawClient, mock_fleet, raw_client, raw_takeoff
 from pymavlink import mavutil
@@ -112,3 +113,32 @@ def test_mavutil_reads_stream_and_tlog(tmp_path: Path, mock_fleet: Start) -> Non
         check=True,
     ).stdout
     assert "HEARTBEAT" in out and "COMMAND_ACK" in out and "autopilot : 12" in out
+
+
+@pytest.mark.timeout(30)
+def test_global_position_maps_to_the_mission_frame(
+    tmp_path: Path, mock_fleet: Start, raw_client: Client
+) -> None:
+    """What a controller computes from GLOBAL_POSITION_INT (pymap3d, mission origin) is the
+    referee's truth, for every vehicle with its own home and its own local frame."""
+    path = tmp_path / "m.yaml"
+    path.write_text(MISSION)
+    fleet = mock_fleet(mission=path, config=VehicleConfig.fast())
+    c1, c2 = raw_client(fleet.base_port), raw_client(fleet.base_port + 1)
+    raw_takeoff(c1, fleet)
+    c2.connect()
+    c1.poll(1.0)  # settle at the takeoff altitude: compare a still vehicle
+    origin = (47.397742, 8.545594, 488.0)
+    for sid, c in ((1, c1), (2, c2)):
+        gpi = c.wait_for("GLOBAL_POSITION_INT", timeout=2.0)
+        lpn = c.wait_for("LOCAL_POSITION_NED", timeout=2.0)
+        truth = fleet.state(sid)
+        e, n, u = pymap3d.geodetic2enu(gpi.lat * 1e-7, gpi.lon * 1e-7, gpi.alt * 1e-3, *origin)
+        # 1e-7° of latitude is 1.1 cm; altitude is in mm
+        assert (float(e), float(n), float(u)) == pytest.approx(truth.world_enu, abs=0.03)
+        home = truth.home
+        he, hn, hu = pymap3d.geodetic2enu(*home, *origin)
+        assert (float(he) + lpn.y, float(hn) + lpn.x, float(hu) - lpn.z) == pytest.approx(
+            truth.world_enu, abs=0.03
+        ), "local NED is relative to the vehicle's own home"
+    assert fleet.state(2).world_enu == pytest.approx((-4.0, 0.0, 0.0))
