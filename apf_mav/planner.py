@@ -747,7 +747,10 @@ class Planner:
         keep = cfg.vehicle_radius + CLEARANCE_MARGIN
         reach = keep + cfg.step
         constraints: list[tuple[int, FloatArray, float, float]] = []  # drone, n, dist, keep
-        if len(pi) and (rho.min() < reach * self._slant_max or np.isinf(rho).any()):
+        capped = self.switches.cap_repulsion  # then rho is finite above the tops too
+        if len(pi) and (
+            rho.min() < reach * self._slant_max or (not capped and np.isinf(rho).any())
+        ):
             # rho / slant bounds the true clearance from below (rho is capped above the top
             # with cap_repulsion; without it, pairs above a top are checked directly).
             cand = (rho < reach * self.obstacles.slant[pj]) | np.isinf(rho)
@@ -769,7 +772,7 @@ class Planner:
             diff = X[di] - X[dk]
             near = np.einsum("ij,ij->i", diff, diff) < limit * limit
             ii, kk = di[near], dk[near]
-        for i, k in zip(ii, kk, strict=True):
+        for i, k in zip(ii.tolist(), kk.tolist(), strict=True):
             d = X[i] - X[k]
             dist_ik = float(np.linalg.norm(d))
             u = d / max(dist_ik, fields.RHO_FLOOR)
