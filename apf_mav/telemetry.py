@@ -28,6 +28,8 @@ single valid record is fatal; those raise :class:`~apf_mav.errors.TelemetryError
 
 from __future__ import annotations
 
+import contextlib
+import io
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -883,10 +885,13 @@ def read_ulog(
     from pyulog import ULog
 
     p = Path(path)
+    chatter = io.StringIO()  # pyulog prints its warnings about damage to stdout
     try:
-        ulog = ULog(str(p), _ULOG_TOPICS)
+        with contextlib.redirect_stdout(chatter):
+            ulog = ULog(str(p), _ULOG_TOPICS)
     except Exception as e:  # pyulog raises bare Exceptions on damage
         raise TelemetryError(f"not a readable ULog: {_first_line(e)}", file=p) from None
+    damaged = bool(getattr(ulog, "file_corruption", False)) or "corrupt" in chatter.getvalue()
     topics = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
     sid = int(ulog.initial_parameters.get("MAV_SYS_ID", 1))
     t0 = int(ulog.start_timestamp)
@@ -973,7 +978,7 @@ def read_ulog(
         ],
         diagnostics={},
         records=sum(len(d.data["timestamp"]) for d in ulog.data_list),
-        skipped=0,
+        skipped=int(damaged),  # pyulog does not say how much it skipped
         skipped_bytes=0,
         duration=(end - t0) / 1e6,
         start_usec=t0,
