@@ -29,7 +29,8 @@ import enum
 import math
 import random
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 from sitl_mock import dynamics
 from sitl_mock.dynamics import AirframeParams, PointMass
@@ -117,6 +118,29 @@ PARAM_DEFAULTS: dict[str, tuple[float, int]] = {
     "MPC_TKO_SPEED": (1.5, PARAM_REAL32),
     "MPC_LAND_SPEED": (0.7, PARAM_REAL32),
     "MAV_SYS_ID": (1, PARAM_INT32),
+    # the airframe's limits (defaults replaced by the configured airframe's own)
+    "MPC_XY_VEL_MAX": (12.0, PARAM_REAL32),
+    "MPC_Z_VEL_MAX_UP": (3.0, PARAM_REAL32),
+    "MPC_Z_VEL_MAX_DN": (1.5, PARAM_REAL32),
+    "MPC_ACC_HOR_MAX": (5.0, PARAM_REAL32),
+    # accepted and reported, no effect on the mock (no RC, no mission, no terrain)
+    "RTL_DESCEND_ALT": (30.0, PARAM_REAL32),
+    "RTL_LAND_DELAY": (0.0, PARAM_REAL32),
+    "COM_RC_IN_MODE": (0, PARAM_INT32),
+    "NAV_RCL_ACT": (2, PARAM_INT32),
+    "COM_RCL_EXCEPT": (0, PARAM_INT32),
+    "COM_ARM_WO_GPS": (1, PARAM_INT32),
+    "COM_POSCTL_NAVL": (0, PARAM_INT32),
+    "SYS_AUTOSTART": (4001, PARAM_INT32),
+}
+
+
+#: Parameters that set the airframe's limits -> the AirframeParams field.
+_AIRFRAME_PARAMS = {
+    "MPC_XY_VEL_MAX": "max_speed_xy",
+    "MPC_Z_VEL_MAX_UP": "max_climb",
+    "MPC_Z_VEL_MAX_DN": "max_descent",
+    "MPC_ACC_HOR_MAX": "max_accel",
 }
 
 
@@ -241,6 +265,14 @@ class Vehicle:
         self.param_types: dict[str, int] = {k: t for k, (_, t) in PARAM_DEFAULTS.items()}
         self.params: dict[str, float] = {k: float(v) for k, (v, _) in PARAM_DEFAULTS.items()}
         self.params["MAV_SYS_ID"] = float(system_id)
+        af = self.airframe
+        for name, value in (
+            ("MPC_XY_VEL_MAX", af.max_speed_xy),
+            ("MPC_Z_VEL_MAX_UP", af.max_climb),
+            ("MPC_Z_VEL_MAX_DN", af.max_descent),
+            ("MPC_ACC_HOR_MAX", af.max_accel),
+        ):
+            self.params[name] = float(value)
         for name, value in self.config.params.items():
             self.set_param(name, value)
         self._rng = random.Random(self.config.seed * 1000003 + system_id)
@@ -295,6 +327,10 @@ class Vehicle:
         self.params[name] = float(value)
         if name == "MPC_XY_CRUISE":
             self._cruise = float(value)
+        field_name = _AIRFRAME_PARAMS.get(name)
+        if field_name is not None and value > 0:
+            limits: dict[str, Any] = {field_name: float(value)}
+            self.airframe = replace(self.airframe, **limits)
         return True
 
     # ---------------------------------------------------------------- queries

@@ -277,3 +277,12 @@ def test_hold_stops_at_the_stopping_point_without_backtracking() -> None:
     assert abs(v.state.vel[0]) < 0.01
     assert track[-1] > n_switch + 0.5, "it brakes forward, as PX4 does"
     assert max(track) - track[-1] < 0.05, "and does not fly back to where HOLD was asked"
+
+
+def test_speed_limit_parameters_drive_the_airframe() -> None:
+    v = in_offboard()
+    assert v.params["MPC_XY_VEL_MAX"] == v.airframe.max_speed_xy, "params show the airframe"
+    assert v.set_param("MPC_XY_VEL_MAX", 4.0)
+    run(v, 3.0, lambda x: sp_vel(x, 10.0, 0.0, 0.0))
+    assert v.state.vel[0] == pytest.approx(4.0, rel=1e-3)
+    assert not v.set_param("NO_SUCH_PARAM", 1.0)
