@@ -21,6 +21,15 @@ PX4 behaviour reproduced (see DESIGN.md §5):
   ``GF_ACTION``.
 - Manual modes (POSCTL, ALTCTL, MANUAL, STABILIZED, ACRO) need an RC, which the mock has not:
   they are refused. MISSION is refused (no mission is ever uploaded).
+
+Where the mock is simpler than PX4, on purpose:
+
+- COM_OBL_RC_ACT 0-2 (position, altitude, manual) need an RC; without one the mock holds.
+- One position loop (:data:`POS_GAIN`, a √(2·A·d) braking profile) instead of PX4's cascaded
+  MPC_* controllers; HOLD and LAND brake to the stopping point, as PX4's loiter does.
+- Landing is detected at touchdown (PX4's land detector takes about a second more); the
+  estimator is perfect apart from the optional seeded noise; GPS loss means no position at all.
+- Home is where the vehicle was spawned and does not move when arming.
 """
 
 from __future__ import annotations
