@@ -314,10 +314,12 @@ class MockFleetProcess:
         count: int,
         summary: Path,
         tmp: tempfile.TemporaryDirectory[str],
+        system_ids: Sequence[int] | None = None,
     ) -> None:
         self.proc = proc
         self.base_port = base_port
         self.count = count
+        self._ids = list(system_ids) if system_ids is not None else list(range(1, count + 1))
         self.summary_path = summary
         self.summary: dict[str, Any] | None = None
         self.ready_line = ""
@@ -383,7 +385,8 @@ class MockFleetProcess:
         proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
         )
-        self = cls(proc, base, len(m.vehicles), summary, tmp)
+        ids = [v.system_id for v in m.vehicles]
+        self = cls(proc, base, len(m.vehicles), summary, tmp, ids)
         try:
             self._wait_ready(timeout)
         except BaseException:
@@ -400,8 +403,18 @@ class MockFleetProcess:
                 raise MockFleetError(f"mock fleet not ready within {timeout} s {err}".strip())
 
     @property
+    def system_ids(self) -> list[int]:
+        return list(self._ids)
+
+    def url(self, system_id: int) -> str:
+        """The MAVSDK URL on which vehicle ``system_id`` is heard."""
+        if system_id not in self._ids:
+            raise KeyError(f"no vehicle with system id {system_id}")
+        return f"udpin://127.0.0.1:{self.base_port + system_id - 1}"
+
+    @property
     def urls(self) -> list[str]:
-        return [f"udpin://127.0.0.1:{self.base_port + i}" for i in range(self.count)]
+        return [self.url(s) for s in self._ids]
 
     def stop(self, timeout: float = 10.0) -> dict[str, Any]:
         """SIGINT, wait, read the summary (idempotent)."""

@@ -12,7 +12,7 @@ import socket
 import time
 from collections.abc import AsyncGenerator, AsyncIterator, Callable, Iterator
 from contextlib import asynccontextmanager
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import pytest
 from mavsdk.asyncio import Configuration, Mavsdk, System
@@ -141,9 +141,16 @@ def raw_client() -> Iterator[Callable[[int], RawClient]]:
         c.close()
 
 
+class AnyFleet(Protocol):
+    @property
+    def urls(self) -> list[str]: ...
+    @property
+    def system_ids(self) -> list[int]: ...
+
+
 @asynccontextmanager
 async def mavsdk_fleet(
-    fleet: MockFleet, within: float = 15.0
+    fleet: AnyFleet, within: float = 15.0
 ) -> AsyncIterator[tuple[Mavsdk, dict[int, System]]]:
     """One Mavsdk with a connection per vehicle; yields it and the systems by system id."""
     m = Mavsdk(Configuration.create_manual(GCS_ID, GCS_COMP, True))

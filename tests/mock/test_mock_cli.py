@@ -10,7 +10,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from mock_helpers import RawClient, raw_client
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mock_helpers import RawClient, mavsdk_fleet, raw_client, until
 from pymavlink import mavutil
 
 from sitl_mock.testing import MockFleetError, MockFleetProcess, free_base_port
@@ -102,3 +104,20 @@ def test_bad_arguments_are_one_line_errors(args: list[str], message: str) -> Non
 def test_subprocess_start_failure_raises_with_the_reason() -> None:
     with pytest.raises(MockFleetError, match="no vehicle with system id 9"):
         MockFleetProcess.start(2, args=["--deny-arming", "9"], timeout=10)
+
+
+@pytest.mark.timeout(40)
+async def test_mavsdk_flies_the_subprocess_fleet() -> None:
+    """The launcher's path: MAVSDK against ``python -m sitl_mock`` in its own process."""
+    with MockFleetProcess.start(2, fast=True) as proc:
+        async with mavsdk_fleet(proc) as (_, systems):
+            tel, act = TelemetryAsync(systems[2]), ActionAsync(systems[2])
+            await until(tel.subscribe_health(), lambda h: bool(h.is_armable), 10, "armable")
+            await act.arm()
+            await until(tel.subscribe_armed(), bool, 5, "armed")
+            await act.disarm()
+            await until(tel.subscribe_armed(), lambda a: not a, 5, "disarmed")
+        summary = proc.stop()
+    assert summary["vehicles"][1]["link"]["rx_packets"] >= 3  # heartbeats, arm, disarm
+    assert summary["vehicles"][1]["armed"] is False
+    assert summary["errors"] == []
