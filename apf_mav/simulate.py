@@ -36,6 +36,10 @@ OUTCOMES: tuple[Outcome, ...] = ("reached", "trapped", "collided", "timeout")
 TRAP_STEPS = 400
 TRAP_DISTANCE = 0.5
 
+#: The trap rule is evaluated over windows of this many steps at once (exactly: the
+#: earliest trapped step ends the run; the steps simulated past it are discarded).
+TRAP_BATCH = 64
+
 
 @dataclass(frozen=True)
 class SimResult:
@@ -131,6 +135,41 @@ def simulate_batch(
     events: list[list[Event]] = [[] for _ in missions]
     step = 0
     budget = 0.0  # a lower bound of every clearance and half-separation since the last check
+    trap_checked = TRAP_STEPS - 1  # the trap rule has been evaluated up to this step
+    tol = planner.tolerance
+    single = n_groups == 1
+
+    def end(g: int, at: int, outcome: Outcome, detail: str) -> None:
+        running[g] = False
+        end_step[g] = at
+        outcomes[g], details[g] = outcome, detail
+
+    def check_traps(upto: int) -> None:
+        """Apply the trap rule to steps trap_checked+1 … upto at once (vectorised over the
+        window; exact: a group ends at its earliest trapped step)."""
+        nonlocal trap_checked
+        lo = trap_checked + 1
+        trap_checked = max(trap_checked, upto)
+        if upto < lo or upto < TRAP_STEPS:
+            return
+        lo = max(lo, TRAP_STEPS)
+        diff = positions[lo : upto + 1] - positions[lo - TRAP_STEPS : upto + 1 - TRAP_STEPS]
+        moved = np.sqrt(np.einsum("kij,kij->ki", diff, diff))
+        stuck = (moved < TRAP_DISTANCE) & (goal_distance[lo : upto + 1] > tol)
+        if not stuck.any():
+            return
+        for k, i in zip(*np.nonzero(stuck), strict=True):
+            g = int(group[i])
+            if running[g]:
+                at = lo + int(k)
+                end(
+                    g,
+                    at,
+                    "trapped",
+                    f"drone {i - base[g]} moved {moved[k, i]:.2f} m in {TRAP_STEPS} steps, "
+                    f"{goal_distance[at, i]:.2f} m from its target",
+                )
+
     while True:
         commands, state = planner.step(FleetState(X), state)
         goal_distance[step] = commands.goal_distance
@@ -144,37 +183,29 @@ def simulate_batch(
             hits, budget = _collisions(X, obs, index, radius, groups)
         else:
             hits = {}
-        away = commands.goal_distance > planner.tolerance
-        if step >= TRAP_STEPS:
-            moved = np.linalg.norm(X - positions[step - TRAP_STEPS], axis=1)
-            stuck = (moved < TRAP_DISTANCE) & away
-        else:
-            moved, stuck = np.zeros(n), np.zeros(n, dtype=bool)
-        not_there = np.bincount(group, away, n_groups) > 0
-        any_stuck = np.bincount(group, stuck, n_groups) > 0
-        for g in map(int, np.flatnonzero(running)):
-            hit = hits.get(int(g))
-            if hit:
-                outcomes[g], details[g] = "collided", _local(hit, int(base[g]))
-            elif not not_there[g]:
-                outcomes[g], details[g] = "reached", f"formation at goal after {step} steps"
-            elif any_stuck[g]:
-                i = int(np.flatnonzero(stuck & (group == g))[0])
-                outcomes[g] = "trapped"
-                details[g] = (
-                    f"drone {i - base[g]} moved {moved[i]:.2f} m in {TRAP_STEPS} steps, "
-                    f"{commands.goal_distance[i]:.2f} m from its target"
-                )
-            elif step >= limits[g]:
-                outcomes[g], details[g] = "timeout", f"max_steps {limits[g]} reached"
-            else:
-                continue
-            running[g] = False
-            end_step[g] = step
+        away = commands.goal_distance > tol
+        arrived = np.array([not away.any()]) if single else np.bincount(group, away, n_groups) == 0
+        # Collided and reached take precedence over a trap at the same step, but not over
+        # a trap at an earlier one: settle the pending trap window first.
+        ending = arrived | (step >= limits)
+        for g in hits:
+            ending[g] = True
+        if (ending & running).any() or step - trap_checked >= TRAP_BATCH:
+            check_traps(step - 1)
+            for g in map(int, np.flatnonzero(running & ending)):
+                hit = hits.get(g)
+                if hit:
+                    end(g, step, "collided", _local(hit, int(base[g])))
+                elif arrived[g]:
+                    end(g, step, "reached", f"formation at goal after {step} steps")
+            check_traps(step)
+            for g in map(int, np.flatnonzero(running & (step >= limits))):
+                end(g, step, "timeout", f"max_steps {limits[g]} reached")
         if not running.any():
             break
         disp = commands.displacement
-        disp[~running[group]] = 0.0
+        if not single:
+            disp[~running[group]] = 0.0
         X = X + disp
         budget -= float(np.sqrt(np.einsum("ij,ij->i", disp, disp).max()))
         step += 1
@@ -189,6 +220,7 @@ def simulate_batch(
         obs_g = Obstacles.from_specs(m.obstacles)
         per_drone = _trajectory_clearance(pos, obs_g)
         seg = np.linalg.norm(np.diff(pos, axis=0), axis=2)
+        kept = tuple(e for e in events[g] if e.step - 1 <= last)
         results.append(
             SimResult(
                 outcome=outcomes[g],
@@ -198,7 +230,7 @@ def simulate_batch(
                 min_obstacle_clearance=float(per_drone.min()),
                 clearance_per_drone=per_drone,
                 min_separation=_min_separation(pos),
-                events=tuple(events[g]),
+                events=kept,
                 path_lengths=seg.sum(axis=0),
                 formation_error=gd[-1].copy(),
                 method=cfg.method,
