@@ -780,6 +780,8 @@ def plot_replay(summary: ReplaySummary, mission: Mission | None, path: str | Pat
     panel(2, "clearance to the nearest obstacle", summary.clearance_t, "m")
     panel(3, "distance to the nearest vehicle", summary.separation_t, "m")
     panel(4, "formation error (to leader + slot)", summary.formation_t, "m")
+    if summary.window is not None:
+        fig.axes[-1].axvspan(*summary.window, color="tab:green", alpha=0.08, label="measured")
     ax = fig.add_subplot(2, 3, 5)
     for nv in summary.named:
         ax.plot(nv.log.t, np.linalg.norm(nv.log.velocity, axis=1), lw=1.0, label=nv.id)
@@ -795,6 +797,7 @@ def plot_replay(summary: ReplaySummary, mission: Mission | None, path: str | Pat
     ax.set_xlabel("t (s)")
     ax.set_ylabel("m")
     ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
     fig.tight_layout()
     try:
         fig.savefig(path, dpi=100)
@@ -886,7 +889,12 @@ def cmd_replay(args: argparse.Namespace, out: Console) -> int:
                     for v in mission.vehicles
                 ],
             )
-        out.print("re-planned vs recorded setpoints: |Δv| max / RMS (ticks compared)")
+        span = (
+            "every tick"
+            if r.window is None
+            else f"the mission phase, t = {r.window[0]:.1f} to {r.window[1]:.1f} s"
+        )
+        out.print(f"re-planned vs recorded setpoints over {span}: |Δv| max / RMS (ticks compared)")
         out.print(table)
     if args.csv:
         files = write_csv(log, mission, args.csv)

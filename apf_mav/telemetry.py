@@ -415,7 +415,13 @@ def _walk(data: bytes) -> tuple[list[int], int, int]:
     prev = -1  # timestamp of the last accepted record (-1: none yet: resynchronise)
     while pos < n:
         if prev >= 0 and pos + 11 <= n:
-            flen = _frame_len(data, pos + 8)
+            magic = data[pos + 8]
+            if magic == 0xFD:
+                flen = 12 + data[pos + 9] + (13 if data[pos + 10] & 1 else 0)
+            elif magic == 0xFE:
+                flen = 8 + data[pos + 9]
+            else:
+                flen = 0
             end = pos + 8 + flen
             if flen and end <= n:
                 ts = from_bytes(data[pos : pos + 8], "big")
@@ -478,7 +484,19 @@ def _strong(data: bytes, pos: int, prev: int) -> bool:
 
 
 def _resync(data: bytes, pos: int, prev: int) -> int:
-    """The first position >= ``pos`` where a record strongly starts, or -1."""
+    """The first position >= ``pos`` where a record strongly starts, or -1.
+
+    Timestamps are first judged against ``prev``; if nothing after ``pos`` fits, the clock
+    jumped (a companion computer setting its clock from GPS mid-flight): look again with
+    absolute plausibility only.
+    """
+    found = _scan(data, pos, prev)
+    if found < 0 and prev >= 0:
+        found = _scan(data, pos, -1)
+    return found
+
+
+def _scan(data: bytes, pos: int, prev: int) -> int:
     n = len(data)
     look = pos + 8
     while look < n:
@@ -563,6 +581,10 @@ class _Table:
         return _Table(self.usec[mask], self.sysid[mask], self.compid[mask], self.rec[mask])
 
 
+#: Rows decoded at once (bounds the index matrices' memory to a few MB).
+_CHUNK = 1 << 16
+
+
 def _gather(u8: NDArray[np.uint8], start: IntArray, width: int) -> NDArray[np.uint8]:
     idx = start[:, None] + np.arange(width, dtype=np.int64)[None, :]
     out: NDArray[np.uint8] = u8[np.minimum(idx, len(u8) - 1)]
@@ -587,15 +609,22 @@ def read_tlog(
     if len(starts) == 0:
         raise TelemetryError(f"not a MAVLink .tlog: no valid record in {len(data)} bytes", file=p)
     f = starts + 8
-    v2 = u8[f] == 0xFD
-    plen = u8[f + 1].astype(np.int64)
+    last = len(u8) - 1
+
+    def col(k: int) -> IntArray:
+        out: IntArray = u8[np.minimum(f + k, last)].astype(np.int64)
+        return out
+
+    v2 = col(0) == 0xFD
+    plen = col(1)
     hdr = np.where(v2, 10, 6)
-    g = _gather(u8, f, 10).astype(np.int64)
-    sysid = np.where(v2, g[:, 5], g[:, 3])
-    compid = np.where(v2, g[:, 6], g[:, 4])
-    msgid = np.where(v2, g[:, 7] | g[:, 8] << 8 | g[:, 9] << 16, g[:, 5])
-    usec = _gather(u8, starts, 8).copy().view(">u8").ravel().astype(np.int64)
-    flen = hdr + plen + 2 + np.where(v2 & (g[:, 2] & 1 == 1), 13, 0)
+    sysid = np.where(v2, col(5), col(3))
+    compid = np.where(v2, col(6), col(4))
+    msgid = np.where(v2, col(7) | col(8) << 8 | col(9) << 16, col(5))
+    usec = np.zeros(len(starts), dtype=np.int64)
+    for k in range(8):  # big-endian µs; < 2**53, so int64 holds it
+        usec = usec << 8 | u8[starts + k].astype(np.int64)
+    flen = hdr + plen + 2 + np.where(v2 & (col(2) & 1 == 1), 13, 0)
 
     # CRC, one (msgid, version, length) group at a time.
     valid = np.ones(len(starts), dtype=bool)
@@ -609,11 +638,11 @@ def read_tlog(
         if extra is None:
             continue  # a message of another dialect: kept, never decoded
         width = int(hdr[idx[0]] - 1 + plen[idx[0]])
-        rows = _gather(u8, f[idx] + 1, width)
-        want = _crc_vector(rows, extra)
-        tail = _gather(u8, f[idx] + 1 + width, 2).astype(np.int64)
-        got = tail[:, 0] | tail[:, 1] << 8
-        valid[idx] = want == got
+        for chunk in np.array_split(idx, max(1, len(idx) // _CHUNK)):
+            rows = _gather(u8, f[chunk] + 1, width)
+            want = _crc_vector(rows, extra)
+            tail = _gather(u8, f[chunk] + 1 + width, 2).astype(np.int64)
+            valid[chunk] = want == (tail[:, 0] | tail[:, 1] << 8)
     bad = int((~valid).sum())
     skipped += bad
     skipped_bytes += int((flen[~valid] + 8).sum())
@@ -627,9 +656,12 @@ def read_tlog(
             continue
         dt = _DTYPES[mid]
         size = dt.itemsize
-        raw = _gather(u8, f[sel] + hdr[sel], size)
-        raw[np.arange(size)[None, :] >= plen[sel][:, None]] = 0  # MAVLink 2 truncation
-        rec = raw.reshape(-1).view(dt)
+        rec = np.empty(len(sel), dtype=dt)
+        for lo in range(0, len(sel), _CHUNK):
+            part = sel[lo : lo + _CHUNK]
+            raw = _gather(u8, f[part] + hdr[part], size)
+            raw[np.arange(size)[None, :] >= plen[part][:, None]] = 0  # MAVLink 2 truncation
+            rec[lo : lo + len(part)] = raw.reshape(-1).view(dt)
         tables[mid] = _Table(usec[sel], sysid[sel], compid[sel], rec)
 
     ok = np.flatnonzero(valid)
@@ -802,15 +834,17 @@ def _assemble(
         found = tables.get(mid)
         if found is None:
             continue
-        names = np.array(_text(found.rec["name"]), dtype=object)
+        raw_names, name_of = np.unique(found.rec["name"], return_inverse=True)
+        names = _text(raw_names)
         if mid == NAMED_VALUE_FLOAT:
             values = found.rec["value"].astype(float)
         else:
             rec = found.rec
             values = np.column_stack([rec["x"], rec["y"], rec["z"]]).astype(float)
-        keys = sorted({(int(s), str(nm)) for s, nm in zip(found.sysid, names, strict=True)})
-        for sid, name in keys:
-            sel_ = (found.sysid == sid) & (names == name)
+        pair = found.sysid * len(raw_names) + name_of.ravel()
+        for key in np.unique(pair):
+            sid, name = int(key) // len(raw_names), names[int(key) % len(raw_names)]
+            sel_ = pair == key
             series = Diagnostic(sec(found.usec[sel_]), values[sel_])
             if sid in vehicles:
                 vehicles[sid].diagnostics[name] = series

@@ -350,3 +350,25 @@ def test_pymavlink_recording_of_a_mock_take_off(tmp_path: Path) -> None:
     # The mock's log also holds what the client sent (its arm and take-off commands), but
     # the client reports no position: it is no vehicle.
     assert 245 not in read_log(own).vehicles
+
+
+def test_clock_jumps_are_not_damage(tmp_path: Path) -> None:
+    """A companion computer that sets its clock mid-flight (2 days forward, then an hour
+    back): every record is still read, none skipped."""
+    recs = line_log().records
+    third = len(recs) // 3
+
+    def shifted(rec: bytes, by_us: int) -> bytes:
+        (usec,) = struct.unpack(">Q", rec[:8])
+        return struct.pack(">Q", usec + by_us) + rec[8:]
+
+    day = 86_400_000_000
+    data = b"".join(
+        [
+            *recs[:third],
+            *(shifted(r, 2 * day) for r in recs[third : 2 * third]),
+            *(shifted(r, 2 * day - 3_600_000_000) for r in recs[2 * third :]),
+        ]
+    )
+    log = _read(_save(tmp_path / "jumps.tlog", data))
+    assert log.skipped == 0 and log.records == len(recs)
