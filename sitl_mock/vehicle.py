@@ -37,6 +37,7 @@ from __future__ import annotations
 import enum
 import math
 import random
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -101,6 +102,9 @@ BRAKE_SHARE = 0.5
 #: Battery levels the low/critical faults force (below BAT_LOW_THR / BAT_CRIT_THR).
 BATTERY_LOW_LEVEL = 0.12
 BATTERY_CRITICAL_LEVEL = 0.06
+
+#: How many recent statustexts a vehicle remembers for snapshots.
+HISTORY_LEN = 200
 
 # MAV_TYPE_* for PARAM_VALUE.
 PARAM_INT32 = 6
@@ -323,7 +327,7 @@ class Vehicle:
         self._bat_level_seen = "ok"
         self.statustexts: list[tuple[int, str]] = []
         """(MAV_SEVERITY, text) waiting for the link to send."""
-        self.history: list[str] = []
+        self.history: deque[str] = deque(maxlen=HISTORY_LEN)
         """Every statustext, for assertions."""
 
     # ---------------------------------------------------------------- parameters
@@ -600,6 +604,9 @@ class Vehicle:
         if mode in (Mode.HOLD, Mode.RTL) and not self.gps_ok:
             return Result.TEMPORARILY_REJECTED
         if mode is Mode.OFFBOARD:
+            if not self.gps_ok:
+                self.say(2, "Switching to Offboard denied: no local position")
+                return Result.TEMPORARILY_REJECTED
             if self.reject_offboard:
                 self.say(2, "Switching to Offboard is currently not available")
                 return Result.TEMPORARILY_REJECTED

@@ -108,9 +108,11 @@ def test_gps_loss_descends_and_recovers(mock_fleet: Start, raw_client: Client) -
     c = raw_client(fleet.base_port)
     raw_takeoff(c, fleet)
     t = fleet.time
-    fleet.inject(1, gps_loss=(t, t + 2.5))
+    fleet.inject(1, gps_loss=(t, t + 3.5))
     mark = len(c.received)
     c.wait_for("HEARTBEAT", lambda m: m.custom_mode == LAND_MODE, 1.0, since=mark)
+    c.stream(1, (0.0, 0.0, 0.0), rate=10, seconds=0.4)
+    assert c.set_mode(1, 6) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED, "no offboard blind"
     st = c.wait_for("SYS_STATUS", lambda m: True, 1.5)
     assert st.onboard_control_sensors_present & GPS and not st.onboard_control_sensors_health & GPS
     got = Counter(m.get_type() for m in c.poll(0.8))
