@@ -103,6 +103,8 @@ BRAKE_SHARE = 0.5
 BATTERY_LOW_LEVEL = 0.12
 BATTERY_CRITICAL_LEVEL = 0.06
 
+#: A HOLD entered while descending never targets below this height (m).
+MIN_HOLD_HEIGHT = 0.5
 #: How many recent statustexts a vehicle remembers for snapshots.
 HISTORY_LEN = 200
 
@@ -458,7 +460,9 @@ class Vehicle:
             return [p[0], p[1], p[2]]
         a = BRAKE_SHARE * self.airframe.max_accel
         tau = self.airframe.tau
-        return [p[i] + v[i] * tau + v[i] * abs(v[i]) / (2.0 * a) for i in range(3)]
+        out = [p[i] + v[i] * tau + v[i] * abs(v[i]) / (2.0 * a) for i in range(3)]
+        out[2] = min(out[2], self.state.ground_down - MIN_HOLD_HEIGHT)  # hold, not land
+        return out
 
     def _arm(self) -> None:
         self.armed = True
@@ -831,7 +835,9 @@ class Vehicle:
             and self.in_air
             and s.pos[2] <= -self._takeoff_alt + TAKEOFF_DONE_TOL
         ):
-            target = [self._hold_target[0], self._hold_target[1], -self._takeoff_alt]
+            # hold at the takeoff altitude (not short of it), or where it is if above
+            z = min(s.pos[2], -self._takeoff_alt)
+            target = [self._hold_target[0], self._hold_target[1], z]
             self._set_mode(Mode.HOLD)
             self._hold_target = target  # hold at the takeoff altitude, not short of it
         # auto-disarm

@@ -286,3 +286,14 @@ def test_speed_limit_parameters_drive_the_airframe() -> None:
     run(v, 3.0, lambda x: sp_vel(x, 10.0, 0.0, 0.0))
     assert v.state.vel[0] == pytest.approx(4.0, rel=1e-3)
     assert not v.set_param("NO_SUCH_PARAM", 1.0)
+
+
+def test_takeoff_when_already_higher_holds_there() -> None:
+    v = in_offboard()
+    run(v, 2.0, lambda x: sp_vel(x, 0.0, 0.0, -3.0))
+    high = v.state.pos[2]
+    assert high < -8.0
+    assert v.command(CMD_NAV_TAKEOFF, (0,) * 6 + (math.nan,)) is Result.ACCEPTED
+    run(v, 3.0)
+    assert mode(v) is Mode.HOLD
+    assert v.state.pos[2] < high + 0.1, "no descent to MIS_TAKEOFF_ALT"
