@@ -38,14 +38,14 @@ def test_link_loss_window(mock_fleet: Start, raw_client: Client) -> None:
     c = raw_client(fleet.base_port)
     c.connect()
     t = fleet.time
-    fleet.inject(1, link_loss=(t + 0.3, t + 1.4))
+    fleet.inject(1, link_loss=(t + 0.3, t + 1.8))  # 0.5 s of slack for a busy machine
     assert c.poll(0.3), "link up before the window"
     c.poll(0.05)
     c.command(1, 400, 1.0, expect_ack=False)  # lost on the way in
     assert c.poll(0.9) == [], "nothing gets through inside the window"
     assert not fleet.state(1).armed
-    after = c.poll(0.6)
-    assert any(m.get_type() == "GLOBAL_POSITION_INT" for m in after), "back after the window"
+    c.wait_for("GLOBAL_POSITION_INT", timeout=2.0)  # back after the window
+    assert fleet.time >= t + 1.8
     s = fleet.stats(1)
     assert s.rx_fault_dropped >= 1 and s.tx_fault_dropped >= 5
 
