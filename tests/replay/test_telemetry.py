@@ -372,3 +372,46 @@ def test_clock_jumps_are_not_damage(tmp_path: Path) -> None:
     )
     log = _read(_save(tmp_path / "jumps.tlog", data))
     assert log.skipped == 0 and log.records == len(recs)
+
+
+def test_signed_mavlink2_packets(tmp_path: Path) -> None:
+    enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    enc.signing.secret_key = bytes(range(32))
+    enc.signing.link_id = 1
+    enc.signing.sign_outgoing = True
+    recs = []
+    for k in range(4):
+        msg = mavlink.MAVLink_global_position_int_message(
+            k, 473977420, 85455940, 488000, 0, 0, 0, 0, 0
+        )
+        packet = msg.pack(enc)
+        assert packet[2] & 1  # MAVLINK_IFLAG_SIGNED: 13 more bytes
+        recs.append(struct.pack(">Q", T0_USEC + k * 100_000) + packet)
+    log = read_log(_save(tmp_path / "signed.tlog", b"".join(recs)))
+    assert log.skipped == 0 and len(log.vehicles[1].t) == 4
+
+
+def test_a_vehicle_with_local_positions_only(tmp_path: Path) -> None:
+    """LOCAL_POSITION_NED is relative to the vehicle's own EKF origin: placed in the
+    log's frame through its GPS_GLOBAL_ORIGIN, or through its HOME_POSITION (whose x, y, z
+    are the home in that local frame); with neither it stays in its local frame."""
+    from synth import geodetic
+
+    b = TlogBuilder()
+    lat, lon, alt = geodetic((10.0, 20.0, 0.0))
+    b.add(0.0, mavlink.MAVLink_gps_global_origin_message(lat, lon, alt, 0), 5)
+    b.add(0.1, mavlink.MAVLink_local_position_ned_message(0, 1.0, 2.0, -3.0, 0.5, 0, 0), 5)
+    lat, lon, alt = geodetic((-5.0, 0.0, 0.0))
+    home = mavlink.MAVLink_home_position_message(
+        lat, lon, alt, 4.0, 0.0, 0.0, [1, 0, 0, 0], 0, 0, 0, 0
+    )  # the home is 4 m north of this vehicle's local origin
+    b.add(0.0, home, 6)
+    b.add(0.1, mavlink.MAVLink_local_position_ned_message(0, 4.0, 1.0, -2.0, 0, 0, 0), 6)
+    b.add(0.1, mavlink.MAVLink_local_position_ned_message(0, 7.0, 7.0, -7.0, 0, 0, 0), 7)
+    log = _read(b.save(tmp_path / "local.tlog"))
+    v5, v6, v7 = log.vehicles[5], log.vehicles[6], log.vehicles[7]
+    assert v5.frame == v6.frame == "enu" and v7.frame == "local"
+    np.testing.assert_allclose(v5.position[0], [12.0, 21.0, 3.0], atol=QUANTUM)
+    np.testing.assert_allclose(v5.velocity[0], [0.0, 0.5, 0.0])
+    np.testing.assert_allclose(v6.position[0], [-4.0, 0.0, 2.0], atol=QUANTUM)
+    np.testing.assert_allclose(v7.position[0], [7.0, 7.0, 7.0])
