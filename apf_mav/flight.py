@@ -841,7 +841,10 @@ class Flight:
                 why.append(f"{name}: no position for {pos_age:.1f} s")
             elif s.mode != self.links[i].autopilot.commanded_mode:
                 left.append(i)
-                why.append(f"{name}: left {self.links[i].autopilot.commanded_mode} (now {s.mode})")
+                said = f": {s.statustexts[-1]}" if s.statustexts else ""
+                why.append(
+                    f"{name}: left {self.links[i].autopilot.commanded_mode} (now {s.mode}){said}"
+                )
             elif s.battery < self.bat_low[i]:
                 why.append(f"{name}: battery low ({s.battery * 100:.0f} %)")
         if lost or left or why:
@@ -885,7 +888,8 @@ class Flight:
         for i in sorted(lost - set(a.abandoned)):
             self._side_tasks.add(asyncio.create_task(self._best_effort(i, policy)))
         try:
-            await asyncio.sleep(ABORT_HOLD_S)
+            if policy != "hold":  # holding on the autopilot brakes at once; else hover first
+                await asyncio.sleep(ABORT_HOLD_S)
             healthy = [i for i in range(self.n) if i not in self.lost]
             await self._finish(policy, healthy)
         except Abort as again:
@@ -965,9 +969,16 @@ class Flight:
 
     async def _land_airborne(self) -> None:
         """After an error before or during the mission: land whoever is up."""
-        up = [i for i in range(self.n) if self.links[i].state.in_air or self.links[i].state.armed]
+        up = [i for i in range(self.n) if self.links[i].state.in_air]
+        on_ground = [i for i in range(self.n) if self.links[i].state.armed and i not in up]
         for i in up:
             self.links[i].emergency_zero()
+
+        async def disarm(i: int) -> None:
+            with contextlib.suppress(FlightError):
+                await self.links[i].disarm()
+
+        await asyncio.gather(*(disarm(i) for i in on_ground))
         if not up:
             return
 
@@ -980,7 +991,7 @@ class Flight:
         self.event("landing the vehicles already up: " + ", ".join(self.ids[i] for i in up))
         end = time.monotonic() + self.limits.landing
         while time.monotonic() < end:
-            if not any(self.links[i].state.in_air for i in up):
+            if not any(self.links[i].state.in_air or self.links[i].state.armed for i in up):
                 break
             await asyncio.sleep(0.1)
 
