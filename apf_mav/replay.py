@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import inspect
 import math
 import time
 from collections.abc import Sequence
@@ -455,8 +456,9 @@ def commanded_velocity(
     """The velocity setpoints (n, 3) ENU m/s the flight sends for one mission-phase tick.
 
     ``apf_mav.flight.velocity_commands`` where it exists (speed from the distance to the
-    target, followers' catch-up, acceleration limit from ``previous``, altitude floor and
-    geofence, ``max_speed``); otherwise ``direction × cruise_speed``, slowed in proportion
+    target, followers' catch-up, acceleration limit from ``previous``, its safety barrier
+    around obstacles and vehicles, altitude floor and geofence, ``max_speed``), given what
+    of those its signature asks for; otherwise ``direction × cruise_speed``, slowed in proportion
     to ``step_length / step`` inside one step of the target and capped at ``max_speed``.
     """
     law = _flight_law()
@@ -467,6 +469,14 @@ def commanded_velocity(
         slots = positions[leader] + mission.slot_offsets
         ferr = np.linalg.norm(positions - slots, axis=1)
         ferr[leader] = 0.0
+        extra: dict[str, Any] = {}
+        accepts = inspect.signature(law).parameters
+        if "obstacles" in accepts:  # its safety barrier (apf_mav.flight after 05:14 UTC)
+            extra["obstacles"] = Obstacles.from_specs(mission.obstacles)
+        if "vehicle_radius" in accepts:
+            extra["vehicle_radius"] = mission.planner.vehicle_radius
+        if "active" in accepts:
+            extra["active"] = np.ones(len(positions), dtype=bool)
         out: FloatArray = law(
             commands,
             positions,
@@ -477,6 +487,7 @@ def commanded_velocity(
             followers=follower,
             leader=leader,
             formation_error=ferr,
+            **extra,
         )
         return out
     scale = np.clip(commands.step_length / mission.planner.step, 0.0, 1.0)
@@ -501,8 +512,10 @@ class ReplanResult:
     tick_t: dict[str, FloatArray]  # id -> (c,) their times
 
 
-#: A sample recorded this long (s) before a tick's setpoint may have arrived after the
-#: planner read its positions; the recorded goal distance decides which one it saw.
+#: A sample recorded up to this long (s) before a tick's setpoint may have arrived after the
+#: planner read its positions, and one recorded up to this long after it may have been seen
+#: (``apf-mav fly`` stamps a record after its link has updated the position); the recorded
+#: goal distance decides which one the planner saw.
 RACE_WINDOW = 0.1
 #: The goal-distance diagnostic ``apf-mav fly`` records per vehicle (DEBUG_VECT x).
 GOAL_DISTANCE_DIAGNOSTIC = "apf"
@@ -534,8 +547,8 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
     explicit targets the log does not record. The planner sees each vehicle's latest sample
     recorded at or before the tick's first setpoint (``fresh`` where it is new), except that
     where the flight recorded its goal distances (DEBUG_VECT ``apf<system id>``) the sample
-    among those of the last :data:`RACE_WINDOW` s that matches it is taken: a sample can
-    arrive between the planner's read and the setpoint's record. The acceleration limit
+    within :data:`RACE_WINDOW` s of the tick that matches them is taken: record times and
+    what the planner read can disagree by a thread switch. The acceleration limit
     starts from each vehicle's previous recorded setpoint. Ticks before every vehicle has
     been seen are skipped.
     """
@@ -643,7 +656,8 @@ def _match_samples(
             return
         vl = vls[k]
         lo = int(np.searchsorted(vl.t, t0 - RACE_WINDOW, side="left"))
-        cands = np.arange(max(lo - 1, 0), idx[k] + 1)
+        hi = int(np.searchsorted(vl.t, t0 + RACE_WINDOW, side="right")) - 1
+        cands = np.arange(max(lo - 1, 0), max(hi, int(idx[k])) + 1)
         pts = vl.position[cands]
         tgt = target(pts) if callable(target) else target
         d = np.abs(np.linalg.norm(pts - tgt, axis=1) - rho)

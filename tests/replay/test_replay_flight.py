@@ -3,8 +3,9 @@ the flight's own figures back.
 
 The flight measures at its 20 Hz ticks, the replay on every recorded sample (the same
 position reports) and, for fleet quantities, on an interpolated grid; hence the tolerances:
-clearance and path length 0.05 m, separation and formation error 0.1 m. The re-planner
-must reproduce the mission phase's setpoints to float32 precision (1e-3 m/s).
+clearance 0.05 m, separation and formation error 0.1 m, path length 0.05 m + 0.1 % (and
+never shorter than the flight's, which cuts corners between ticks). The re-planner must
+reproduce the mission phase's setpoints to float32 precision (1e-3 m/s).
 
 The shipped 6-vehicle ``missions/formation.yaml`` takes minutes to fly: it runs only with
 ``APF_MAV_SLOW=1``; a 2-vehicle, 20 m mission past one obstacle (≈ 18 s) always runs.
@@ -90,8 +91,11 @@ def _check(mission_path: Path, tmp_path: Path) -> None:
     assert separation == pytest.approx(result.min_separation, abs=0.1)
     worst = max(v.formation_error[2] for v in s.vehicles if v.formation_error is not None)
     assert worst == pytest.approx(result.max_formation_error, abs=0.1)
+    # The flight adds up the positions it saw at its ticks; a report that came and went
+    # between two ticks is a corner it cuts: its path is a chord of the replay's.
     paths = np.array([v.path_length for v in s.vehicles])
-    np.testing.assert_allclose(paths, result.path_lengths, atol=0.05)
+    assert (paths >= result.path_lengths - 0.05).all(), (paths, result.path_lengths)
+    np.testing.assert_allclose(paths, result.path_lengths, rtol=1e-3, atol=0.05)
     r = replan(log, mission)
     assert r.window is not None
     for v in mission.vehicles:
