@@ -77,10 +77,11 @@ class PlannerConfig(BaseModel):
         default=None,
         description=(
             "Narrow Type 2 gaps: the paper's weighting only rescales the repulsion and leaves "
-            "the drone in a new trap in front of a gap it cannot pass. The escape instead "
-            "follows the obstacles' boundary (horizontal tangent of the total repulsion, side "
-            "chosen towards the target) until the drone is closer to its target than where it "
-            "was trapped and the way ahead is clear."
+            "the drone in a new trap in front of a gap it cannot pass. The escape (for Type 1 "
+            "and Type 2 traps alike) instead follows the obstacles' boundary (horizontal "
+            "tangent of the total repulsion, held at rho_0/2, side chosen by the Type 1 rule) "
+            "until the drone is closer to its target than where it was trapped and the way "
+            "ahead no longer points into the obstacles."
         ),
     )
     cap_repulsion: bool | None = Field(
