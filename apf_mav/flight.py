@@ -53,7 +53,7 @@ import numpy as np
 from apf_mav import geometry
 from apf_mav.errors import FlightError
 from apf_mav.geometry import FloatArray, Obstacles
-from apf_mav.link import MavsdkFleet, Record, VehicleLink, enu_to_ned
+from apf_mav.link import MavsdkFleet, Record, VehicleLink, enu_to_ned, to_enu
 from apf_mav.mission import FlightConfig, Mission
 from apf_mav.planner import Commands, FleetState, Planner, PlannerState
 from apf_mav.preflight import check_flyable
@@ -110,6 +110,10 @@ ABORT_HOLD_S = 1.0
 LAYER_SPACING = 3.0
 #: A vehicle is "at" an explicit target (form-up, return legs) within this of it (m).
 WAYPOINT_TOLERANCE = 0.5
+#: Python's GIL switch interval while flying (s; the default is 5 ms). MAVSDK's callback
+#: threads parse every vehicle's telemetry in Python; with the default a tick waiting for
+#: the GIL behind a burst of 50 vehicles' positions waits up to 5 ms more.
+GIL_SWITCH_INTERVAL_S = 0.001
 #: Exit codes.
 EXIT_OK, EXIT_ERROR, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 130, 143
 
@@ -250,37 +254,47 @@ def safety_barrier(
     on = np.ones(n, dtype=bool) if active is None else active
     keep_o = vehicle_radius + OBSTACLE_MARGIN
     reach = keep_o + 3.0 * BARRIER_TIME_S * float(np.max(np.linalg.norm(v, axis=1), initial=0.0))
-    rows: list[tuple[int, FloatArray, float]] = []  # vehicle, unit normal, least v·n
+    idx: list[np.ndarray] = []  # per constraint: the vehicle, its unit normal, the least v·n
+    units: list[FloatArray] = []
+    least: list[FloatArray] = []
     if len(obstacles):
         pi, pj = geometry.dense_pairs(n, len(obstacles))
         dist, normal = geometry.clearance(positions, obstacles, pi, pj)
-        for p in np.flatnonzero((dist < reach) & on[pi]):
-            rows.append((int(pi[p]), normal[p], (keep_o - float(dist[p])) / BARRIER_TIME_S))
+        near = (dist < reach) & on[pi]
+        idx.append(pi[near])
+        units.append(normal[near])
+        least.append((keep_o - dist[near]) / BARRIER_TIME_S)
     keep_s = min_separation + SEPARATION_MARGIN
     if n > 1:
         diff = positions[:, None, :] - positions[None, :, :]
         d = np.linalg.norm(diff, axis=2)
         ii, kk = np.nonzero(np.triu(d < keep_s + 2.0, 1))
-        for i, k in zip(ii.tolist(), kk.tolist(), strict=True):
-            u = diff[i, k] / max(float(d[i, k]), 1e-9)
-            need = (keep_s - float(d[i, k])) / BARRIER_TIME_S
-            both = on[i] and on[k]
-            if on[i]:
-                rows.append((i, u, 0.5 * need if both else need))
-            if on[k]:
-                rows.append((k, -u, 0.5 * need if both else need))
-    if not rows:
+        if len(ii):
+            u = diff[ii, kk] / np.maximum(d[ii, kk], 1e-9)[:, None]
+            need = (keep_s - d[ii, kk]) / BARRIER_TIME_S
+            share = np.where(on[ii] & on[kk], 0.5, 1.0) * need  # each takes half if both fly
+            for a, sign, mask in ((ii, 1.0, on[ii]), (kk, -1.0, on[kk])):
+                idx.append(a[mask])
+                units.append(sign * u[mask])
+                least.append(share[mask])
+    if not idx:
         return v
+    who = np.concatenate(idx)
+    if len(who) == 0:
+        return v
+    U = np.concatenate(units)
+    L = np.concatenate(least)
     out = v.copy()
     for _ in range(BARRIER_PASSES):
-        moved = False
-        for i, unit, least in rows:
-            dot = float(out[i] @ unit)
-            if dot < least - 1e-9:
-                out[i] += (least - dot) * unit
-                moved = True
-        if not moved:
+        dots = np.einsum("ij,ij->i", out[who], U)
+        bad = np.flatnonzero(dots < L - 1e-9)
+        if len(bad) == 0:
             break
+        for r in bad.tolist():  # sequential: a correction changes the next row's dot
+            i = int(who[r])
+            dot = float(out[i] @ U[r])
+            if dot < L[r] - 1e-9:
+                out[i] += (L[r] - dot) * U[r]
     return out
 
 
@@ -411,6 +425,8 @@ class Flight:
         self.limits = limits or FlightLimits()
         self.on_tick = on_tick
         self.ground = float(mission.ground or 0.0)
+        assert mission.origin is not None  # check_flyable
+        self._origin = mission.origin
         self.planner = Planner.from_mission(mission)
         self.obstacles = Obstacles.from_specs(mission.obstacles)
         self.leader = mission.leader_index
@@ -484,15 +500,18 @@ class Flight:
         pos = self._last_pos.copy()
         fresh = np.zeros(self.n, dtype=bool)
         age = np.full(self.n, np.inf)
+        geo = np.zeros((self.n, 3))
         for i, link in enumerate(self.links):
             s = link.state.sample
             if s is None:
                 continue
-            pos[i] = s.enu
             age[i] = now - s.received
             if s.seq != self._last_seq[i]:
                 fresh[i] = True
                 self._last_seq[i] = s.seq
+                geo[i] = s.geodetic
+        if fresh.any():
+            pos[fresh] = to_enu(self._origin, geo[fresh])
         moved = np.where(
             fresh & ~np.isnan(self._last_pos[:, 0]),
             np.linalg.norm(pos - np.nan_to_num(self._last_pos), axis=1),
@@ -742,9 +761,6 @@ class Flight:
         flying = self.commanded.copy()
         if flying.sum() >= 2:
             self._check_separation(pos, flying)
-        clear = geometry.min_clearance(pos, self.obstacles)
-        if flying.any():
-            self.min_clearance = min(self.min_clearance, float(clear[flying].min()))
         tick_targets = targets
         if targets is not None:
             tick_targets = np.where(self.commanded[:, None], targets, pos)
@@ -791,6 +807,9 @@ class Flight:
             self.yaw[i] = yaw_degrees(v[i], float(self.yaw[i]), self.flight)
             self.links[i].send_velocity(enu_to_ned(v[i]), float(self.yaw[i]))
         self._to_sent.append(time.monotonic() - now)
+        if flying.any():  # statistics: after the setpoints are out
+            clear = geometry.min_clearance(pos[flying], self.obstacles)
+            self.min_clearance = min(self.min_clearance, float(clear.min()))
         self.setpoint = v
         self._setpoint_counts += self.commanded
         self.ticks += 1
@@ -1073,6 +1092,8 @@ async def fly(
             raise_now.set()
 
     raise_now = asyncio.Event()
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch, GIL_SWITCH_INTERVAL_S))
     for sig, code in zip(sigs, (EXIT_SIGINT, EXIT_SIGTERM), strict=False):
         loop.add_signal_handler(sig, on_signal, code)
     try:
@@ -1098,6 +1119,7 @@ async def fly(
                 tlog.statustext(f"apf-mav fly {mission.name}: {len(urls)} vehicle(s)")
             return await flight.run()
     finally:
+        sys.setswitchinterval(switch)
         for sig in sigs:
             loop.remove_signal_handler(sig)
         if tlog is not None:

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any, Protocol, TypeVar
 
+import numpy as np
 import pymap3d
 
 from apf_mav.errors import FlightError
@@ -50,6 +51,7 @@ __all__ = [
     "VehicleState",
     "enu_to_ned",
     "ned_to_enu",
+    "to_enu",
 ]
 
 T = TypeVar("T")
@@ -195,12 +197,28 @@ def autopilot_for(mav_autopilot: int) -> Autopilot:
 
 @dataclass(frozen=True, slots=True)
 class Sample:
-    """One position sample: ENU at the mission origin, NED velocity, when it arrived."""
+    """One position sample as received: geodetic (lat °, lon °, alt m AMSL), NED velocity,
+    when it arrived (``time.monotonic()``). ``enu`` converts it (the flight converts the
+    whole fleet's samples at once with :func:`to_enu`; MAVSDK's threads never do)."""
 
     seq: int
-    enu: tuple[float, float, float]
+    geodetic: tuple[float, float, float]
     velocity_ned: tuple[float, float, float]
-    received: float  # time.monotonic()
+    received: float
+    origin: Origin
+
+    @property
+    def enu(self) -> tuple[float, float, float]:
+        return _enu(self.origin, *self.geodetic)
+
+
+def to_enu(origin: Origin, geodetic: np.ndarray) -> np.ndarray:
+    """(n, 3) lat °, lon °, alt m → (n, 3) ENU metres at ``origin`` (pymap3d, vectorised)."""
+    e, n, u = pymap3d.geodetic2enu(
+        geodetic[:, 0], geodetic[:, 1], geodetic[:, 2], origin.lat, origin.lon, origin.alt
+    )
+    out: np.ndarray = np.column_stack([e, n, u])
+    return out
 
 
 @dataclass
@@ -330,11 +348,12 @@ class MavsdkVehicleLink:
         s.last_heard = now
         name = msg.message_name
         if name == "GLOBAL_POSITION_INT":
-            enu = _enu(self._origin, f["lat"] * 1e-7, f["lon"] * 1e-7, f["alt"] * 1e-3)
+            geo = (f["lat"] * 1e-7, f["lon"] * 1e-7, f["alt"] * 1e-3)
             with self._lock:
                 self._seq += 1
                 seq = self._seq
-            s.sample = Sample(seq, enu, (f["vx"] * 0.01, f["vy"] * 0.01, f["vz"] * 0.01), now)
+            vel = (f["vx"] * 0.01, f["vy"] * 0.01, f["vz"] * 0.01)
+            s.sample = Sample(seq, geo, vel, now, self._origin)
         elif name == "HEARTBEAT":
             if msg.component_id != 1:
                 return

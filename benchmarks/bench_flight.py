@@ -1,0 +1,150 @@
+"""The control loop under load: 6, 20 and 50 mock vehicles at 20 Hz and 50 Hz.
+
+    python benchmarks/bench_flight.py [--sizes 6,20,50] [--rates 20,50] [--seconds 15]
+
+Each run flies a generated formation (a leader and a grid of followers 3 m apart, no
+obstacles, a goal ``seconds`` × cruise ahead, on_arrival hold) on ``python -m sitl_mock
+--fast`` in another process, through the real MAVSDK over UDP loopback, and reports over
+the ticking phases (form-up and mission):
+
+- setpoints handed to MAVSDK per vehicle per second (controller side), and SET_POSITION_TARGET
+  received by the mock per vehicle per second (from the mock's own .tlog), with MAVSDK's own
+  20 Hz re-sends counted apart as received − sent;
+- tick jitter (tick start − scheduled start) p50 / p99;
+- tick start → last setpoint of the tick handed to MAVSDK, p99;
+- age of the position sample each tick used, p99 (target: one telemetry period + 5 ms);
+- controller CPU (this process, MAVSDK's threads included) as a share of one core.
+
+Targets (issue 4): 50 vehicles at 50 Hz held (≥ 49 Hz sent each), jitter p99 ≤ 5 ms,
+tick-to-sent p99 ≤ 5 ms, position age p99 ≤ 1/rate + 5 ms, on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from apf_mav.flight import Flight, FlightResult, MockProcess, fly
+from apf_mav.mission import Mission
+from apf_mav.tlog import read_tlog
+
+SPACING = 3.0
+
+
+def formation(n: int, seconds: float, cruise: float = 3.0) -> dict[str, Any]:
+    """A leader and n − 1 followers on a grid behind it, 3 m apart, homes below the starts."""
+    cols = max(1, math.ceil(math.sqrt(n - 1)))
+    vehicles: list[dict[str, Any]] = [
+        {"id": "leader", "role": "leader", "start": [0.0, 0.0, 8.0], "home": [0.0, 0.0],
+         "system_id": 1, "connection": "mock"}
+    ]  # fmt: skip
+    for k in range(n - 1):
+        row, col = divmod(k, cols)
+        off = [-SPACING * (row + 1), SPACING * (col - (cols - 1) / 2), 0.0]
+        vehicles.append({
+            "id": f"f{k + 1}", "role": "follower", "start": [off[0], off[1], 8.0],
+            "home": [off[0], off[1]], "slot": {"offset": off}, "system_id": k + 2,
+            "connection": "mock",
+        })  # fmt: skip
+    reach = seconds * cruise
+    return {
+        "version": 1, "name": f"bench{n}",
+        "origin": {"lat": 47.397742, "lon": 8.545594, "alt": 488.0}, "ground": 0.0,
+        "goal": [reach, 0.0, 8.0], "vehicles": vehicles,
+        "flight": {"on_arrival": "hold", "on_abort": "hold", "arrival_hold_s": 0.5,
+                   "cruise_speed": cruise,
+                   "geofence": {"min": [-60, -60, 0], "max": [reach + 40, 60, 40]}},
+    }  # fmt: skip
+
+
+def run_one(n: int, rate: float, seconds: float, workdir: Path) -> dict[str, float]:
+    path = workdir / f"bench{n}_{rate:g}.yaml"
+    path.write_text(yaml.safe_dump(formation(n, seconds), sort_keys=False))
+    mission = Mission.from_yaml(path)
+    mock_log = workdir / f"mock{n}_{rate:g}.tlog"
+    mock = MockProcess(path, n, ["--fast", "--tlog", str(mock_log)])
+    mock.wait_ready(60.0)
+    window: dict[str, float] = {}
+
+    def on_tick(flight: Flight) -> None:
+        if "start" not in window:
+            window["start"] = time.time()
+            window["cpu0"] = time.process_time()
+            window["wall0"] = time.monotonic()
+        window["end"] = time.time()
+        window["cpu1"] = time.process_time()
+        window["wall1"] = time.monotonic()
+
+    try:
+        result: FlightResult = asyncio.run(
+            fly(mission, [mock.url(v.system_id) for v in mission.vehicles], rate_hz=rate,
+                log_dir=workdir / "logs", on_tick=on_tick, connect_timeout=60.0)
+        )  # fmt: skip
+    finally:
+        mock.stop()
+    # the mock's side: setpoints received per vehicle, in the ticking window
+    t0, t1 = window["start"], window["end"]
+    received: Counter[int] = Counter()
+    for usec, msg in read_tlog(mock_log):
+        t = usec * 1e-6
+        if t0 <= t <= t1 and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            received[msg.target_system] += 1
+    span = t1 - t0
+    sent = result.setpoints / span  # per vehicle, per second
+    got = np.array([received[v.system_id] for v in mission.vehicles]) / span
+    cpu = (window["cpu1"] - window["cpu0"]) / (window["wall1"] - window["wall0"])
+    return {
+        "n": n,
+        "rate": rate,
+        "outcome_ok": float(result.outcome == "arrived"),
+        "ticks": result.ticks,
+        "span": span,
+        "sent_min": float(sent.min()),
+        "sent_mean": float(sent.mean()),
+        "recv_mean": float(got.mean()),
+        "resend_mean": float(np.maximum(got - sent, 0).mean()),
+        "jitter_p50": float(np.percentile(result.tick_jitter, 50)) * 1e3,
+        "jitter_p99": float(np.percentile(result.tick_jitter, 99)) * 1e3,
+        "sent_p99": float(np.percentile(result.tick_to_sent, 99)) * 1e3,
+        "age_p99": float(np.percentile(result.position_age, 99)) * 1e3,
+        "cpu": cpu * 100,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="6,20,50")
+    ap.add_argument("--rates", default="20,50")
+    ap.add_argument("--seconds", type=float, default=15.0, help="mission length at cruise")
+    a = ap.parse_args(argv)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench_flight_") as tmp:
+        for n in (int(x) for x in a.sizes.split(",")):
+            for rate in (float(x) for x in a.rates.split(",")):
+                r = run_one(n, rate, a.seconds, Path(tmp))
+                rows.append(r)
+                print(
+                    f"{n:3d} vehicles {rate:4.0f} Hz: {'ok' if r['outcome_ok'] else 'NOT ARRIVED'}"
+                    f" {r['ticks']:.0f} ticks over {r['span']:.1f} s | sent/vehicle "
+                    f"{r['sent_mean']:.1f}/s (min {r['sent_min']:.1f}) | received "
+                    f"{r['recv_mean']:.1f}/s of which MAVSDK re-sends {r['resend_mean']:.1f}/s"
+                    f" | jitter p50 {r['jitter_p50']:.2f} ms p99 {r['jitter_p99']:.2f} ms | "
+                    f"tick→sent p99 {r['sent_p99']:.2f} ms | position age p99 "
+                    f"{r['age_p99']:.1f} ms (period {1000 / rate:.0f}) | CPU {r['cpu']:.0f} %",
+                    flush=True,
+                )
+    return 0 if all(r["outcome_ok"] for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
