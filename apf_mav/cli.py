@@ -132,10 +132,11 @@ def cmd_evaluate(args: argparse.Namespace, out: Console) -> int:
     for row in rows:
         if row not in ev.ROWS:
             raise UsageError(f"--rows: unknown row {row!r} (choose from {', '.join(ev.ROWS)})")
-    methods: list[Any] = args.methods.split(",") if args.methods else list(METHODS)
+    methods: list[str] = args.methods.split(",") if args.methods else list(METHODS)
     for m in methods:
         if m not in METHODS:
             raise UsageError(f"--methods: unknown method {m!r} (choose from {', '.join(METHODS)})")
+    columns = methods + (list(ev.ABLATIONS) if args.ablation else [])
     started = time.perf_counter()
     with Progress(
         "[progress.description]{task.description}",
@@ -145,13 +146,13 @@ def cmd_evaluate(args: argparse.Namespace, out: Console) -> int:
         console=out,
         transient=True,
     ) as progress:
-        task = progress.add_task("simulating", total=args.trials * len(rows) * len(methods))
+        task = progress.add_task("simulating", total=args.trials * len(rows) * len(columns))
         cells, trials = ev.evaluate(
             trials=args.trials,
             seed=args.seed,
             workers=args.workers,
             rows=rows,
-            methods=methods,
+            methods=columns,
             progress=lambda done, total: progress.update(task, completed=done),
         )
     elapsed = time.perf_counter() - started
@@ -175,6 +176,27 @@ def cmd_evaluate(args: argparse.Namespace, out: Console) -> int:
         table.add_row(ev.ROW_TITLES[row], f"{trad * 100:.0f} %", f"{impr * 100:.0f} %", *cols)
     out.print(table)
     out.print("success rate [95 % Wilson interval]; collisions; mean path length of successes")
+    if args.ablation:
+        ablation = Table(
+            "scenario",
+            "robust",
+            *[a.removeprefix("robust-") for a in ev.ABLATIONS],
+            title="What each fix buys: robust with that one fix off "
+            "(success %, collisions, least clearance of any run)",
+        )
+
+        def brief(c: ev.Cell | None) -> str:
+            if c is None:
+                return "—"
+            return f"{c.rate * 100:.1f} %, {c.collided}\n{c.min_clearance:.2f} m"
+
+        for row in rows:
+            ablation.add_row(
+                ev.ROW_TITLES[row],
+                brief(cells.get((row, "robust"))),
+                *[brief(cells[(row, a)]) for a in ev.ABLATIONS],
+            )
+        out.print(ablation)
     if args.json:
         payload: dict[str, Any] = {
             "trials": args.trials,
@@ -232,6 +254,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rows", help="comma-separated subset of near,type1,type2,formation")
     p.add_argument("--methods", help="comma-separated subset of traditional,paper,robust")
     p.add_argument("--json", metavar="FILE", help="write every run and the table as JSON")
+    p.add_argument(
+        "--ablation",
+        action="store_true",
+        help="also run robust with each fix switched off in turn (what each fix buys)",
+    )
     p.set_defaults(handler=cmd_evaluate)
 
     __import__("apf_mav.flight").flight.add_fly_parser(sub)

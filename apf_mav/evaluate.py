@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from apf_mav.config import METHODS, Method
+from apf_mav.config import FIX_NAMES, METHODS, Method
 from apf_mav.errors import MissionError
 from apf_mav.geometry import Obstacles, min_clearance
 from apf_mav.mission import Mission
@@ -251,7 +251,7 @@ def layout(row: str, seed: int, trial: int, attempts: int = 100) -> Mission:
 class Trial:
     row: str
     trial: int
-    method: Method
+    method: str  # a method, or an ablation "robust-<fix>"
     outcome: str
     steps: int
     path_length: float
@@ -267,9 +267,11 @@ class Cell:
     collided: int = 0
     outcomes: dict[str, int] = field(default_factory=dict)
     path_lengths: list[float] = field(default_factory=list)
+    min_clearance: float = float("inf")  # over every run of the cell
 
     def add(self, t: Trial) -> None:
         self.trials += 1
+        self.min_clearance = min(self.min_clearance, t.min_clearance)
         self.outcomes[t.outcome] = self.outcomes.get(t.outcome, 0) + 1
         if t.outcome == "reached":
             self.reached += 1
@@ -301,10 +303,28 @@ def wilson(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float,
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def run_chunk(row: str, seed: int, trials: list[int], method: Method) -> list[Trial]:
-    """Simulate some trials of one row with one method (in lockstep); picklable for workers."""
+#: An ablation variant is written ``robust-<fix>``: robust with that one fix switched off.
+ABLATIONS: tuple[str, ...] = tuple(f"robust-{fix}" for fix in FIX_NAMES)
+
+
+def variant(label: str) -> tuple[Method, dict[str, Any]]:
+    """The method and planner overrides of a column label (a method or an ablation)."""
+    if label in METHODS:
+        return label, {}
+    base, _, fix = label.partition("-")
+    if base != "robust" or fix not in FIX_NAMES:
+        raise ValueError(f"unknown method or ablation {label!r}")
+    return "robust", {f"planner.{fix}": False}
+
+
+def run_chunk(row: str, seed: int, trials: list[int], method: str) -> list[Trial]:
+    """Simulate some trials of one row with one method or ablation (in lockstep); picklable
+    for workers."""
+    base, overrides = variant(method)
     missions = [layout(row, seed, t) for t in trials]
-    results: list[SimResult] = simulate_batch(missions, method)
+    if overrides:
+        missions = [m.with_overrides(overrides) for m in missions]
+    results: list[SimResult] = simulate_batch(missions, base)
     return [
         Trial(
             row=row,
@@ -329,11 +349,15 @@ def evaluate(
     seed: int = 0,
     workers: int = 1,
     rows: Iterable[str] = ROWS,
-    methods: Iterable[Method] = METHODS,
+    methods: Iterable[str] = METHODS,
     chunk: int = 50,
     progress: Callable[[int, int], None] | None = None,
-) -> tuple[dict[tuple[str, Method], Cell], list[Trial]]:
-    """Run every (row, method) on the same layouts; returns the table cells and all trials."""
+) -> tuple[dict[tuple[str, str], Cell], list[Trial]]:
+    """Run every (row, method) on the same layouts; returns the table cells and all trials.
+
+    ``methods`` may also hold ablations (:data:`ABLATIONS`): ``robust-<fix>`` is robust with
+    that fix off, which shows what each fix buys.
+    """
     jobs = [
         (row, seed, part, method)
         for row in rows
@@ -342,7 +366,10 @@ def evaluate(
     ]
     # Formation chunks are the longest: start them first so the workers finish together.
     jobs.sort(key=lambda j: j[0] != "formation")
-    cells: dict[tuple[str, Method], Cell] = {}
+    methods = list(methods)
+    for m in methods:
+        variant(m)  # fail early on a bad label
+    cells: dict[tuple[str, str], Cell] = {}
     all_trials: list[Trial] = []
     total = sum(len(j[2]) for j in jobs)
     done = 0
@@ -364,5 +391,5 @@ def evaluate(
             futures = [pool.submit(run_chunk, *job) for job in jobs]
             for fut in as_completed(futures):
                 collect(fut.result())
-    all_trials.sort(key=lambda t: (ROWS.index(t.row), t.trial, METHODS.index(t.method)))
+    all_trials.sort(key=lambda t: (ROWS.index(t.row), t.trial, methods.index(t.method)))
     return cells, all_trials

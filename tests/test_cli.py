@@ -132,3 +132,31 @@ def test_console_script_runs_in_a_subprocess(tmp_path: Path) -> None:
     assert proc.returncode == 1
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_evaluate_ablation_shows_what_a_fix_buys(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(
+        capsys,
+        "evaluate",
+        "--trials",
+        "3",
+        "--workers",
+        "1",
+        "--rows",
+        "type2",
+        "--methods",
+        "robust",
+        "--ablation",
+    )
+    assert code == 0
+    assert "What each fix buys" in out
+    # Without the tangent escape robust falls back to the paper's Type 2 weighting, which
+    # never passes the narrow gaps of this row.
+    lines = out.splitlines()
+    lines = lines[next(i for i, line in enumerate(lines) if "What each fix buys" in line) :]
+    row = next(line for line in lines if "Type 2" in line)
+    cells = [c.strip() for c in row.split("│") if c.strip()]
+    header = next(line for line in lines if "tangent_escape" in line)
+    names = [c.strip() for c in header.split("┃") if c.strip()]
+    assert cells[names.index("robust")].startswith("100.0 %")
+    assert cells[names.index("tangent_escape")].startswith("0.0 %")

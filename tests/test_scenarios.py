@@ -225,3 +225,19 @@ def test_batch_equals_one_by_one() -> None:
         assert (b.outcome, b.steps) == (s.outcome, s.steps)
         np.testing.assert_allclose(b.positions, s.positions, atol=1e-6)
         assert len(b.events) == len(s.events)
+
+
+def test_cap_repulsion_keeps_a_drone_off_a_cylinder_top() -> None:
+    """Just above a top the paper's ρ is ∞: nothing repels and the drone skims the cap."""
+    mission = single(
+        [30, 0, 10.3],
+        [{"type": "cylinder", "center": [15, 0], "radius": 4, "height": 10}],
+        start=[0, 0, 10.3],
+    )
+    paper = simulate(mission, "paper")
+    robust = simulate(mission, "robust")
+    assert paper.outcome == robust.outcome == "reached"
+    assert paper.min_obstacle_clearance < 0.31  # straight over the cap at 0.3 m
+    assert robust.min_obstacle_clearance > 1.0  # pushed up and over with room
+    off = simulate(mission.with_overrides({"planner.cap_repulsion": False}), "robust")
+    assert off.min_obstacle_clearance < 0.31
