@@ -82,12 +82,13 @@ FINISH_GAIN = 1.0
 #: ``slot_tolerance`` from its slot; on top of it comes CATCH_GAIN × its error.
 CATCH_RADIUS_SHARE = 0.5
 CATCH_GAIN = 1.0
-#: The leader waits for a follower out of its slot: its speed falls linearly from 1 at
-#: ``slot_tolerance`` to LEADER_WAIT_FLOOR at (1 + LEADER_WAIT_SPAN / 2) × slot_tolerance.
-#: Followers detour round obstacles (their paths are up to a third longer, offline too) and
-#: fly up to max_speed to catch up, so the leader only slows, it never stops.
+#: The leader waits for a follower far out of its slot: its speed falls linearly from 1 at
+#: LEADER_WAIT_FROM × ``slot_tolerance`` to LEADER_WAIT_FLOOR, LEADER_WAIT_SPAN × (1 −
+#: floor) slot tolerances further. Followers detour round obstacles (their paths are up to a
+#: third longer, offline too) and fly up to max_speed to catch up, so the leader only slows.
+LEADER_WAIT_FROM = 4.0
 LEADER_WAIT_SPAN = 8.0
-LEADER_WAIT_FLOOR = 0.5
+LEADER_WAIT_FLOOR = 0.8
 #: The velocity barrier (:func:`safety_barrier`). The planner's collision guard plans steps
 #: of ``planner.step`` on ideal kinematics; a vehicle moves speed/rate_hz per tick and lags
 #: its setpoint, so the flight keeps its own margin at the velocity level: toward an obstacle
@@ -104,8 +105,10 @@ LIMIT_LOOKAHEAD_S = 1.0
 WATCHDOG_GRACE_S = 0.2
 #: ... and commands HOLD itself when the loop stays silent this long after tripping (s).
 WATCHDOG_HOLD_S = 2.0
+#: Seconds the flight waits at its end for the best-effort HOLD / LAND sent to lost vehicles.
+SIDE_TASK_WAIT_S = 2.0
 #: Seconds everyone streams zero velocity (hovers) before on_abort.
-ABORT_HOLD_S = 1.0
+ABORT_HOLD_S = 0.5
 #: Altitude layers of ``return``: spacing (m) and the margin kept under the geofence top.
 LAYER_SPACING = 3.0
 #: A vehicle is "at" an explicit target (form-up, return legs) within this of it (m).
@@ -213,7 +216,7 @@ def velocity_commands(
         if formation_error is not None:
             worst = float(np.max(formation_error[followers], initial=0.0))
             tol = flight.slot_tolerance
-            slow = 1.0 - (worst - tol) / (LEADER_WAIT_SPAN * tol)
+            slow = 1.0 - (worst - LEADER_WAIT_FROM * tol) / (LEADER_WAIT_SPAN * tol)
             speed[leader] *= float(np.clip(slow, LEADER_WAIT_FLOOR, 1.0))
         lead = float(np.linalg.norm(previous[leader]))
         share = np.clip(rho / (CATCH_RADIUS_SHARE * flight.slot_tolerance), 0.0, 1.0)
@@ -545,8 +548,10 @@ class Flight:
                 raise
         finally:
             self.watchdog.stop()
-            if self._side_tasks:
-                await asyncio.wait(self._side_tasks, timeout=5.0)
+            if self._side_tasks:  # best effort: a lost link rarely answers in time
+                _, late = await asyncio.wait(self._side_tasks, timeout=SIDE_TASK_WAIT_S)
+                for task in late:
+                    task.cancel()
             pump.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await pump

@@ -29,7 +29,7 @@ SHORT: dict[str, Any] = {
     "vehicles": [
         {"id": "leader", "role": "leader", "start": [0, 0, 4], "home": [0, 0],
          "system_id": 1, "connection": "mock"},
-        {"id": "f1", "role": "follower", "start": [-3, 0, 4], "home": [-3, 2],
+        {"id": "f1", "role": "follower", "start": [-3, 0, 4], "home": [-3, 0],
          "slot": {"offset": [-3, 0, 0]}, "system_id": 2, "connection": "mock"},
         {"id": "f2", "role": "follower", "start": [0, -3, 4], "home": [0, -3],
          "slot": {"offset": [0, -3, 0]}, "system_id": 3, "connection": "mock"},

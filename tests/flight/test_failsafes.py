@@ -73,19 +73,22 @@ def assert_landed(fleet: MockFleet, sids: tuple[int, ...] = SIDS) -> None:
         assert not st.in_air and not st.armed, (s, st.mode, st.armed, st.in_air)
 
 
-def assert_safe(fleet: MockFleet, within: float = 15.0) -> None:
+def assert_safe(fleet: MockFleet, within: float = 3.0) -> None:
     """Nobody flies the mission any more: each is landed, or in the air in HOLD or LAND, and
-    those in the air have stopped (hovering or descending, not cruising)."""
+    those in the air stop (hover or descend, not cruise) within ``within`` seconds."""
     for s in SIDS:
         st = fleet.state(s)
         if st.in_air:
             assert st.mode in (Mode.HOLD, Mode.LAND), (s, st.mode)
-    time.sleep(1.0)  # let brakes act: HOLD stops within a second on the fast airframe
+
+    def stopped(f: MockFleet) -> bool:
+        states = [f.state(s) for s in SIDS]
+        return all(not st.in_air or math.hypot(*st.velocity_ned[:2]) < 0.5 for st in states)
+
+    fleet.wait_for(stopped, within, "every vehicle in the air stopped")
     for s in SIDS:
         st = fleet.state(s)
-        if st.in_air:
-            vn, ve, _ = st.velocity_ned
-            assert math.hypot(vn, ve) < 0.5, (s, st.mode, st.velocity_ned)
+        assert not st.in_air or st.mode in (Mode.HOLD, Mode.LAND), (s, st.mode)
 
 
 # --- lost links, lost vehicles -------------------------------------------------------------

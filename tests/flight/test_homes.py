@@ -20,11 +20,11 @@ async def test_different_homes_fly_in_formation(
     short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
 ) -> None:
     vehicles = [
-        {"id": "leader", "role": "leader", "start": [0, 0, 5], "home": [6, -8],
+        {"id": "leader", "role": "leader", "start": [0, 0, 5], "home": [3, -4],
          "system_id": 1, "connection": "mock"},
-        {"id": "f1", "role": "follower", "start": [-3, 0, 6], "home": [-14, 9],
+        {"id": "f1", "role": "follower", "start": [-3, 0, 6], "home": [-6, 4],
          "slot": {"offset": [-3, 0, 1]}, "system_id": 2, "connection": "mock"},
-        {"id": "f2", "role": "follower", "start": [0, -3, 4], "home": [11, 12],
+        {"id": "f2", "role": "follower", "start": [0, -3, 4], "home": [8, -8],
          "slot": {"offset": [0, -3, -1]}, "system_id": 3, "connection": "mock"},
     ]  # fmt: skip
     path = short_mission(name="homes", vehicles=vehicles, on_arrival="hold")
