@@ -12,7 +12,8 @@ import json
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -40,7 +41,9 @@ def _load(path: str) -> Mission:
 def cmd_check(args: argparse.Namespace, out: Console) -> int:
     mission = _load(args.mission)
     leader = mission.leader
-    out.print(f"[bold]{mission.name}[/]  ({args.mission}, version {mission.version})")
+    out.print(
+        f"[bold]{escape(mission.name)}[/]  ({escape(args.mission)}, version {mission.version})"
+    )
     out.print(
         f"  {len(mission.vehicles)} vehicle(s): leader {leader.id!r} "
         f"(system id {leader.system_id}) and {len(mission.followers)} follower(s)"
@@ -55,12 +58,12 @@ def cmd_check(args: argparse.Namespace, out: Console) -> int:
     table = Table("id", "role", "system id", "start", "slot offset", "connection")
     for v in mission.vehicles:
         table.add_row(
-            v.id,
+            escape(v.id),
             v.role,
             str(v.system_id),
             _vec(v.start),
             "—" if v.slot is None else _vec(v.offset),
-            v.connection,
+            escape(v.connection),
         )
     out.print(table)
     from apf_mav.preflight import check_flyable
@@ -85,6 +88,8 @@ def _vec(v: Sequence[float]) -> str:
 def cmd_plan(args: argparse.Namespace, out: Console) -> int:
     from apf_mav.simulate import simulate
 
+    if args.plot:
+        _check_writable(args.plot, "--plot")
     mission = _load(args.mission)
     method: Method | None = args.method
     started = time.perf_counter()
@@ -92,14 +97,14 @@ def cmd_plan(args: argparse.Namespace, out: Console) -> int:
     elapsed = time.perf_counter() - started
     colour = {"reached": "green", "trapped": "yellow", "collided": "red", "timeout": "yellow"}
     out.print(
-        f"[bold]{mission.name}[/] with [bold]{result.method}[/]: "
+        f"[bold]{escape(mission.name)}[/] with [bold]{result.method}[/]: "
         f"[{colour[result.outcome]}]{result.outcome}[/] after {result.steps} steps "
         f"({elapsed:.2f} s) — {escape(result.detail)}"
     )
     table = Table("vehicle", "path length (m)", "min clearance (m)", "final error (m)")
     for i, v in enumerate(mission.vehicles):
         table.add_row(
-            v.id,
+            escape(v.id),
             f"{result.path_lengths[i]:.2f}",
             f"{result.clearance_per_drone[i]:.3f}",
             f"{result.formation_error[i]:.3f}",
@@ -113,12 +118,14 @@ def cmd_plan(args: argparse.Namespace, out: Console) -> int:
     )
     if args.events:
         for e in result.events:
-            out.print(f"  step {e.step:5d} {mission.vehicles[e.drone].id}: {e.kind} {e.detail}")
+            who = escape(mission.vehicles[e.drone].id)
+            out.print(f"  step {e.step:5d} {who}: {e.kind} {escape(e.detail)}")
     if args.plot:
         from apf_mav.plot import plot_simulation
 
-        plot_simulation(mission, result, args.plot)
-        out.print(f"plot written to {args.plot}")
+        with _writing(args.plot, "--plot"):
+            plot_simulation(mission, result, args.plot)
+        out.print(f"plot written to {escape(args.plot)}")
     return 0 if result.outcome == "reached" else 2
 
 
@@ -128,6 +135,8 @@ def cmd_evaluate(args: argparse.Namespace, out: Console) -> int:
 
     from apf_mav import evaluate as ev
 
+    if args.json:
+        _check_writable(args.json, "--json")  # before minutes of work, not after
     rows = args.rows.split(",") if args.rows else list(ev.ROWS)
     for row in rows:
         if row not in ev.ROWS:
@@ -215,13 +224,48 @@ def cmd_evaluate(args: argparse.Namespace, out: Console) -> int:
             },
             "runs": [t.__dict__ for t in trials],
         }
-        Path(args.json).write_text(json.dumps(payload, indent=1, default=float))
-        out.print(f"results written to {args.json}")
+        with _writing(args.json, "--json"):
+            Path(args.json).write_text(json.dumps(payload, indent=1, default=float))
+        out.print(f"results written to {escape(args.json)}")
     return 0
 
 
 class UsageError(ApfMavError):
     """A bad command-line argument."""
+
+
+def _check_writable(path: str, option: str) -> None:
+    parent = Path(path).resolve().parent
+    if not parent.is_dir():
+        raise UsageError(f"{option} {path}: directory {parent} does not exist")
+
+
+@contextmanager
+def _writing(path: str, option: str) -> Iterator[None]:
+    try:
+        yield
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot write ({exc.strerror or exc})") from exc
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number (got {text!r})") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1 (got {value})")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number (got {text!r})") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more (got {value})")
+    return value
 
 
 # --- parser --------------------------------------------------------------------------------
@@ -240,16 +284,21 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="simulate a mission offline and print the outcome")
     p.add_argument("mission", metavar="MISSION")
     p.add_argument("--method", choices=METHODS, help="override planner.method")
-    p.add_argument("--max-steps", type=int, default=None, help="override planner.max_steps")
+    p.add_argument(
+        "--max-steps", type=_positive_int, default=None, help="override planner.max_steps"
+    )
     p.add_argument("--plot", metavar="FILE.png", help="write 3-D paths and ρ_g curves")
     p.add_argument("--events", action="store_true", help="list trap detections and escapes")
     p.set_defaults(handler=cmd_plan)
 
     p = sub.add_parser("evaluate", help="Table 2: success rates on randomised scenarios")
-    p.add_argument("--trials", type=int, default=200, help="trials per row (default 200)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=_positive_int, default=200, help="trials per row (default 200)")
+    p.add_argument("--seed", type=_seed, default=0)
     p.add_argument(
-        "--workers", type=int, default=os.cpu_count() or 1, help="processes (default: cores)"
+        "--workers",
+        type=_positive_int,
+        default=os.cpu_count() or 1,
+        help="processes (default: cores)",
     )
     p.add_argument("--rows", help="comma-separated subset of near,type1,type2,formation")
     p.add_argument("--methods", help="comma-separated subset of traditional,paper,robust")

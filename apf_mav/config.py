@@ -52,9 +52,10 @@ class PlannerConfig(BaseModel):
         default=None,
         description=(
             "Goal near an obstacle: with ℜ = 0.7 a goal within ~1 m of an obstacle keeps a "
-            "second minimum in front of it. When the straight segment to the target is clear "
-            "(by vehicle_radius + step) and the target is within rho_0 + its own clearance, "
-            "obstacle repulsion is dropped and the drone flies straight in."
+            "second minimum in front of it. Within 3·rho_0 of its target, a drone held back by "
+            "obstacles whose straight way in keeps rho_0/2 from every obstacle (or as much as "
+            "the target itself has, never under vehicle_radius) drops the obstacle repulsion "
+            "and flies straight in. Followers do so only once the leader has arrived."
         ),
     )
     progress_detector: bool | None = Field(
@@ -103,8 +104,9 @@ class PlannerConfig(BaseModel):
     collision_guard: bool | None = Field(
         default=None,
         description=(
-            "Last line of defence: a step that would bring the drone within vehicle_radius + "
-            "step of an obstacle loses its component towards that obstacle."
+            "Last line of defence: a step that would end within vehicle_radius (+2 cm) of an "
+            "obstacle, or within twice that of another drone, gets just enough of the outward "
+            "normal to stay out (repeated projection when several constraints meet)."
         ),
     )
 

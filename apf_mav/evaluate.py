@@ -26,8 +26,9 @@ The generators (distances in metres, angles in degrees, all uniform unless said)
     leader (0, 0, 0) → (72, 73, 40) + [−5, 5]³, the five followers of Table 3 on their
     slots; five cylinders (radius [2, 3.5], height [45, 60]) at 15–85 % of the way, each
     axis ``offset`` ∈ [−5, 5] off the diagonal, and one cone (radius [6, 10], height
-    [50, 65]) beside the goal (±5 % of the way along, its surface 0.4–2 from the goal at the
-    goal's altitude, on either side).
+    [50, 65]) beside the goal: its axis r_at + [0.4, 2] to either side of the goal across the
+    line of flight (r_at its radius at the goal's altitude) and shifted ±5 % of the way along
+    it, so the goal's clearance to it is 0.5–4.5 m (median 2.3 m over 200 layouts).
 
 Layouts that fail validation (a start or target inside an obstacle) or put a final slot
 within 0.5 m of an obstacle are drawn again from the same generator, so a trial's layout
@@ -358,6 +359,12 @@ def evaluate(
     ``methods`` may also hold ablations (:data:`ABLATIONS`): ``robust-<fix>`` is robust with
     that fix off, which shows what each fix buys.
     """
+    rows, methods = list(rows), list(methods)  # both are walked more than once
+    for row in rows:
+        if row not in GENERATORS:
+            raise ValueError(f"unknown row {row!r}")
+    for m in methods:
+        variant(m)  # fail early on a bad label
     jobs = [
         (row, seed, part, method)
         for row in rows
@@ -366,9 +373,6 @@ def evaluate(
     ]
     # Formation chunks are the longest: start them first so the workers finish together.
     jobs.sort(key=lambda j: j[0] != "formation")
-    methods = list(methods)
-    for m in methods:
-        variant(m)  # fail early on a bad label
     cells: dict[tuple[str, str], Cell] = {}
     all_trials: list[Trial] = []
     total = sum(len(j[2]) for j in jobs)

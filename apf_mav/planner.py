@@ -177,8 +177,9 @@ class Commands:
 
     Attributes
     ----------
-    direction : (n, 3) unit direction of motion (shorter where the collision guard removed a
-        component; zero where the drone holds)
+    direction : (n, 3) unit direction of motion, zero where the drone holds; where the
+        collision guard added part of an outward normal its length differs from 1 (the step is
+        direction × step_length either way)
     step_length : (n,) min(d, ρ_g): the offline step, also the flight's slow-down cue
     force : (n, 3) F_all after escapes
     potential : (n,) U_all
@@ -254,8 +255,6 @@ class Planner:
         self.is_follower = leader_of != np.arange(self.n)
         self.goals = np.array(goals, dtype=float)
         self.offsets = np.where(self.is_follower[:, None], offsets, 0.0)
-        self.leader = int(leader_of[0]) if drone_group is None else -1
-        self.goal = self.goals[self.leader] if self.leader >= 0 else self.goals[0]
         self.tolerance = np.where(self.is_follower, config.slot_tolerance, config.goal_tolerance)
         self._reach_floor = np.where(self.is_follower, config.rho_0, 0.0)
         self._dense_drones = self.n <= 64 and drone_group is None
@@ -350,8 +349,9 @@ class Planner:
         rho, grad = geometry.paper_distance(X, obs, pi, pj, cap=sw.cap_repulsion)
         # With no obstacle within rho_0 of any drone (and no escape under way) the step is
         # attraction and inter-drone repulsion only: skip the obstacle machinery.
-        has_pairs = len(pi) > 0 and (
-            float(rho.min()) <= cfg.rho_0 or bool((state.escape != minima.NONE).any())
+        # An escape under way is always carried on (and ended) here, even with no pair left.
+        has_pairs = bool((state.escape != minima.NONE).any()) or (
+            len(pi) > 0 and float(rho.min()) <= cfg.rho_0
         )
         dense_m = len(obs) if self.index.dense and has_pairs else None
         floor = self._reach_floor if sw.follower_reach_floor and not explicit else None
@@ -543,7 +543,8 @@ class Planner:
         for i in idx:
             count = int(n_active[i])
             if count == 0:
-                events.append(Event(new.step, int(i), "trapped", "no obstacle within rho_0"))
+                # |ΔU| < U_min away from every obstacle (a follower cruising in its slot, a
+                # drone held by its neighbours): nothing to escape from, nothing to report.
                 continue
             kind = minima.TYPE1 if count == 1 else minima.TYPE2
             if sw.tangent_escape:
@@ -602,6 +603,9 @@ class Planner:
             long_enough = new.escape_flown >= FOLLOWER_ESCAPE_SPAN * cfg.escape_distance
             closer |= follower & long_enough
             done |= tan & flown & closer & clear_way
+            # With no obstacle within rho_0 there is no boundary to follow: the escape is over
+            # (it would otherwise stand still, its tangent undefined).
+            done |= tan & (n_active == 0)
             gave_up = tan & (new.escape_flown >= TANGENT_LIMIT * cfg.escape_distance)
             new.escape_gave_up = new.escape_gave_up | gave_up
             done |= gave_up
@@ -697,8 +701,11 @@ class Planner:
         samples = len(s)
         pts = (X[idx, None, :] + s[None, :, None] * (T[idx] - X[idx])[:, None, :]).reshape(-1, 3)
         reach = cfg.vehicle_radius + CLEARANCE_MARGIN + LOS_SPACING_DIP
+        comfort = max(reach, LOS_COMFORT_RHO0 * cfg.rho_0)
         groups = None if self.drone_group is None else np.repeat(self.drone_group[idx], samples)
-        qi, qj = self.index.pairs(pts, reach, groups)
+        # Every obstacle that could bring a sample under `comfort` must be seen, whichever
+        # pair index (dense or k-d tree) is in use.
+        qi, qj = self.index.pairs(pts, comfort * self._slant_max + LOS_SPACING_DIP, groups)
         out = np.zeros(len(X), dtype=bool)
         if len(qi) == 0:
             out[idx] = True
@@ -717,7 +724,6 @@ class Planner:
         # A target inside or against an obstacle (a slot the leader dragged into one) has no
         # line of sight at all.
         at_target = bound[:, -1]
-        comfort = max(reach, LOS_COMFORT_RHO0 * cfg.rho_0)
         need = np.minimum(comfort, at_target)
         out[idx] = (at_target >= cfg.vehicle_radius) & (bound >= need[:, None]).all(axis=1)
         return out if out.any() else None
@@ -802,16 +808,10 @@ def _config(mission: Mission, method: Method | None) -> PlannerConfig:
     return mission.planner.model_copy(update={"method": method})
 
 
-def with_method(config: PlannerConfig, method: Method) -> PlannerConfig:
-    """A copy of ``config`` with another method (switch overrides kept)."""
-    return config.model_copy(update={"method": method})
-
-
 __all__ = [
     "Commands",
     "Event",
     "FleetState",
     "Planner",
     "PlannerState",
-    "with_method",
 ]

@@ -59,6 +59,7 @@ class SimResult:
     formation_error : (n,) final distance of each drone to its target
     method : the planner method used
     detail : one line on why the run ended
+    leader : index of the leader among the drones
     """
 
     outcome: Outcome
@@ -73,12 +74,13 @@ class SimResult:
     formation_error: FloatArray
     method: Method
     detail: str
+    leader: int = 0
 
     @property
     def max_formation_error(self) -> float:
         """Largest final distance of a follower to its slot (0 without followers)."""
-        followers = self.formation_error[1:] if len(self.formation_error) > 1 else np.zeros(1)
-        return float(np.max(followers))
+        followers = np.delete(self.formation_error, self.leader)
+        return float(followers.max()) if len(followers) else 0.0
 
 
 def default_max_steps(mission: Mission) -> int:
@@ -235,6 +237,7 @@ def simulate_batch(
                 formation_error=gd[-1].copy(),
                 method=cfg.method,
                 detail=details[g],
+                leader=m.leader_index,
             )
         )
     return results

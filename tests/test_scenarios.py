@@ -241,3 +241,40 @@ def test_cap_repulsion_keeps_a_drone_off_a_cylinder_top() -> None:
     assert robust.min_obstacle_clearance > 1.0  # pushed up and over with room
     off = simulate(mission.with_overrides({"planner.cap_repulsion": False}), "robust")
     assert off.min_obstacle_clearance < 0.31
+
+
+def test_max_formation_error_skips_the_leader_wherever_it_is_listed() -> None:
+    mission = Mission.from_dict(
+        {
+            "version": 1,
+            "name": "t",
+            "ground": None,
+            "goal": [6, 0, 5],
+            "vehicles": [
+                {
+                    "id": "f",
+                    "role": "follower",
+                    "start": [-3, 0, 5],
+                    "slot": {"offset": [-3, 0, 0]},
+                    "system_id": 2,
+                },
+                {"id": "L", "role": "leader", "start": [0, 0, 5], "system_id": 1},
+            ],
+            "obstacles": [],
+        }
+    )
+    r = simulate(mission, "robust")
+    assert r.outcome == "reached" and r.leader == 1
+    assert r.max_formation_error == pytest.approx(r.formation_error[0])
+
+
+def test_batch_equals_one_by_one_on_evaluation_layouts() -> None:
+    """The k-d tree pair index of a batch sees what the dense one of a single run sees."""
+    from apf_mav.evaluate import layout
+
+    missions = [layout("formation", 0, t) for t in (27, 77, 157)]
+    batch = simulate_batch(missions, "robust")
+    for m, b in zip(missions, batch, strict=True):
+        s = simulate(m, "robust")
+        assert (b.outcome, b.steps) == (s.outcome, s.steps)
+        np.testing.assert_allclose(b.positions, s.positions, atol=1e-6)
