@@ -726,30 +726,39 @@ def _assemble(
         sel = np.flatnonzero(tb.sysid == sid)
         if len(sel) == 0:
             return None
-        r = tb.rec[sel[0]]
-        if mid == GLOBAL_POSITION_INT:
-            return (float(r["lat"]) / 1e7, float(r["lon"]) / 1e7, float(r["alt"]) / 1e3)
-        return (
-            float(r["latitude"]) / 1e7,
-            float(r["longitude"]) / 1e7,
-            float(r["altitude"]) / 1e3,
+        lat_key, lon_key, alt_key = (
+            ("lat", "lon", "alt")
+            if mid == GLOBAL_POSITION_INT
+            else ("latitude", "longitude", "altitude")
         )
+        rec = tb.rec[sel]
+        # Autopilots without a fix send lat = lon = 0 (ArduPilot before GPS lock): not a place.
+        fixed = np.flatnonzero((rec[lat_key] != 0) | (rec[lon_key] != 0))
+        if len(fixed) == 0:
+            return None
+        r = rec[fixed[0]]
+        return (float(r[lat_key]) / 1e7, float(r[lon_key]) / 1e7, float(r[alt_key]) / 1e3)
 
     if origin is not None:
         source = "mission"
     else:
-        lowest = vehicle_ids[0]
-        for mid, name in (
+        # The lowest system id that gives one (DESIGN §6); a vehicle with local positions
+        # only cannot anchor the frame, so the next one is asked.
+        kinds = (
             (HOME_POSITION, "HOME_POSITION"),
             (GPS_GLOBAL_ORIGIN, "GPS_GLOBAL_ORIGIN"),
             (GLOBAL_POSITION_INT, "GLOBAL_POSITION_INT"),
-        ):
-            origin = first_geo(mid, lowest)
-            if origin is not None:
-                source = f"first {name} of system {lowest}"
-                break
-        else:
-            source = "none: local frames"
+        )
+        first_fix = next(
+            (
+                (geo, f"first {name} of system {candidate}")
+                for candidate in vehicle_ids
+                for mid, name in kinds
+                if (geo := first_geo(mid, candidate)) is not None
+            ),
+            None,
+        )
+        origin, source = first_fix if first_fix is not None else (None, "none: local frames")
     vehicles: dict[int, VehicleLog] = {}
     for sid in vehicle_ids:
         home = first_geo(HOME_POSITION, sid)
@@ -933,8 +942,11 @@ def read_ulog(
     def sec(ts: NDArray[Any]) -> FloatArray:
         return (np.asarray(ts, dtype=np.int64) - t0) / 1e6
 
+    # A topic that is present but empty (a log cut right after its header) holds nothing.
     gp = topics.get("vehicle_global_position")
     lp = topics.get("vehicle_local_position")
+    gp = gp if gp is not None and len(gp["timestamp"]) else None
+    lp = lp if lp is not None and len(lp["timestamp"]) else None
     if gp is None and lp is None:
         raise TelemetryError(
             "no vehicle positions in the ULog (no vehicle_global_position or "
@@ -947,7 +959,7 @@ def read_ulog(
         home = (float(hp["lat"][0]), float(hp["lon"][0]), float(hp["alt"][0]))
     source = "mission"
     frame = "enu"
-    if gp is not None and len(gp["timestamp"]):
+    if gp is not None:
         if origin is None:
             if home is not None:
                 origin, source = home, f"first home_position of system {sid}"
@@ -957,7 +969,7 @@ def read_ulog(
         t = sec(gp["timestamp"])
         east, north, up = pymap3d.geodetic2enu(gp["lat"], gp["lon"], gp["alt"], *origin)
         pos = np.column_stack([east, north, up]).astype(float)
-        if lp is not None and len(lp["timestamp"]):
+        if lp is not None:
             tl = sec(lp["timestamp"])
             vel = np.column_stack(
                 [

@@ -415,3 +415,32 @@ def test_a_vehicle_with_local_positions_only(tmp_path: Path) -> None:
     np.testing.assert_allclose(v5.velocity[0], [0.0, 0.5, 0.0])
     np.testing.assert_allclose(v6.position[0], [-4.0, 0.0, 2.0], atol=QUANTUM)
     np.testing.assert_allclose(v7.position[0], [7.0, 7.0, 7.0])
+
+
+def test_origin_comes_from_the_next_system_when_the_lowest_has_local_positions_only(
+    tmp_path: Path,
+) -> None:
+    """System 1 sends LOCAL_POSITION_NED only: the frame is anchored on system 2's fix."""
+    import struct
+
+    from pymavlink.dialects.v20 import common as mav
+
+    from apf_mav.telemetry import read_tlog
+
+    out = bytearray()
+    e1 = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    e2 = mav.MAVLink(None, srcSystem=2, srcComponent=1)
+    for k in range(5):
+        t = 1_700_000_000_000_000 + k * 100_000
+        local = mav.MAVLink_local_position_ned_message(k * 100, 1.0, 2.0, -3.0, 0, 0, 0)
+        out += struct.pack(">Q", t) + local.pack(e1)
+        fix = mav.MAVLink_global_position_int_message(
+            k * 100, 473977420, 85455940, 488000, 5000, 0, 0, 0, 0
+        )
+        out += struct.pack(">Q", t + 1) + fix.pack(e2)
+    path = tmp_path / "mixed.tlog"
+    path.write_bytes(bytes(out))
+    log = read_tlog(path)
+    assert log.origin_source == "first GLOBAL_POSITION_INT of system 2"
+    assert {k: v.frame for k, v in log.vehicles.items()} == {1: "local", 2: "enu"}
+    np.testing.assert_allclose(log.vehicles[2].position[0], [0.0, 0.0, 0.0], atol=1e-6)
