@@ -160,3 +160,54 @@ def test_evaluate_ablation_shows_what_a_fix_buys(capsys: pytest.CaptureFixture[s
     names = [c.strip() for c in header.split("┃") if c.strip()]
     assert cells[names.index("robust")].startswith("100.0 %")
     assert cells[names.index("tangent_escape")].startswith("0.0 %")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["plan", str(MISSIONS / "paper_type1.yaml"), "--max-steps", "-5"],
+        ["evaluate", "--trials", "0"],
+        ["evaluate", "--seed", "-1"],
+        ["evaluate", "--workers", "x"],
+    ],
+)
+def test_bad_numbers_are_refused_by_the_parser(
+    capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith("apf-mav ")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["evaluate", "--trials", "1", "--json", "/nonexistent-dir/t.json"],
+        ["plan", str(MISSIONS / "paper_type1.yaml"), "--plot", "/nonexistent-dir/p.png"],
+    ],
+)
+def test_unwritable_outputs_fail_before_any_work(
+    capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    code, out, err = run(capsys, *argv)
+    assert code == 1
+    assert out == ""
+    assert err.strip() == f"error: {argv[-2]} {argv[-1]}: directory /nonexistent-dir does not exist"
+
+
+def test_mission_text_is_printed_as_text_not_markup(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    path = tmp_path / "m.yaml"
+    path.write_text(
+        'version: 1\nname: "x[/]"\ngoal: [10, 0, 5]\n'
+        "vehicles: [{id: a, role: leader, start: [0, 0, 5], system_id: 1}]\n"
+    )
+    code, out, _ = run(capsys, "check", str(path))
+    assert code == 0
+    assert out.startswith("x[/]")
+    code, out, _ = run(capsys, "plan", str(path))
+    assert code == 0 and "x[/] with robust: reached" in out
