@@ -6,6 +6,10 @@ ports (never PX4's defaults).
 
 from __future__ import annotations
 
+import signal
+import subprocess
+import sys
+import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -78,3 +82,62 @@ def fast_fleet() -> Iterator[Callable[..., MockFleet]]:
     for fleet in started:
         errors += fleet.stop()["errors"]
     assert not errors, f"mock fleet errors: {errors}"
+
+
+# --- the full-formation flight, started when collection ends ------------------------------
+# ``apf-mav fly missions/formation.yaml`` takes about two minutes of real time at the
+# mission's own 3 m/s but little CPU (a 6-vehicle flight: ~10 % of a core for the controller,
+# less for the mock), so it is launched as soon as pytest knows it will run, and flies while
+# the shorter tests run; its test (last in file order) then waits for it and checks it. It
+# is the same subprocess, command line and assertions as when the test runs alone.
+
+ROOT = Path(__file__).resolve().parents[2]
+E2E_TEST = "test_fly_formation_end_to_end"
+
+
+class BackgroundFlight:
+    """The e2e CLI flight as a subprocess, with its own log folder."""
+
+    def __init__(self) -> None:
+        self._tmp = tempfile.TemporaryDirectory(prefix="apf_mav_e2e_")
+        self.logs = Path(self._tmp.name)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "apf_mav.cli", "fly", str(ROOT / "missions" / "formation.yaml"),
+             "--mock", "--mock-fast", "--log", str(self.logs), "--no-live"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        )  # fmt: skip
+
+    def result(self, timeout: float) -> tuple[int, str, str]:
+        out, err = self.proc.communicate(timeout=timeout)
+        return self.proc.returncode, out, err
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)  # the flight lands, the mock stops
+            try:
+                self.proc.communicate(timeout=60)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.communicate()
+        self._tmp.cleanup()
+
+
+_background: list[BackgroundFlight] = []
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    if any(item.name == E2E_TEST for item in session.items) and not _background:
+        _background.append(BackgroundFlight())
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    while _background:
+        _background.pop().close()
+
+
+@pytest.fixture
+def formation_flight() -> BackgroundFlight:
+    """The e2e flight (started at collection, or now if it was not)."""
+    if not _background:
+        _background.append(BackgroundFlight())
+    return _background[0]

@@ -4,8 +4,6 @@ UDP loopback, from take-off to landing back home; the outcome recomputed from th
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +11,7 @@ import pytest
 
 from apf_mav.mission import Mission
 
+from .conftest import BackgroundFlight
 from .helpers import mode_of, read_flight
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -21,14 +20,12 @@ FORMATION = ROOT / "missions" / "formation.yaml"
 
 @pytest.mark.slow
 @pytest.mark.timeout(240)
-def test_fly_formation_end_to_end(tmp_path: Path) -> None:
-    proc = subprocess.run(
-        [sys.executable, "-m", "apf_mav.cli", "fly", str(FORMATION), "--mock", "--mock-fast",
-         "--log", str(tmp_path), "--no-live"],
-        capture_output=True, text=True, timeout=230, cwd=ROOT,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert "arrived" in proc.stdout
+def test_fly_formation_end_to_end(formation_flight: BackgroundFlight) -> None:
+    """Started by conftest when collection ends (see BackgroundFlight); waited for here."""
+    code, out, err = formation_flight.result(timeout=230)
+    assert code == 0, out[-3000:] + err[-3000:]
+    assert "arrived" in out
+    tmp_path = formation_flight.logs
     tlogs = sorted(tmp_path.glob("*.tlog"))
     assert len(tlogs) == 1, list(tmp_path.iterdir())
     summary = json.loads(tlogs[0].with_suffix(".mock.json").read_text())
