@@ -117,6 +117,8 @@ WAYPOINT_TOLERANCE = 0.5
 #: threads parse every vehicle's telemetry in Python; with the default a tick waiting for
 #: the GIL behind a burst of 50 vehicles' positions waits up to 5 ms more.
 GIL_SWITCH_INTERVAL_S = 0.001
+#: The slowest descent the landing timeout allows for (m/s).
+LAND_SPEED_MIN = 0.5
 #: Exit codes.
 EXIT_OK, EXIT_ERROR, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 130, 143
 
@@ -993,7 +995,10 @@ class Flight:
 
         await self._all(down, who)
         self.event("landing")
-        end = time.monotonic() + self.limits.landing
+        pos, _, _ = self.positions()
+        height = float(np.nanmax(pos[list(who), 2]) - self.ground) if who else 0.0
+        # PX4 may descend at MPC_LAND_SPEED (0.7 m/s by default) all the way down.
+        end = time.monotonic() + max(self.limits.landing, height / LAND_SPEED_MIN + 20.0)
         while any(self.links[i].state.in_air or self.links[i].state.armed for i in who):
             if time.monotonic() > end:
                 up = [self.ids[i] for i in who if self.links[i].state.in_air]
