@@ -20,8 +20,8 @@ Failsafes, each leading to "everyone still commanded holds, then ``on_abort``":
 - a vehicle's telemetry older than ``link_timeout_s`` (the leader too: followers hold);
 - a vehicle that left the commanded mode without being told (pilot, autopilot failsafe):
   no longer commanded, counted as lost;
-- GPS lost or battery below the vehicle's ``BAT_LOW_THR`` (the mission has no threshold of
-  its own, so the autopilot's warning level is the flight's);
+- GPS lost, or battery below :data:`BATTERY_ABORT` (the mission schema has no threshold of
+  its own; 15 % is PX4's default ``BAT_LOW_THR`` warning level);
 - a planner exception or non-finite output; the watchdog; SIGINT / SIGTERM (exit 130/143);
 - separation below ``min_separation``: all hold, and nothing more (moving is the danger).
 
@@ -117,6 +117,8 @@ WAYPOINT_TOLERANCE = 0.5
 #: threads parse every vehicle's telemetry in Python; with the default a tick waiting for
 #: the GIL behind a burst of 50 vehicles' positions waits up to 5 ms more.
 GIL_SWITCH_INTERVAL_S = 0.001
+#: Battery fraction below which the flight aborts (PX4's default BAT_LOW_THR).
+BATTERY_ABORT = 0.15
 #: The slowest descent the landing timeout allows for (m/s).
 LAND_SPEED_MIN = 0.5
 #: Exit codes.
@@ -446,7 +448,7 @@ class Flight:
         self.yaw = np.zeros(self.n)
         self.targets = mission.starts.copy()
         self.target_distance = np.full(self.n, np.nan)
-        self.bat_low = np.full(self.n, 0.15)
+        self.bat_low = np.full(self.n, BATTERY_ABORT)
         self.watchdog = Watchdog(self.links, self.period)
         self.started = time.monotonic()
         self._signal: int | None = None
