@@ -1299,10 +1299,34 @@ def cmd_fly(args: argparse.Namespace, out: Console) -> int:
 
         result.tlog.with_suffix(".mock.json").write_text(json.dumps(summary, indent=1))
     print_summary(out, result, summary)
+    code = result.exit_code
     if result.exit_code != EXIT_OK:
         err = _console_err()
         err.print(f"[red]error:[/] {result.outcome}: {escape(result.detail)}", highlight=False)
-    return result.exit_code
+    contacts = _referee_contacts(summary)
+    if contacts:
+        # The mock's referee is independent of the planner: a contact it saw means the flight
+        # touched something, whatever the controller believes.
+        _console_err().print(f"[red]error:[/] mock referee: {escape(contacts)}", highlight=False)
+        code = code if code != EXIT_OK else EXIT_ERROR
+    return code
+
+
+def _referee_contacts(summary: dict[str, Any] | None) -> str:
+    """One line naming the referee's contacts and internal errors, or '' for a clean run."""
+    if not summary:
+        return ""
+    parts = [
+        f"system {c.get('system_id')} touched {c.get('other')} "
+        f"({float(c.get('distance', float('nan'))):.3f} m) at t = {float(c.get('time', 0)):.1f} s"
+        for v in summary.get("vehicles", [])
+        for c in v.get("contacts", [])
+    ]
+    parts += [f"mock error: {e}" for e in summary.get("errors", [])]
+    if not parts:
+        return ""
+    shown = "; ".join(parts[:3]) + (f"; … {len(parts) - 3} more" if len(parts) > 3 else "")
+    return f"{len(parts)} problem(s): {shown}"
 
 
 def escape(text: str) -> str:

@@ -150,3 +150,32 @@ def test_tlog_roundtrip_and_mavutil_reads_it(tmp_path: Path) -> None:
     finally:
         conn.close()
     assert seen.count("GLOBAL_POSITION_INT") == 1 and "DEBUG_VECT" in seen
+
+
+def test_referee_contacts_make_a_one_line_problem() -> None:
+    from apf_mav.flight import _referee_contacts
+
+    clean = {"collisions": 0, "errors": [], "vehicles": [{"system_id": 1, "contacts": []}]}
+    assert _referee_contacts(clean) == ""
+    assert _referee_contacts(None) == ""
+    hit = {
+        "collisions": 1,
+        "errors": [],
+        "vehicles": [
+            {
+                "system_id": 4,
+                "contacts": [
+                    {
+                        "time": 27.5,
+                        "system_id": 4,
+                        "other": "obstacle 0 (cylinder)",
+                        "distance": 0.1974,
+                        "position": [12.0, 12.6, 22.3],
+                    }
+                ],
+            }
+        ],
+    }
+    line = _referee_contacts(hit)
+    assert line == ("1 problem(s): system 4 touched obstacle 0 (cylinder) (0.197 m) at t = 27.5 s")
+    assert "\n" not in line
