@@ -961,8 +961,35 @@ class Flight:
         if policy == "return":
             self.phase = "return"
             await self._return(who)
+        else:
+            # Landing in place (an abort: preflight refuses on_arrival land for shared
+            # columns) must not bring a vehicle down onto another one below it: those hold.
+            above = self._above_another(who)
+            if above:
+                names = ", ".join(self.ids[i] for i in above)
+                self.event(f"holding, not landing onto a vehicle below: {names}", 4)
+                await self._all(self._hold, above)
+                who = [i for i in who if i not in above]
+                if not who:
+                    return
         self.phase = "landing"
         await self._land(who)
+
+    def _above_another(self, who: Sequence[int]) -> list[int]:
+        """The vehicles of ``who`` with another airborne vehicle below them, closer than
+        ``min_separation`` horizontally."""
+        pos, _, _ = self.positions()
+        airborne = [k for k in range(self.n) if self.links[k].state.in_air]
+        out = []
+        for i in who:
+            for k in airborne:
+                if k == i or np.isnan(pos[k, 0]) or np.isnan(pos[i, 0]):
+                    continue
+                flat = float(np.hypot(*(pos[i, :2] - pos[k, :2])))
+                if flat < self.flight.min_separation and pos[k, 2] < pos[i, 2]:
+                    out.append(i)
+                    break
+        return out
 
     async def _hold(self, i: int) -> None:
         self.commanded[i] = False

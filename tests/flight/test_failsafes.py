@@ -388,3 +388,30 @@ async def test_not_ready_names_what_is_missing(
     assert_landed(fleet)
     assert not any(fleet.state(s).flight_time > 0 for s in SIDS)
     await asyncio.sleep(0)
+
+
+@pytest.mark.timeout(60)
+async def test_abort_landing_in_place_never_lands_onto_a_vehicle_below(
+    short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
+) -> None:
+    """The leader flies stacked 3 m over f1: on an abort with on_abort land, f1 and f2 land,
+    the leader holds above (landing in place would bring it down onto f1)."""
+    vehicles = [
+        {"id": "leader", "role": "leader", "start": [0, 0, 7], "home": [0, 0],
+         "system_id": 1, "connection": "mock"},
+        {"id": "f1", "role": "follower", "start": [0, 0, 4], "home": [-3, 0],
+         "slot": {"offset": [0, 0, -3]}, "system_id": 2, "connection": "mock"},
+        {"id": "f2", "role": "follower", "start": [0, -3, 4], "home": [0, -3],
+         "slot": {"offset": [0, -3, -3]}, "system_id": 3, "connection": "mock"},
+    ]  # fmt: skip
+    path = short_mission("stacked", vehicles=vehicles, on_arrival="hold", goal=[10.0, 6.0, 8.0])
+    fleet = fast_fleet(path)
+
+    def install(flight: Flight) -> None:
+        flight.planner = FaultyPlanner(flight, "raise")  # type: ignore[assignment]
+
+    result = await run(fleet, path, tmp_path, started=install)
+    assert result.outcome == "aborted"
+    assert_landed(fleet, (2, 3))
+    leader = fleet.state(1)
+    assert leader.in_air and leader.mode is Mode.HOLD, (leader.mode, leader.in_air)
