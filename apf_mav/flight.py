@@ -37,7 +37,6 @@ import contextlib
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -1178,33 +1177,17 @@ async def fly(
 # --- the --mock launcher ----------------------------------------------------------------------
 
 
-def _free_base_port(count: int) -> int:
-    """A base port P with UDP 127.0.0.1:P .. P+count−1 free (never PX4's defaults)."""
-    import random
-
-    rng = random.Random()
-    for _ in range(200):
-        base = rng.randrange(20000, 32000 - count)
-        socks: list[socket.socket] = []
-        try:
-            for port in range(base, base + count):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise FlightError("no free UDP ports on 127.0.0.1 for the mock fleet")
-
-
 class MockProcess:
     """``python -m sitl_mock`` with the mission, as a subprocess (its CPU is not ours)."""
 
     def __init__(self, mission_path: Path, count: int, extra: Sequence[str] = ()) -> None:
-        self.base_port = _free_base_port(count)
+        # The --mock launcher is the one place apf_mav uses sitl_mock (DESIGN §1).
+        from sitl_mock.ports import MockFleetError, free_base_port
+
+        try:
+            self.base_port = free_base_port(count)
+        except MockFleetError as exc:
+            raise FlightError(f"mock fleet: {exc}") from None
         self._tmp = tempfile.TemporaryDirectory(prefix="apf_mav_mock_")
         self.summary_path = Path(self._tmp.name) / "summary.json"
         cmd = [
