@@ -93,8 +93,11 @@ LEADER_WAIT_FLOOR = 0.8
 #: its setpoint, so the flight keeps its own margin at the velocity level: toward an obstacle
 #: at most (clearance − keep) / BARRIER_TIME_S with keep = vehicle_radius + OBSTACLE_MARGIN,
 #: and away from it where it is closer than keep; between two vehicles the same with keep =
-#: min_separation + SEPARATION_MARGIN, each vehicle taking half.
-BARRIER_TIME_S = 0.5
+#: min_separation + SEPARATION_MARGIN, each vehicle taking half. The approach this allows is
+#: a first-order one with time constant BARRIER_TIME_S, in series with the airframe's own
+#: velocity lag τ: it does not overshoot for BARRIER_TIME_S ≥ 4τ. At 0.5 s, PX4-like lag
+#: (τ = 0.35 s, the mock's default airframe) took followers to 0.17 m of a cylinder.
+BARRIER_TIME_S = 1.5
 OBSTACLE_MARGIN = 0.3
 SEPARATION_MARGIN = 0.3
 BARRIER_PASSES = 4

@@ -85,11 +85,13 @@ def fast_fleet() -> Iterator[Callable[..., MockFleet]]:
 
 
 # --- the full-formation flight, started when collection ends ------------------------------
-# ``apf-mav fly missions/formation.yaml`` takes about two minutes of real time at the
-# mission's own 3 m/s but little CPU (a 6-vehicle flight: ~10 % of a core for the controller,
-# less for the mock), so it is launched as soon as pytest knows it will run, and flies while
-# the shorter tests run; its test (last in file order) then waits for it and checks it. It
-# is the same subprocess, command line and assertions as when the test runs alone.
+# ``apf-mav fly missions/formation.yaml`` — exactly the README's command, on the mock's
+# default airframe (not --mock-fast, whose quicker response once hid obstacle grazes) —
+# takes about four minutes of real time at the mission's own 3 m/s but little CPU (a
+# 6-vehicle flight: ~10 % of a core for the controller, less for the mock), so it is launched
+# as soon as pytest knows it will run, and flies while the shorter tests run; its test (last
+# in file order) then waits for it and checks it. It is the same subprocess, command line and
+# assertions as when the test runs alone.
 
 ROOT = Path(__file__).resolve().parents[2]
 E2E_TEST = "test_fly_formation_end_to_end"
@@ -103,7 +105,7 @@ class BackgroundFlight:
         self.logs = Path(self._tmp.name)
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "apf_mav.cli", "fly", str(ROOT / "missions" / "formation.yaml"),
-             "--mock", "--mock-fast", "--log", str(self.logs), "--no-live"],
+             "--mock", "--log", str(self.logs), "--no-live"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
         )  # fmt: skip
 

@@ -11,6 +11,7 @@ from pymavlink import mavutil
 
 from apf_mav.flight import (
     ACCEL_LIMIT,
+    BARRIER_TIME_S,
     enforce_limits,
     safety_barrier,
     velocity_commands,
@@ -83,10 +84,11 @@ def test_barrier_keeps_off_obstacles_and_neighbours() -> None:
     pos = np.array([[-1.4, 0.0, 5.0], [-1.4, 5.0, 5.0], [-1.4, 6.5, 5.0]])
     v = np.array([[3.0, 0, 0], [0, 3.0, 0], [0, -3.0, 0]])
     out = safety_barrier(v, pos, obs, 0.2, 1.5)
-    # 0.4 m from the cylinder, keep 0.5: pushed out at 0.2 m/s
-    assert out[0, 0] == pytest.approx(-0.2)
-    # 1.5 m apart, keep 1.8: each backs off at 0.3 m/s
-    assert out[1, 1] == pytest.approx(-0.3) and out[2, 1] == pytest.approx(0.3)
+    # 0.4 m from the cylinder, keep 0.5: pushed out at 0.1 m / BARRIER_TIME_S
+    assert out[0, 0] == pytest.approx(-0.1 / BARRIER_TIME_S)
+    # 1.5 m apart, keep 1.8: each backs off at half of 0.3 m / BARRIER_TIME_S
+    half = 0.5 * 0.3 / BARRIER_TIME_S
+    assert out[1, 1] == pytest.approx(-half) and out[2, 1] == pytest.approx(half)
 
 
 class _Cyl:

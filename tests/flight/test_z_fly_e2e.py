@@ -19,10 +19,10 @@ FORMATION = ROOT / "missions" / "formation.yaml"
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(420)
 def test_fly_formation_end_to_end(formation_flight: BackgroundFlight) -> None:
     """Started by conftest when collection ends (see BackgroundFlight); waited for here."""
-    code, out, err = formation_flight.result(timeout=230)
+    code, out, err = formation_flight.result(timeout=400)
     assert code == 0, out[-3000:] + err[-3000:]
     assert "arrived" in out
     tmp_path = formation_flight.logs
