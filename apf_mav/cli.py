@@ -309,8 +309,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(handler=cmd_evaluate)
 
-    __import__("apf_mav.flight").flight.add_fly_parser(sub)
-    __import__("apf_mav.replay").replay.add_replay_parser(sub)
+    from apf_mav.flight import add_fly_parser
+    from apf_mav.replay import add_replay_parser
+
+    add_fly_parser(sub)
+    add_replay_parser(sub)
     return parser
 
 
