@@ -12,6 +12,7 @@ An *offset* is the same slot written as the vector X_g − X_0.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from apf_mav.geometry import FloatArray
 
@@ -39,20 +40,28 @@ def slot_polar(offset: FloatArray) -> tuple[float, float, float]:
 
 
 def targets(
-    positions: FloatArray, goal: FloatArray, offsets: FloatArray, leader: int
+    positions: FloatArray,
+    goal: FloatArray,
+    offsets: FloatArray,
+    leader: int | NDArray[np.intp],
 ) -> FloatArray:
-    """Each drone's target: the goal for the leader, leader position + offset for followers.
+    """Each drone's target: the goal for a leader, its leader's position + offset for a
+    follower.
 
     Parameters
     ----------
     positions : (n, 3) current positions
-    goal : (3,) the leader's goal
-    offsets : (n, 3) slot offsets, the leader's row ignored
-    leader : index of the leader
+    goal : (3,) the leader's goal, or (n, 3) one goal per drone (read for leaders only)
+    offsets : (n, 3) slot offsets, leaders' rows ignored
+    leader : index of the leader, or (n,) each drone's leader (several formations at once;
+        a drone that is its own leader is a leader)
     """
-    out = positions[leader] + offsets
-    out[leader] = goal
-    return out  # type: ignore[no-any-return]
+    n = len(positions)
+    leader_of = np.broadcast_to(np.asarray(leader, dtype=np.intp), (n,))
+    leads = leader_of == np.arange(n)
+    out: FloatArray = positions[leader_of] + offsets
+    out[leads] = np.broadcast_to(goal, (n, 3))[leads]
+    return out
 
 
 def final_positions(goal: FloatArray, offsets: FloatArray, leader: int) -> FloatArray:

@@ -8,14 +8,15 @@ replayable. Everything is in the world frame (ENU metres).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from apf_mav import fields, geometry, minima
+from apf_mav import fields, formation, geometry, minima
 from apf_mav.config import Method, PlannerConfig, Switches
 from apf_mav.geometry import FloatArray, Obstacles, PairIndex
 
@@ -129,20 +130,7 @@ class PlannerState:
 
     def successor(self) -> PlannerState:
         """A new state sharing this one's arrays; call :meth:`own` before writing one."""
-        return PlannerState(
-            self.step,
-            self.potential,
-            self.positions,
-            self.goal_distance,
-            self.travelled,
-            self.crumbs,
-            self.escape,
-            self.escape_flown,
-            self.escape_obstacle,
-            self.escape_sign,
-            self.escape_goal_distance,
-            self.escape_gave_up,
-        )
+        return replace(self, _owned=set())
 
     def own(self, *names: str) -> None:
         """Give this state its own copy of the named arrays (once) so it may write them."""
@@ -155,20 +143,13 @@ class PlannerState:
         self.own(*ESCAPE_FIELDS, "crumbs")
 
     def copy(self) -> PlannerState:
-        return PlannerState(
-            step=self.step,
-            potential=self.potential.copy(),
-            positions=self.positions.copy(),
-            goal_distance=self.goal_distance.copy(),
-            travelled=self.travelled.copy(),
-            crumbs=self.crumbs.copy(),
-            escape=self.escape.copy(),
-            escape_flown=self.escape_flown.copy(),
-            escape_obstacle=self.escape_obstacle.copy(),
-            escape_sign=self.escape_sign.copy(),
-            escape_goal_distance=self.escape_goal_distance.copy(),
-            escape_gave_up=self.escape_gave_up.copy(),
-        )
+        """A deep copy: every array (and the breadcrumbs) copied."""
+        arrays = {
+            f.name: getattr(self, f.name).copy()
+            for f in dataclasses.fields(self)
+            if f.name not in ("step", "_owned")
+        }
+        return replace(self, **arrays, _owned=set())
 
 
 @dataclass(frozen=True, slots=True)
@@ -317,9 +298,7 @@ class Planner:
 
     def targets_for(self, positions: FloatArray) -> FloatArray:
         """Goal for leaders, leader + offset for every follower. (n, 3)."""
-        out = positions[self.leader_of] + self.offsets
-        out[~self.is_follower] = self.goals[~self.is_follower]
-        return out
+        return formation.targets(positions, self.goals, self.offsets, self.leader_of)
 
     # ------------------------------------------------------------------------------------
     def step(self, fleet: FleetState, state: PlannerState) -> tuple[Commands, PlannerState]:

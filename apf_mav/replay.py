@@ -44,6 +44,7 @@ from rich.table import Table
 from apf_mav import geometry
 from apf_mav.errors import TelemetryError
 from apf_mav.geometry import FloatArray, Obstacles
+from apf_mav.simulate import TRAP_DISTANCE, TRAP_STEPS
 from apf_mav.telemetry import TelemetryLog, VehicleLog, read_log
 
 if TYPE_CHECKING:
@@ -65,9 +66,8 @@ __all__ = [
     "write_csv",
 ]
 
-#: DESIGN.md §4.9: trapped = moved less than TRAP_DISTANCE over TRAP_STEPS planner steps.
-TRAP_STEPS = 400
-TRAP_DISTANCE = 0.5
+# DESIGN.md §4.9: trapped = moved less than TRAP_DISTANCE over TRAP_STEPS planner steps
+# (the simulator's rule, imported so both mean the same).
 #: The fleet grid never has more points than this (its step grows for very long logs).
 MAX_GRID = 2_000_000
 #: The fleet grid's step is never finer than this (seconds).

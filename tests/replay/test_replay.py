@@ -27,7 +27,8 @@ from synth import (
 from apf_mav.cli import main
 from apf_mav.errors import TelemetryError
 from apf_mav.mission import Mission
-from apf_mav.replay import TRAP_STEPS, ReplaySummary, replan, stream, summarise, write_csv
+from apf_mav.replay import ReplaySummary, replan, stream, summarise, write_csv
+from apf_mav.simulate import TRAP_STEPS
 from apf_mav.telemetry import TelemetryLog, read_log
 
 QUANTUM = 0.012  # GLOBAL_POSITION_INT's resolution here (m)
