@@ -8,9 +8,13 @@ is a bug.
 ::
 
     ApfMavError                 one root: ``except ApfMavError`` catches all of them
+    ├── UsageError              a bad command-line argument
     ├── MissionError            the mission file: file, line, field path, problem
     ├── PreflightError          the mission (or a vehicle) cannot be flown as it is
     ├── FlightError             something went wrong in the air (link lost, abort, ...)
+    │   ├── NotReadyError            a vehicle did not become ready to fly in time
+    │   ├── FlightTimeoutError       something did not happen in time: what, how long, who
+    │   └── CommandError       the autopilot refused or failed a command, and why
     └── TelemetryError          a log cannot be written or read
 
 Each class carries its data as attributes and builds its own message, so callers raise
@@ -24,10 +28,14 @@ from typing import Any
 
 __all__ = [
     "ApfMavError",
+    "CommandError",
     "FlightError",
+    "FlightTimeoutError",
     "MissionError",
+    "NotReadyError",
     "PreflightError",
     "TelemetryError",
+    "UsageError",
 ]
 
 
@@ -141,6 +149,66 @@ class FlightError(ApfMavError):
 
     def _message(self) -> str:
         return (f"vehicle {self.vehicle}: " if self.vehicle else "") + self.problem
+
+
+class NotReadyError(FlightError):
+    """A vehicle that did not become ready to fly within ``seconds``; ``missing`` says what
+    it still lacked: ``vehicle f1: not ready within 30 s: no global position, no armable``."""
+
+    def __init__(self, vehicle: str, seconds: float, missing: list[str]) -> None:
+        super().__init__(
+            f"not ready within {seconds:g} s: no {', no '.join(missing)}", vehicle=vehicle
+        )
+        self.seconds = seconds
+        self.missing = list(missing)
+
+
+class FlightTimeoutError(FlightError):
+    """Something that did not happen in time.
+
+    ``str()`` is ``vehicle f1: take-off not complete within 40 s (at z = 2.6 m of 6 m)``:
+    ``what`` did not complete within ``seconds``; ``detail`` says where things stood.
+    """
+
+    def __init__(
+        self,
+        what: str,
+        seconds: float,
+        *,
+        vehicle: str | None = None,
+        detail: str | None = None,
+    ) -> None:
+        tail = f" ({detail})" if detail else ""
+        super().__init__(f"{what} not complete within {seconds:g} s{tail}", vehicle=vehicle)
+        self.what = what
+        self.seconds = seconds
+        self.detail = detail
+
+
+class CommandError(FlightError):
+    """A command the autopilot refused or that failed: ``what`` (``arming``, ``take-off``,
+    ``set COM_OF_LOSS_T`` …), MAVSDK's ``reason``, and ``said``, the autopilot's own latest
+    words (its STATUSTEXT) where it gave any:
+    ``vehicle leader: arming failed: command denied (PX4: Preflight Fail: …)``."""
+
+    def __init__(
+        self,
+        what: str,
+        reason: str,
+        *,
+        vehicle: str | None = None,
+        said: str | None = None,
+        autopilot: str | None = None,
+    ) -> None:
+        tail = f" ({autopilot or 'autopilot'}: {said})" if said else ""
+        super().__init__(f"{what} failed: {reason}{tail}", vehicle=vehicle)
+        self.what = what
+        self.reason = reason
+        self.said = said
+
+
+class UsageError(ApfMavError):
+    """A bad command-line argument: ``--plot x.foo: unknown image type (use .png, .pdf …)``."""
 
 
 class TelemetryError(ApfMavError):

@@ -15,7 +15,7 @@ the ticking phases (form-up and mission):
 - age of the position sample each tick used, p99 (target: one telemetry period + 5 ms);
 - controller CPU (this process, MAVSDK's threads included) as a share of one core.
 
-Targets (issue 4): 50 vehicles at 50 Hz held (≥ 49 Hz sent each), jitter p99 ≤ 5 ms,
+Targets: 50 vehicles at 50 Hz held (≥ 49 Hz sent each), jitter p99 ≤ 5 ms,
 tick-to-sent p99 ≤ 5 ms, position age p99 ≤ 1/rate + 5 ms, on 2 cores.
 """
 
@@ -28,18 +28,30 @@ import sys
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
+from pymavlink import mavutil
 
-from apf_mav.flight import Flight, FlightResult, MockProcess, fly
+from apf_mav.flight import Flight, FlightResult, fly
 from apf_mav.mission import Mission
-from apf_mav.tlog import read_tlog
+from sitl_mock.process import MockFleetProcess
 
 SPACING = 3.0
 
+
+def _tlog(path: Path) -> Iterator[Any]:
+    """Every message of a .tlog, as pymavlink decodes it (``_timestamp`` in s)."""
+    log = mavutil.mavlink_connection(str(path), dialect="common")
+    try:
+        while (msg := log.recv_match()) is not None:
+            if msg.get_type() != "BAD_DATA":
+                yield msg
+    finally:
+        log.close()
 
 def formation(n: int, seconds: float, cruise: float = 3.0) -> dict[str, Any]:
     """A leader and n − 1 followers on a grid behind it, 3 m apart, homes below the starts."""
@@ -72,8 +84,7 @@ def run_one(n: int, rate: float, seconds: float, workdir: Path) -> dict[str, flo
     path.write_text(yaml.safe_dump(formation(n, seconds), sort_keys=False))
     mission = Mission.from_yaml(path)
     mock_log = workdir / f"mock{n}_{rate:g}.tlog"
-    mock = MockProcess(path, n, ["--fast", "--tlog", str(mock_log)])
-    mock.wait_ready(60.0)
+    mock = MockFleetProcess.start(mission=path, fast=True, tlog=mock_log, timeout=60.0)
     window: dict[str, float] = {}
 
     def on_tick(flight: Flight) -> None:
@@ -95,7 +106,8 @@ def run_one(n: int, rate: float, seconds: float, workdir: Path) -> dict[str, flo
     # the mock's side: setpoints received per vehicle, in the ticking window
     t0, t1 = window["start"], window["end"]
     received: Counter[int] = Counter()
-    for usec, msg in read_tlog(mock_log):
+    for msg in _tlog(mock_log):
+        usec = round(msg._timestamp * 1e6)
         t = usec * 1e-6
         if t0 <= t <= t1 and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
             received[msg.target_system] += 1

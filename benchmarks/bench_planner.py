@@ -4,7 +4,7 @@ Python-loop implementation of the same forces, run in the same process.
 
     python benchmarks/bench_planner.py [--quick]
 
-Targets (issue 2): 6 × 6 ≤ 100 µs, 100 × 1000 ≤ 3 ms per step, paper formation ≤ 0.2 s.
+Targets: 6 × 6 ≤ 100 µs, 100 × 1000 ≤ 3 ms per step, paper formation ≤ 0.2 s.
 The loop baseline computes only the paper's forces (attraction, improved repulsion,
 inter-drone repulsion) with no detector, escape or fix, so the ratio understates the work
 the vectorised step does.
@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from apf_mav.config import PlannerConfig
-from apf_mav.geometry import FloatArray, Obstacles, min_clearance
+from apf_mav.core.geometry import FloatArray, Obstacles, min_clearance
 from apf_mav.mission import Mission
 from apf_mav.planner import FleetState, Planner
-from apf_mav.simulate import simulate
+from apf_mav.planner.config import PlannerConfig
+from apf_mav.sim.simulate import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 

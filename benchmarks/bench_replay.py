@@ -31,9 +31,9 @@ import pymap3d
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+from apf_mav.logs.reader import read_log
+from apf_mav.logs.replay import summarise
 from apf_mav.mission import Mission
-from apf_mav.replay import summarise
-from apf_mav.telemetry import read_log
 
 MISSION = Path(__file__).resolve().parent.parent / "missions" / "formation.yaml"
 T0_USEC = 1_700_000_000_000_000

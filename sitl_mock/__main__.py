@@ -18,7 +18,7 @@ from sitl_mock.dynamics import AirframeParams
 from sitl_mock.faults import FaultSpecError, VehicleFaults, parse_window
 from sitl_mock.fleet import Fleet
 from sitl_mock.mission import MissionError, MockMission, default_layout, load_mission
-from sitl_mock.vehicle import PARAM_DEFAULTS, VehicleConfig
+from sitl_mock.vehicle import VehicleConfig
 
 __all__ = ["main"]
 
@@ -112,16 +112,17 @@ def _faults(a: argparse.Namespace, ids: Sequence[int]) -> dict[int, VehicleFault
 
 
 def _config(a: argparse.Namespace) -> VehicleConfig:
+    base = VehicleConfig.fast() if a.fast else VehicleConfig()
+    known = base.autopilot.param_defaults
     params: dict[str, float] = {}
     for spec in a.param:
         name, sep, value = spec.partition("=")
-        if not sep or name not in PARAM_DEFAULTS:
-            raise FaultSpecError(spec, f"expected NAME=VALUE with NAME in {sorted(PARAM_DEFAULTS)}")
+        if not sep or name not in known:
+            raise FaultSpecError(spec, f"expected NAME=VALUE with NAME in {sorted(known)}")
         try:
             params[name] = float(value)
         except ValueError as e:
             raise FaultSpecError(spec, "value must be a number") from e
-    base = VehicleConfig.fast() if a.fast else VehicleConfig()
     airframe = base.airframe
     if a.wind:
         try:
@@ -137,6 +138,7 @@ def _config(a: argparse.Namespace) -> VehicleConfig:
         ready_delay=base.ready_delay if a.ready_delay is None else a.ready_delay,
         position_noise=a.noise,
         seed=a.seed,
+        autopilot=base.autopilot,
     )
 
 

@@ -25,8 +25,9 @@ from typing import Any
 import numpy as np
 
 from sitl_mock.faults import VehicleFaults
+from sitl_mock.framing import PacketRecorder
 from sitl_mock.geo import EnuFrame
-from sitl_mock.link import TlogWriter, VehicleLink
+from sitl_mock.link import VehicleLink
 from sitl_mock.mission import MockMission
 from sitl_mock.referee import Contact, Referee
 from sitl_mock.vehicle import Vehicle, VehicleConfig
@@ -84,7 +85,7 @@ class Fleet:
         self._stop = False
         self._t0 = time.monotonic()
         self._tick_interval = 1.0 / physics_hz
-        self._tlog = TlogWriter(tlog) if tlog else None
+        self._recorder = PacketRecorder(tlog) if tlog else None
         frame = EnuFrame(*mission.origin)
         self.vehicles: list[Vehicle] = []
         self.links: list[VehicleLink] = []
@@ -101,7 +102,13 @@ class Fleet:
                 v = Vehicle(sid, home, spec.home_enu, cfg or VehicleConfig())
                 f = (faults or {}).get(sid) or VehicleFaults(seed=sid)
                 link = VehicleLink(
-                    v, ("127.0.0.1", base_port + sid - 1), f, self.time, _wall_usec, self._tlog
+                    v,
+                    ("127.0.0.1", base_port + sid - 1),
+                    f,
+                    self.time,
+                    _wall_usec,
+                    self._recorder,
+                    on_error=self._error,
                 )
                 link.on_rates_changed = self._rates_changed
                 self.vehicles.append(v)
@@ -129,7 +136,7 @@ class Fleet:
 
     # ------------------------------------------------------------------ loop
     def _rates_changed(self) -> None:
-        top = max(link.max_rate() for link in self.links)
+        top = max(link.telemetry.max_rate() for link in self.links)
         hz = min(max(self.physics_hz, 2.0 * top), MAX_TICK_HZ)
         self._tick_interval = 1.0 / hz
 
@@ -205,8 +212,8 @@ class Fleet:
                 link.tick(now)
             except Exception as e:
                 self._error(f"vehicle {link.vehicle.system_id} tx: {e!r}")
-        if self._tlog is not None:
-            self._tlog.flush()
+        if self._recorder is not None:
+            self._recorder.flush()
 
     def _referee(self, now: float) -> None:
         pos = np.array([v.world_enu() for v in self.vehicles])
@@ -258,8 +265,8 @@ class Fleet:
             link.close()
         for s in (self._wake_r, self._wake_w):
             s.close()
-        if self._tlog is not None:
-            self._tlog.close()
+        if self._recorder is not None:
+            self._recorder.close()
 
 
 def _wall_usec() -> int:

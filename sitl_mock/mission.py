@@ -1,4 +1,5 @@
-"""The little of a mission file the mock needs (DESIGN.md §3), read with PyYAML.
+"""The little of a mission file the mock needs (the format is in docs/design.md §3), read
+with PyYAML.
 
 ``origin``, ``ground``, ``vehicles[*].system_id / start / home``, ``obstacles`` and
 ``planner.vehicle_radius``; everything else is ignored (the mission's own validator lives in
@@ -13,6 +14,7 @@ from typing import Any
 
 import yaml
 
+from sitl_mock.ports import MockFleetError
 from sitl_mock.referee import Obstacle
 
 __all__ = [
@@ -22,6 +24,7 @@ __all__ = [
     "MockMission",
     "MockVehicleSpec",
     "default_layout",
+    "fleet_layout",
     "load_mission",
 ]
 
@@ -133,3 +136,14 @@ def load_mission(path: str | Path) -> MockMission:
     if isinstance(planner, dict) and planner.get("vehicle_radius") is not None:
         radius = _num(p, "planner.vehicle_radius", planner["vehicle_radius"])
     return MockMission((origin[0], origin[1], origin[2]), tuple(specs), tuple(obstacles), radius)
+
+
+def fleet_layout(count: int | None, mission: str | Path | MockMission | None) -> MockMission:
+    """The vehicles of a fleet started with ``count`` and/or ``mission`` (a path or a mission):
+    the mission's, or ``count`` in a row (1 without either)."""
+    if mission is None:
+        return default_layout(count or 1)
+    m = mission if isinstance(mission, MockMission) else load_mission(mission)
+    if count is not None and count != len(m.vehicles):
+        raise MockFleetError(f"count={count} but the mission has {len(m.vehicles)} vehicles")
+    return m

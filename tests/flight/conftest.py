@@ -1,4 +1,5 @@
-"""Fixtures of the flight tests: short missions written to tmp_path, a fast mock fleet.
+"""Fixtures of the flight tests: short missions written to tmp_path, the README's flight
+started in the background (the mock fleets come from sitl_mock's pytest plugin).
 
 Every flight here is real: MAVSDK 4 over UDP loopback to ``sitl_mock`` vehicles, on free
 ports (never PX4's defaults).
@@ -10,17 +11,14 @@ import signal
 import subprocess
 import sys
 import tempfile
-from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
 
-from sitl_mock.testing import MockFleet
-from sitl_mock.vehicle import VehicleConfig
-
-MissionFactory = Callable[..., Path]
+from tests.flight.helpers import MissionFactory
+from tests.support.paths import ROOT
 
 #: A short mission: a leader and two followers, 10 m to the goal, one obstacle beside the
 #: way. Overrides are merged into ``flight:`` (and ``**top`` into the document).
@@ -65,25 +63,6 @@ def short_mission(tmp_path: Path) -> MissionFactory:
     return make
 
 
-@pytest.fixture
-def fast_fleet() -> Iterator[Callable[..., MockFleet]]:
-    """``fast_fleet(mission_path, tlog=None)``: an in-process mock fleet of sped-up vehicles
-    (quick climbs and landings); stopped at teardown, and internal mock errors fail the test."""
-    started: list[MockFleet] = []
-
-    def start(mission: Path, **kw: Any) -> MockFleet:
-        kw.setdefault("config", VehicleConfig.fast())
-        fleet = MockFleet.start(mission=mission, **kw)
-        started.append(fleet)
-        return fleet
-
-    yield start
-    errors: list[str] = []
-    for fleet in started:
-        errors += fleet.stop()["errors"]
-    assert not errors, f"mock fleet errors: {errors}"
-
-
 # --- the full-formation flight, started when collection ends ------------------------------
 # ``apf-mav fly missions/formation.yaml`` — exactly the README's command, on the mock's
 # default airframe (not --mock-fast, whose quicker response once hid obstacle grazes) —
@@ -93,7 +72,6 @@ def fast_fleet() -> Iterator[Callable[..., MockFleet]]:
 # in file order) then waits for it and checks it. It is the same subprocess, command line and
 # assertions as when the test runs alone.
 
-ROOT = Path(__file__).resolve().parents[2]
 E2E_TEST = "test_fly_formation_end_to_end"
 
 

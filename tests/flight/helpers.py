@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -10,9 +11,14 @@ import numpy as np
 import pymap3d
 
 from apf_mav.mission import Mission
-from apf_mav.tlog import read_tlog
+from sitl_mock.pytest_plugin import FleetFactory
+from tests.support.tlog import tlog_messages
 
-__all__ = ["TlogFlight", "mode_of", "read_flight"]
+__all__ = ["FleetFactory", "MissionFactory", "TlogFlight", "mode_of", "read_flight"]
+
+#: ``short_mission(on_abort="hold", goal=[...])`` (the fixture): the path of a mission file.
+MissionFactory = Callable[..., Path]
+
 
 
 @dataclass
@@ -47,7 +53,7 @@ def read_flight(path: Path, mission: Mission, controller: int = 245) -> TlogFlig
     out = TlogFlight()
     raw: dict[int, list[tuple[float, float, float, float]]] = {}
     text_parts: list[tuple[float, str]] = []
-    for usec, msg in read_tlog(path):
+    for usec, msg in tlog_messages(path):
         t = usec * 1e-6
         sid = msg.get_srcSystem()
         kind = msg.get_type()

@@ -1,4 +1,4 @@
-"""Every failsafe of issue 4, provoked with the mock's fault injection (or a second MAVLink
+"""Every failsafe of the flight, provoked with the mock's fault injection (or a second MAVLink
 peer on the real link) during a short real flight; each test asserts what every vehicle
 was doing at the end: holding, landing or landed — never still flying the mission."""
 
@@ -22,13 +22,11 @@ from apf_mav.errors import FlightError
 from apf_mav.flight import Flight, FlightLimits, FlightResult, fly
 from apf_mav.mission import Mission
 from apf_mav.planner import Commands, FleetState, PlannerState
-from apf_mav.tlog import read_tlog
 from sitl_mock.testing import MockFleet
 from sitl_mock.vehicle import Mode
+from tests.flight.helpers import FleetFactory, MissionFactory
+from tests.support.tlog import tlog_messages
 
-from .conftest import MissionFactory
-
-FleetFactory = Callable[..., MockFleet]
 SIDS = (1, 2, 3)
 NAMES = {1: "leader", 2: "f1", 3: "f2"}
 
@@ -267,7 +265,7 @@ async def test_watchdog_zeroes_velocity_within_0_3_s_of_a_stalled_loop(
     deadline = stall["wall"] + stall["period"]  # the tick that was missed
     first_zero: dict[int, float] = {}
     moving_before: set[int] = set()
-    for usec, msg in read_tlog(mock_log):
+    for usec, msg in tlog_messages(mock_log):
         if msg.get_type() != "SET_POSITION_TARGET_LOCAL_NED" or msg.get_srcSystem() != 245:
             continue
         t = usec * 1e-6

@@ -10,9 +10,7 @@ import pytest
 
 from apf_mav.flight import fly
 from apf_mav.mission import Mission
-
-from .conftest import MissionFactory
-from .test_failsafes import FleetFactory
+from tests.flight.helpers import FleetFactory, MissionFactory
 
 
 @pytest.mark.timeout(90)

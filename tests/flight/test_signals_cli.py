@@ -14,11 +14,8 @@ from pathlib import Path
 import pytest
 
 from apf_mav.mission import Mission
-
-from .conftest import MissionFactory
-from .helpers import read_flight
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.flight.helpers import MissionFactory, read_flight
+from tests.support.paths import ROOT
 
 
 def _cli(*args: str) -> list[str]:

@@ -10,8 +10,8 @@ import pytest
 
 from apf_mav.flight import FlightLimits, fly
 from apf_mav.mission import Mission
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 SITL_MISSION = ROOT / "missions" / "formation_px4_sitl.yaml"
 
 

@@ -4,21 +4,18 @@ UDP loopback, from take-off to landing back home; the outcome recomputed from th
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from apf_mav.mission import Mission
+from tests.flight.conftest import BackgroundFlight
+from tests.flight.helpers import mode_of, read_flight
+from tests.support.paths import ROOT
 
-from .conftest import BackgroundFlight
-from .helpers import mode_of, read_flight
-
-ROOT = Path(__file__).resolve().parents[2]
 FORMATION = ROOT / "missions" / "formation.yaml"
 
 
-@pytest.mark.slow
 @pytest.mark.timeout(420)
 def test_fly_formation_end_to_end(formation_flight: BackgroundFlight) -> None:
     """Started by conftest when collection ends (see BackgroundFlight); waited for here."""

@@ -1,0 +1,129 @@
+"""``apf-mav fly MISSION``: fly a mission on mock vehicles, SITL or airframes, with a live
+view and a summary; ``--mock`` starts the mock fleet (``python -m sitl_mock``) as a
+subprocess, so its CPU never disturbs the control loop."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import sys
+from typing import Any
+
+from rich.console import Console
+
+from apf_mav.cli.common import console, escape
+from apf_mav.cli.live import LiveView, print_summary
+from apf_mav.errors import FlightError, UsageError
+from apf_mav.flight import EXIT_ERROR, EXIT_OK, fly
+from apf_mav.mission import Mission, check_flyable
+from sitl_mock.ports import MockFleetError
+from sitl_mock.process import MockFleetProcess
+
+__all__ = ["add_parser", "run"]
+
+#: Python's GIL switch interval while flying (s; the default is 5 ms). MAVSDK's callback
+#: threads parse every vehicle's telemetry in Python; with the default a tick waiting for
+#: the GIL behind a burst of 50 vehicles' positions waits up to 5 ms more.
+GIL_SWITCH_INTERVAL_S = 0.001
+
+
+def add_parser(sub: Any) -> None:
+    """``apf-mav fly MISSION [--mock] [--connect ID=URL ...] [--log DIR] [--rate HZ]``."""
+    p = sub.add_parser("fly", help="fly a mission: mock vehicles, PX4 SITL or airframes")
+    p.add_argument("mission", metavar="MISSION")
+    p.add_argument(
+        "--mock", action="store_true", help="fly mock vehicles (python -m sitl_mock) whatever "
+        "the mission's connections say",
+    )  # fmt: skip
+    p.add_argument(
+        "--mock-fast", action="store_true", help="sped-up mock vehicles (quick climbs, landings)"
+    )
+    p.add_argument(
+        "--connect", action="append", default=[], metavar="ID=URL",
+        help="override a vehicle's connection (its id or system id), e.g. leader=udpin://...",
+    )  # fmt: skip
+    p.add_argument("--log", metavar="DIR", default="logs", help="where the .tlog goes (logs/)")
+    p.add_argument("--rate", type=float, metavar="HZ", help="override flight.rate_hz")
+    p.add_argument("--no-live", action="store_true", help="no live view, only the summary")
+    p.set_defaults(handler=run)
+
+
+def _connections(mission: Mission, args: argparse.Namespace) -> dict[int, str]:
+    """system id -> URL or "mock"."""
+    out = {v.system_id: ("mock" if args.mock else v.connection) for v in mission.vehicles}
+    by_name = {v.id: v.system_id for v in mission.vehicles}
+    for spec in args.connect:
+        key, sep, url = spec.partition("=")
+        sid = by_name.get(key)
+        if sid is None and key.isdigit() and int(key) in out:
+            sid = int(key)
+        if not sep or sid is None or "://" not in url:
+            raise UsageError(f"--connect {spec!r}: expected ID=URL with ID a vehicle id")
+        out[sid] = url
+    return out
+
+
+def run(args: argparse.Namespace, out: Console) -> int:
+    mission = Mission.from_yaml(args.mission)
+    check_flyable(mission)
+    if args.rate is not None and not 0 < args.rate <= 100:
+        raise UsageError(f"--rate {args.rate:g}: must be in (0, 100] Hz")
+    conns = _connections(mission, args)
+    mock: MockFleetProcess | None = None
+    if any(c == "mock" for c in conns.values()):
+        try:
+            # Its own session: a Ctrl-C meant for the flight does not stop the vehicles.
+            mock = MockFleetProcess.start(
+                mission=args.mission, fast=args.mock_fast, new_session=True
+            )
+        except MockFleetError as exc:
+            raise FlightError(f"mock fleet: {exc}") from None
+        out.print(f"mock fleet: {len(conns)} vehicle(s) on udpin://127.0.0.1:{mock.base_port}..")
+        conns = {s: (mock.url(s) if c == "mock" else c) for s, c in conns.items()}
+    urls = [conns[v.system_id] for v in mission.vehicles]
+    live = None if args.no_live else LiveView(out)
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch, GIL_SWITCH_INTERVAL_S))
+    try:
+        with live if live is not None else contextlib.nullcontext():
+            result = asyncio.run(
+                fly(
+                    mission, urls, rate_hz=args.rate, log_dir=args.log,
+                    view=live.update if live is not None else None, handle_signals=True,
+                )
+            )  # fmt: skip
+    finally:
+        sys.setswitchinterval(switch)
+        summary = mock.stop(missing_ok=True) if mock is not None else None
+    if summary is not None and result.tlog is not None:
+        result.tlog.with_suffix(".mock.json").write_text(json.dumps(summary, indent=1))
+    print_summary(out, result, summary)
+    code = result.exit_code
+    if result.exit_code != EXIT_OK:
+        console(stderr=True).print(f"[red]error:[/] {result.outcome}: {escape(result.detail)}")
+    contacts = referee_contacts(summary)
+    if contacts:
+        # The mock's referee is independent of the planner: a contact it saw means the flight
+        # touched something, whatever the controller believes.
+        console(stderr=True).print(f"[red]error:[/] mock referee: {escape(contacts)}")
+        code = code if code != EXIT_OK else EXIT_ERROR
+    return code
+
+
+def referee_contacts(summary: dict[str, Any] | None) -> str:
+    """One line naming the referee's contacts and internal errors, or '' for a clean run."""
+    if not summary:
+        return ""
+    parts = [
+        f"system {c.get('system_id')} touched {c.get('other')} "
+        f"({float(c.get('distance', float('nan'))):.3f} m) at t = {float(c.get('time', 0)):.1f} s"
+        for v in summary.get("vehicles", [])
+        for c in v.get("contacts", [])
+    ]
+    parts += [f"mock error: {e}" for e in summary.get("errors", [])]
+    if not parts:
+        return ""
+    shown = "; ".join(parts[:3]) + (f"; … {len(parts) - 3} more" if len(parts) > 3 else "")
+    return f"{len(parts)} problem(s): {shown}"

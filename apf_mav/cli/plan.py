@@ -1,0 +1,72 @@
+"""``apf-mav plan MISSION``: simulate a mission offline at the paper's fixed step."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from apf_mav.cli.common import check_writable, escape, positive_int, writing
+from apf_mav.mission import Mission
+from apf_mav.planner import METHODS, Method
+from apf_mav.sim.simulate import simulate
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("plan", help="simulate a mission offline and print the outcome")
+    p.add_argument("mission", metavar="MISSION")
+    p.add_argument("--method", choices=METHODS, help="override planner.method")
+    p.add_argument(
+        "--max-steps", type=positive_int, default=None, help="override planner.max_steps"
+    )
+    p.add_argument("--plot", metavar="FILE.png", help="write 3-D paths and ρ_g curves")
+    p.add_argument("--events", action="store_true", help="list trap detections and escapes")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace, out: Console) -> int:
+    if args.plot:
+        check_writable(args.plot, "--plot")
+    mission = Mission.from_yaml(args.mission)
+    method: Method | None = args.method
+    started = time.perf_counter()
+    result = simulate(mission, method, args.max_steps)
+    elapsed = time.perf_counter() - started
+    colour = {"reached": "green", "trapped": "yellow", "collided": "red", "timeout": "yellow"}
+    out.print(
+        f"[bold]{escape(mission.name)}[/] with [bold]{result.method}[/]: "
+        f"[{colour[result.outcome]}]{result.outcome}[/] after {result.steps} steps "
+        f"({elapsed:.2f} s) — {escape(result.detail)}"
+    )
+    table = Table("vehicle", "path length (m)", "min clearance (m)", "final error (m)")
+    for i, v in enumerate(mission.vehicles):
+        table.add_row(
+            escape(v.id),
+            f"{result.path_lengths[i]:.2f}",
+            f"{result.clearance_per_drone[i]:.3f}",
+            f"{result.formation_error[i]:.3f}",
+        )
+    out.print(table)
+    sep = "—" if np.isinf(result.min_separation) else f"{result.min_separation:.3f} m"
+    out.print(
+        f"min obstacle clearance {result.min_obstacle_clearance:.3f} m, min separation {sep}, "
+        f"max formation error {result.max_formation_error:.3f} m, "
+        f"{sum(e.kind == 'trapped' for e in result.events)} trap detection(s)"
+    )
+    if args.events:
+        for e in result.events:
+            who = escape(mission.vehicles[e.drone].id)
+            out.print(f"  step {e.step:5d} {who}: {e.kind} {escape(e.detail)}")
+    if args.plot:
+        from apf_mav.cli.plots import plot_simulation
+
+        with writing(args.plot, "--plot"):
+            plot_simulation(mission, result, args.plot)
+        out.print(f"plot written to {escape(args.plot)}")
+    return 0 if result.outcome == "reached" else 2

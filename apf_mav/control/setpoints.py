@@ -1,0 +1,228 @@
+"""The setpoint law: one planner tick → velocity setpoints, pure and deterministic.
+
+:class:`SetpointLaw` is built once from a mission and called every tick by the flight, and
+by ``apf-mav replay --replan`` on the recorded positions: the same code, so a flight's
+setpoints can be reproduced from its log. A tick's velocities come from
+:func:`velocity_commands`: cruise speed with a slow-down near the target, followers
+catching up to ``max_speed``, the leader waiting for a follower far out of its slot, an
+acceleration limit, then the velocity barrier (:mod:`apf_mav.control.barrier`), the
+altitude floor and the geofence (:func:`enforce_limits`), and ``max_speed``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from apf_mav.control.barrier import safety_barrier
+from apf_mav.core import formation
+from apf_mav.core.geometry import FloatArray, Obstacles
+from apf_mav.mission import FlightConfig, Mission
+from apf_mav.planner import Commands
+
+__all__ = [
+    "ACCEL_LIMIT",
+    "DECEL",
+    "FINISH_GAIN",
+    "LIMIT_LOOKAHEAD_S",
+    "SetpointLaw",
+    "enforce_limits",
+    "velocity_commands",
+    "yaw_degrees",
+]
+
+#: Acceleration limit of the setpoints (m/s²).
+ACCEL_LIMIT = 3.0
+#: Deceleration the slow-down profile plans with (m/s²): speed ≤ √(2·a·ρ).
+DECEL = 1.5
+#: Near its target a vehicle's speed is at most this gain × distance (1/s).
+FINISH_GAIN = 1.0
+#: A follower's feed-forward share of the leader's speed reaches 1 at this fraction of
+#: ``slot_tolerance`` from its slot; on top of it comes CATCH_GAIN × its error.
+CATCH_RADIUS_SHARE = 0.5
+CATCH_GAIN = 1.0
+#: The leader waits for a follower far out of its slot: its speed falls linearly from 1 at
+#: LEADER_WAIT_FROM × ``slot_tolerance`` to LEADER_WAIT_FLOOR, LEADER_WAIT_SPAN × (1 −
+#: floor) slot tolerances further. Followers detour round obstacles (their paths are up to a
+#: third longer, offline too) and fly up to max_speed to catch up, so the leader only slows.
+LEADER_WAIT_FROM = 4.0
+LEADER_WAIT_SPAN = 8.0
+LEADER_WAIT_FLOOR = 0.8
+#: Altitude floor and geofence: the velocity toward a limit is at most (distance / this) (s).
+LIMIT_LOOKAHEAD_S = 1.0
+#: An acceleration step shorter than this (m/s) is not scaled (no division by zero).
+SPEED_EPS = 1e-12
+#: Below this horizontal speed (m/s) ``along_track`` keeps the previous yaw.
+YAW_MIN_SPEED = 0.3
+
+
+def velocity_commands(
+    commands: Commands,
+    positions: FloatArray,
+    previous: FloatArray,
+    flight: FlightConfig,
+    ground: float,
+    dt: float,
+    *,
+    followers: np.ndarray | None,
+    leader: int,
+    formation_error: FloatArray | None = None,
+    obstacles: Obstacles | None = None,
+    vehicle_radius: float = 0.2,
+    active: np.ndarray | None = None,
+) -> FloatArray:
+    """ENU velocity setpoints (n, 3) from one planner tick.
+
+    Parameters
+    ----------
+    commands : the planner's output (directions, distances to the targets)
+    positions : (n, 3) positions the tick planned on
+    previous : (n, 3) the last setpoints (for the acceleration limit)
+    followers : (n,) bool, followers flying their slots (``None``: every vehicle flies to an
+        explicit target on its own, as in form-up and return)
+    formation_error : (n,) followers' distance to their slots; the leader slows down while
+        a follower is out of ``slot_tolerance``
+    obstacles, vehicle_radius, active : for :func:`safety_barrier` (``active``: the vehicles
+        commanded, the others are only kept away from)
+    """
+    rho = commands.goal_distance
+    speed = np.minimum(flight.cruise_speed, np.sqrt(2.0 * DECEL * rho))
+    speed = np.minimum(speed, FINISH_GAIN * rho)
+    if followers is not None and followers.any():
+        if formation_error is not None:
+            worst = float(np.max(formation_error[followers], initial=0.0))
+            tol = flight.slot_tolerance
+            slow = 1.0 - (worst - LEADER_WAIT_FROM * tol) / (LEADER_WAIT_SPAN * tol)
+            speed[leader] *= float(np.clip(slow, LEADER_WAIT_FLOOR, 1.0))
+        lead = float(np.linalg.norm(previous[leader]))
+        share = np.clip(rho / (CATCH_RADIUS_SHARE * flight.slot_tolerance), 0.0, 1.0)
+        catch = np.minimum(flight.max_speed, lead * share + CATCH_GAIN * rho)
+        speed = np.where(followers, catch, speed)
+    v = commands.direction * speed[:, None]
+    # acceleration limit
+    dv = v - previous
+    mag = np.linalg.norm(dv, axis=1)
+    cap = ACCEL_LIMIT * dt
+    scale = np.where(mag > cap, cap / np.maximum(mag, SPEED_EPS), 1.0)
+    v = previous + dv * scale[:, None]
+    if obstacles is not None:
+        v = safety_barrier(v, positions, obstacles, vehicle_radius, flight.min_separation, active)
+    v = enforce_limits(v, positions, flight, ground)
+    # no setpoint faster than max_speed
+    mag = np.linalg.norm(v, axis=1)
+    over = mag > flight.max_speed
+    v[over] *= (flight.max_speed / mag[over])[:, None]
+    return v
+
+
+def enforce_limits(
+    v: FloatArray, positions: FloatArray, flight: FlightConfig, ground: float
+) -> FloatArray:
+    """Clamp ENU velocities (n, 3) so that nobody heads below ``ground + min_altitude`` or out
+    of the geofence: toward a limit at most (distance to it) / :data:`LIMIT_LOOKAHEAD_S`,
+    and straight back where it is already beyond it."""
+    v = v.copy()
+    lo = np.full(3, -np.inf)
+    hi = np.full(3, np.inf)
+    if flight.geofence is not None:
+        lo[:] = flight.geofence.min
+        hi[:] = flight.geofence.max
+    lo[2] = max(lo[2], ground + flight.min_altitude)
+    room_lo = (lo - positions) / LIMIT_LOOKAHEAD_S  # ≤ 0 inside: the most negative velocity
+    room_hi = (hi - positions) / LIMIT_LOOKAHEAD_S  # ≥ 0 inside
+    v = np.maximum(v, room_lo)
+    v = np.minimum(v, np.maximum(room_hi, room_lo))
+    return v
+
+
+def yaw_degrees(v_enu: FloatArray, previous: float, flight: FlightConfig) -> float:
+    """MAVLink yaw (degrees clockwise from north) for one setpoint: ``fixed`` keeps north;
+    ``along_track`` faces the horizontal velocity (``yaw_ned = π/2 − ψ_enu``)."""
+    if flight.yaw == "fixed":
+        return 0.0
+    if math.hypot(v_enu[0], v_enu[1]) < YAW_MIN_SPEED:
+        return previous
+    return math.degrees(math.pi / 2 - math.atan2(v_enu[1], v_enu[0])) % 360.0
+
+
+@dataclass(frozen=True)
+class SetpointLaw:
+    """The setpoint law of one mission: what :func:`velocity_commands` needs besides a tick.
+
+    Build it with :meth:`for_mission`; call :meth:`mission` for a mission-phase tick (the
+    formation: leader to the goal, followers to their slots) and :meth:`explicit` for a tick
+    to explicit targets (form-up, return legs).
+    """
+
+    flight: FlightConfig
+    ground: float
+    obstacles: Obstacles
+    vehicle_radius: float
+    leader: int
+    is_follower: np.ndarray
+    offsets: FloatArray
+
+    @classmethod
+    def for_mission(cls, mission: Mission) -> SetpointLaw:
+        return cls(
+            flight=mission.flight,
+            ground=float(mission.ground or 0.0),
+            obstacles=Obstacles.from_specs(mission.obstacles),
+            vehicle_radius=mission.planner.vehicle_radius,
+            leader=mission.leader_index,
+            is_follower=np.array([not v.is_leader for v in mission.vehicles]),
+            offsets=mission.slot_offsets,
+        )
+
+    def formation_errors(self, positions: FloatArray) -> FloatArray:
+        """(n,) each follower's distance to its slot (the leader's: 0)."""
+        return formation.formation_errors(positions, self.offsets, self.leader)
+
+    def mission(
+        self,
+        commands: Commands,
+        positions: FloatArray,
+        previous: FloatArray,
+        dt: float,
+        active: np.ndarray,
+    ) -> FloatArray:
+        """ENU setpoints (n, 3) of a mission-phase tick; ``active``: the vehicles commanded."""
+        return self._tick(commands, positions, previous, dt, active, formation=True)
+
+    def explicit(
+        self,
+        commands: Commands,
+        positions: FloatArray,
+        previous: FloatArray,
+        dt: float,
+        active: np.ndarray,
+    ) -> FloatArray:
+        """ENU setpoints (n, 3) of a tick to explicit targets (form-up, return legs)."""
+        return self._tick(commands, positions, previous, dt, active, formation=False)
+
+    def _tick(
+        self,
+        commands: Commands,
+        positions: FloatArray,
+        previous: FloatArray,
+        dt: float,
+        active: np.ndarray,
+        *,
+        formation: bool,
+    ) -> FloatArray:
+        return velocity_commands(
+            commands,
+            positions,
+            previous,
+            self.flight,
+            self.ground,
+            dt,
+            followers=self.is_follower & active if formation else None,
+            leader=self.leader,
+            formation_error=self.formation_errors(positions) if formation else None,
+            obstacles=self.obstacles,
+            vehicle_radius=self.vehicle_radius,
+            active=active,
+        )

@@ -1,0 +1,421 @@
+"""Obstacle geometry: the paper's distances, their gradients, and true 3-D clearances.
+
+Obstacles are vertical cylinders and cones standing on the xOy plane (ENU, z up), both
+extending downward unchanged (docs/design.md §4.1: below z = 0 the formulas continue):
+
+* cylinder *j*: horizontal distance to the axis ≤ r_j for z ≤ h_j;
+* cone *j*: horizontal distance to the axis ≤ r_j (h_j − z)/h_j for z ≤ h_j (apex at h_j).
+  The paper's "z > h" domain for the cone is a typo (docs/design.md §4.1).
+
+Two distances are used, deliberately different (docs/design.md §4.2):
+
+* :func:`paper_distance` is the paper's ρ_obs: horizontal distance to the axis minus the
+  radius at the drone's height, ∞ above the top. It drives the potentials. With ``cap=True``
+  (the ``cap_repulsion`` fix) the distance above the top is the true distance to the top
+  instead of ∞, continuous with ρ_obs at z = h.
+* :func:`clearance` is the signed true 3-D Euclidean distance to the solid (negative inside).
+  Collisions and reported clearances use it.
+
+All functions work on *pairs*: ``pi`` indexes drones, ``pj`` indexes obstacles, so the
+same code serves a dense (drones × obstacles) pass and a pruned one (:class:`PairIndex`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+#: Below this horizontal distance to an axis the horizontal gradient is undefined; it is
+#: taken as zero there (a drone exactly on an axis is inside the obstacle anyway).
+AXIS_EPS = 1e-12
+
+#: Obstacle counts up to this use a dense drones × obstacles pass; above it a k-d tree
+#: prunes pairs. Measured in benchmarks/bench_planner.py: the tree pays off from ~50.
+DENSE_MAX_OBSTACLES = 48
+
+
+class ObstacleLike(Protocol):
+    """What :meth:`Obstacles.from_specs` needs of one obstacle (e.g. ``mission.Obstacle``)."""
+
+    @property
+    def type(self) -> str: ...
+
+    @property
+    def center(self) -> Sequence[float]: ...
+
+    @property
+    def radius(self) -> float: ...
+
+    @property
+    def height(self) -> float: ...
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacles:
+    """A set of *m* obstacles as arrays.
+
+    Attributes
+    ----------
+    center : (m, 2) axis position (x, y)
+    radius : (m,) base radius r
+    height : (m,) height h (top of a cylinder, apex of a cone)
+    is_cone : (m,) True for cones
+    """
+
+    center: FloatArray
+    radius: FloatArray
+    height: FloatArray
+    is_cone: NDArray[np.bool_]
+    # Derived, per obstacle: r_eff(z) = rim + slope · (z − h), i.e. the radius at the top
+    # (r for cylinders, 0 at a cone's apex) and d r_eff / d z (0 for cylinders, −r/h for cones).
+    rim: FloatArray = field(init=False, repr=False)
+    slope: FloatArray = field(init=False, repr=False)
+    # sqrt(1 + slope²): the true clearance is at least the paper distance / slant below the top.
+    slant: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        m = len(self.radius)
+        if self.center.shape != (m, 2) or self.height.shape != (m,) or self.is_cone.shape != (m,):
+            raise ValueError(
+                f"obstacle arrays disagree: center {self.center.shape}, radius {(m,)}, "
+                f"height {self.height.shape}, is_cone {self.is_cone.shape}"
+            )
+        if m and (np.any(self.radius <= 0) or np.any(self.height <= 0)):
+            raise ValueError("obstacle radius and height must be > 0")
+        object.__setattr__(self, "rim", np.where(self.is_cone, 0.0, self.radius))
+        object.__setattr__(self, "slope", np.where(self.is_cone, -self.radius / self.height, 0.0))
+        object.__setattr__(self, "slant", np.sqrt(1.0 + self.slope * self.slope))
+
+    def __len__(self) -> int:
+        return len(self.radius)
+
+    @classmethod
+    def from_arrays(
+        cls,
+        center: object,
+        radius: object,
+        height: object,
+        is_cone: object,
+    ) -> Obstacles:
+        return cls(
+            center=np.asarray(center, dtype=float).reshape(-1, 2),
+            radius=np.asarray(radius, dtype=float).reshape(-1),
+            height=np.asarray(height, dtype=float).reshape(-1),
+            is_cone=np.asarray(is_cone, dtype=bool).reshape(-1),
+        )
+
+    @classmethod
+    def from_specs(cls, specs: Sequence[ObstacleLike]) -> Obstacles:
+        """Build from mission obstacles (anything with type, center, radius, height)."""
+        return cls.from_arrays(
+            [list(s.center) for s in specs] if specs else np.zeros((0, 2)),
+            [s.radius for s in specs],
+            [s.height for s in specs],
+            [s.type == "cone" for s in specs],
+        )
+
+    @classmethod
+    def empty(cls) -> Obstacles:
+        return cls.from_arrays(np.zeros((0, 2)), [], [], [])
+
+    def effective_radius(self, z: FloatArray, pj: IntArray) -> FloatArray:
+        """Radius of obstacle ``pj[k]`` at height ``z[k]`` (r, or r(h − z)/h for a cone).
+
+        Above a cone's apex this is negative; callers only use it for z ≤ h.
+        """
+        return self.rim[pj] + self.slope[pj] * (z - self.height[pj])
+
+
+def check_points(points: object, name: str = "positions") -> FloatArray:
+    """Coerce to a float (n, 3) array or raise ``ValueError`` naming the shape."""
+    arr = np.asarray(points, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (n, 3), got {arr.shape}")
+    return arr
+
+
+def dense_pairs(n: int, m: int) -> tuple[IntArray, IntArray]:
+    """All (drone, obstacle) pairs, drone-major: ``pi = [0]*m + [1]*m + …``."""
+    return np.repeat(np.arange(n), m), np.tile(np.arange(m), n)
+
+
+@dataclass(frozen=True, slots=True)
+class PairGeometry:
+    """Per-pair horizontal geometry, shared by the distance functions.
+
+    ``ux, uy`` is the horizontal unit vector from the axis to the drone (0 on the axis).
+    """
+
+    dz: FloatArray  # z − h
+    rho_xy: FloatArray  # horizontal distance to the axis
+    ux: FloatArray
+    uy: FloatArray
+
+
+def pair_geometry(points: FloatArray, obs: Obstacles, pi: IntArray, pj: IntArray) -> PairGeometry:
+    p = points[pi]
+    dx = p[:, 0] - obs.center[pj, 0]
+    dy = p[:, 1] - obs.center[pj, 1]
+    rho_xy = np.hypot(dx, dy)
+    # Exactly on the axis dx = dy = 0, so the guarded division gives a zero direction.
+    inv = 1.0 / np.maximum(rho_xy, AXIS_EPS)
+    return PairGeometry(p[:, 2] - obs.height[pj], rho_xy, dx * inv, dy * inv)
+
+
+def paper_distance(
+    points: FloatArray,
+    obs: Obstacles,
+    pi: IntArray,
+    pj: IntArray,
+    *,
+    cap: bool = False,
+) -> tuple[FloatArray, FloatArray]:
+    """The paper's ρ_obs and its gradient ∂ρ_obs/∂X for each pair.
+
+    Parameters
+    ----------
+    points : (n, 3) drone positions
+    pi, pj : (P,) drone and obstacle index of each pair
+    cap : above the top, use the true distance to the top (cap or apex) instead of ∞
+
+    Returns
+    -------
+    rho : (P,) ρ_obs; ``inf`` above the top unless ``cap``
+    grad : (P, 3) ∂ρ_obs/∂X (zero where ρ is infinite)
+    """
+    g = pair_geometry(points, obs, pi, pj)
+    r_eff = obs.rim[pj] + obs.slope[pj] * g.dz
+    below = g.dz <= 0.0
+    if below.all():
+        grad = np.empty((len(pi), 3))
+        grad[:, 0], grad[:, 1], grad[:, 2] = g.ux, g.uy, -obs.slope[pj]
+        return g.rho_xy - r_eff, grad
+    rho = np.where(below, g.rho_xy - r_eff, np.inf)
+    grad = np.empty((len(pi), 3))
+    grad[:, 0] = np.where(below, g.ux, 0.0)
+    grad[:, 1] = np.where(below, g.uy, 0.0)
+    # ∂(−r_eff)/∂z = −slope: r/h for a cone, 0 for a cylinder.
+    grad[:, 2] = np.where(below, -obs.slope[pj], 0.0)
+    if cap and not below.all():
+        above = ~below
+        rho_a, grad_a = _top_distance(g, obs, pj, above)
+        rho[above] = rho_a
+        grad[above] = grad_a
+    return rho, grad
+
+
+def _top_distance(
+    g: PairGeometry, obs: Obstacles, pj: IntArray, sel: NDArray[np.bool_]
+) -> tuple[FloatArray, FloatArray]:
+    """True distance from points above the top (dz > 0) to the top, with its gradient.
+
+    Cylinder: to the cap disc (straight down inside the rim, to the rim edge outside it).
+    Cone: to the apex.
+    """
+    dz = g.dz[sel]
+    ux, uy = g.ux[sel], g.uy[sel]
+    # Horizontal excess over the rim: the cap's radius for cylinders, 0 (apex) for cones.
+    over = np.maximum(g.rho_xy[sel] - obs.rim[pj[sel]], 0.0)
+    rho = np.hypot(over, dz)
+    inv = 1.0 / rho  # dz > 0 so rho > 0
+    grad = np.stack((over * ux * inv, over * uy * inv, dz * inv), axis=1)
+    return rho, grad
+
+
+def clearance(
+    points: FloatArray, obs: Obstacles, pi: IntArray, pj: IntArray
+) -> tuple[FloatArray, FloatArray]:
+    """Signed true 3-D distance from each drone to each obstacle solid, and its gradient.
+
+    Returns
+    -------
+    dist : (P,) Euclidean distance to the solid, negative inside (minus the depth)
+    normal : (P, 3) gradient of ``dist`` (the outward unit normal of the nearest surface)
+    """
+    g = pair_geometry(points, obs, pi, pj)
+    n_pairs = len(pi)
+    dist = np.empty(n_pairs)
+    normal = np.zeros((n_pairs, 3))
+    cone = obs.is_cone[pj]
+    r = obs.radius[pj]
+    cyl = ~cone
+    if cyl.any():
+        dz, rxy = g.dz[cyl], g.rho_xy[cyl]
+        side = rxy - r[cyl]
+        nx, ny = g.ux[cyl], g.uy[cyl]
+        d = np.empty(len(dz))
+        nrm = np.zeros((len(dz), 3))
+        # Below the top: the side (outside) or the nearer of side and top (inside).
+        low = dz <= 0
+        top_nearer = low & (side < 0) & (dz > side)
+        sidewards = low & ~top_nearer
+        d[sidewards] = side[sidewards]
+        nrm[sidewards, 0], nrm[sidewards, 1] = nx[sidewards], ny[sidewards]
+        d[top_nearer] = dz[top_nearer]
+        nrm[top_nearer, 2] = 1.0
+        # Above the top: straight down onto the cap, or onto the rim edge.
+        high = ~low
+        over = np.maximum(side[high], 0.0)
+        dh = np.hypot(over, dz[high])
+        d[high] = dh
+        nrm[high, 0] = over * nx[high] / dh
+        nrm[high, 1] = over * ny[high] / dh
+        nrm[high, 2] = dz[high] / dh
+        dist[cyl], normal[cyl] = d, nrm
+    if cone.any():
+        dz, rxy = g.dz[cone], g.rho_xy[cone]
+        k = r[cone] / obs.height[pj[cone]]  # tan of the half-angle
+        s = np.sqrt(1.0 + k * k)
+        # Position of the foot along the slanted generator, from the apex downwards.
+        t = (rxy * k - dz) / s
+        apex = t <= 0
+        d = np.empty(len(dz))
+        nrm = np.zeros((len(dz), 3))
+        da = np.hypot(rxy[apex], dz[apex])
+        d[apex] = da
+        inv = 1.0 / np.maximum(da, AXIS_EPS)
+        nrm[apex, 0] = rxy[apex] * g.ux[cone][apex] * inv
+        nrm[apex, 1] = rxy[apex] * g.uy[cone][apex] * inv
+        nrm[apex, 2] = dz[apex] * inv
+        sl = ~apex
+        d[sl] = (rxy[sl] + k[sl] * dz[sl]) / s[sl]
+        nrm[sl, 0] = g.ux[cone][sl] / s[sl]
+        nrm[sl, 1] = g.uy[cone][sl] / s[sl]
+        nrm[sl, 2] = k[sl] / s[sl]
+        dist[cone], normal[cone] = d, nrm
+    return dist, normal
+
+
+#: Groups (independent problems planned in one batch, e.g. evaluation trials) are moved this
+#: far apart along x in the neighbour search only, so no pair crosses groups. The geometry
+#: itself is always computed in the true coordinates.
+GROUP_SPACING = 1.0e7
+
+
+def _shifted(xy: FloatArray, groups: IntArray | None) -> FloatArray:
+    if groups is None:
+        return xy
+    out = np.array(xy, dtype=float)
+    out[:, 0] += groups * GROUP_SPACING
+    return out
+
+
+def near_pairs(
+    points: FloatArray, obs: Obstacles, pi: IntArray, pj: IntArray, reach: float
+) -> NDArray[np.bool_]:
+    """A cheap superset test: pairs whose true clearance may be below ``reach``.
+
+    Uses the horizontal distance to the obstacle's widest point at or below the drone's
+    height, which divided by the slant bounds the true clearance from below.
+    """
+    p = points[pi]
+    rho_xy = np.hypot(p[:, 0] - obs.center[pj, 0], p[:, 1] - obs.center[pj, 1])
+    dz = np.minimum(p[:, 2] - obs.height[pj], 0.0)
+    near: NDArray[np.bool_] = rho_xy - (obs.rim[pj] + obs.slope[pj] * dz) < reach * obs.slant[pj]
+    return near
+
+
+class PairIndex:
+    """Finds the (drone, obstacle) pairs that can interact within a reach.
+
+    Dense for few obstacles; a 2-D k-d tree over the axes otherwise. The query radius is the
+    reach plus the largest effective radius at the lowest drone (a cone widens downwards),
+    so no pair within ``reach`` (by the paper's distance or the true clearance) is missed.
+    With ``groups`` (obstacle → group id), drones only pair with obstacles of their group.
+    """
+
+    def __init__(
+        self,
+        obs: Obstacles,
+        groups: IntArray | None = None,
+        dense_max: int = DENSE_MAX_OBSTACLES,
+    ) -> None:
+        self.obs = obs
+        self.groups = groups
+        self.dense = len(obs) <= dense_max and groups is None
+        self._tree = None if self.dense or len(obs) == 0 else cKDTree(_shifted(obs.center, groups))
+        self._dense_cache: dict[int, tuple[IntArray, IntArray]] = {}
+
+    def pairs(
+        self, points: FloatArray, reach: float, groups: IntArray | None = None
+    ) -> tuple[IntArray, IntArray]:
+        """(drone, obstacle) index pairs; dense drone-major layout when ``self.dense``."""
+        n, m = len(points), len(self.obs)
+        if m == 0 or n == 0:
+            empty = np.zeros(0, dtype=np.intp)
+            return empty, empty
+        if self._tree is None:
+            cached = self._dense_cache.get(n)
+            if cached is None:
+                cached = dense_pairs(n, m)
+                self._dense_cache[n] = cached
+            return cached
+        z_min = float(points[:, 2].min())
+        widest = float(
+            np.max(self.obs.rim + self.obs.slope * np.minimum(z_min - self.obs.height, 0.0))
+        )
+        hits = self._tree.query_ball_point(
+            _shifted(points[:, :2], groups), reach + widest, return_sorted=False
+        )
+        counts = np.fromiter((len(h) for h in hits), dtype=np.intp, count=n)
+        total = int(counts.sum())
+        if total == 0:
+            empty = np.zeros(0, dtype=np.intp)
+            return empty, empty
+        pi = np.repeat(np.arange(n), counts)
+        pj = np.fromiter((j for h in hits for j in h), dtype=np.intp, count=total)
+        return pi, pj
+
+
+def drone_pairs(
+    points: FloatArray, reach: float, groups: IntArray | None = None
+) -> tuple[IntArray, IntArray]:
+    """Unordered drone pairs (i < k) that may be closer than ``reach``, within groups."""
+    n = len(points)
+    if n <= 64 and groups is None:
+        i, k = np.triu_indices(n, 1)
+        return i.astype(np.intp), k.astype(np.intp)
+    shifted = (
+        points
+        if groups is None
+        else np.column_stack((_shifted(points[:, :2], groups), points[:, 2]))
+    )
+    found = cKDTree(shifted).query_pairs(reach, output_type="ndarray")
+    return found[:, 0].astype(np.intp), found[:, 1].astype(np.intp)
+
+
+#: Clearance tables are computed this many (point, obstacle) pairs at a time (memory bound).
+CLEARANCE_CHUNK_PAIRS = 200_000
+
+
+def clearances(points: FloatArray, obs: Obstacles) -> FloatArray:
+    """(k, m) true clearance of each point to each obstacle, in bounded-memory chunks."""
+    k, m = len(points), len(obs)
+    out = np.empty((k, m))
+    size = max(1, CLEARANCE_CHUNK_PAIRS // max(m, 1))
+    for s in range(0, k, size):
+        pts = points[s : s + size]
+        pi, pj = dense_pairs(len(pts), m)
+        dist, _ = clearance(pts, obs, pi, pj)
+        out[s : s + size] = dist.reshape(len(pts), m)
+    return out
+
+
+def min_clearance(points: FloatArray, obs: Obstacles) -> FloatArray:
+    """(k,) each point's minimum true clearance over all obstacles (``inf`` with none)."""
+    k, m = len(points), len(obs)
+    if m == 0:
+        return np.full(k, np.inf)
+    best = np.empty(k)
+    size = max(1, CLEARANCE_CHUNK_PAIRS // m)
+    for s in range(0, k, size):
+        best[s : s + size] = clearances(points[s : s + size], obs).min(axis=1)
+    return best

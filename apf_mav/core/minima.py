@@ -1,0 +1,180 @@
+"""Local minima: detection and the escapes.
+
+Detection
+    The paper's test is |U_all(t+1) − U_all(t)| < U_min. At a fixed step d a trapped drone
+    bounces between two points and ΔU alternates without getting small, so ``robust`` adds a
+    *progress detector*: a drone whose net displacement over the last ``trap_window`` metres
+    flown is below ``trap_ratio`` of that distance is trapped. Both are distance-based and
+    evaluated on fresh samples only, so offline and in flight they mean the same
+    (docs/design.md §4.10).
+
+Type 1 (one obstacle within ρ_0)
+    The obstacle's repulsive force is rotated about the vertical by ±θ, θ = arcsin(r_j/ρ),
+    keeping its magnitude; ρ is read as the distance to the axis (the tangent half-angle,
+    docs/design.md §4.5). Side rule: the drone passes the obstacle on the side away from the
+    obstacle's axis as seen on the line drone → target, i.e. the rotation sign is the sign of
+    cross_z(X_g − X, C − X) (+1, counter-clockwise, when the axis is exactly on the line).
+    The paper gives no duration: the escape lasts ``escape_distance`` metres flown.
+
+Type 2 (several obstacles within ρ_0)
+    F_obs = Σ_j F_obs^j · ρ_j / Σ_k ρ_k over the obstacles within ρ_0 (ρ = ∞ outside,
+    docs/design.md §4.7). NOTE the paper's own contradiction: the text says closer obstacles get
+    priority, but weights ρ_j/Σρ favour *farther* ones. ``paper`` implements the formula as
+    written.
+
+Tangent escape (``robust``'s ``tangent_escape``)
+    Boundary following: the drone flies along the horizontal tangent of the total
+    repulsion (side chosen with the same rule as Type 1), held near ρ_0/2 from the nearest
+    surface, until it has flown ``escape_distance``, is closer to its target than where it
+    was trapped, and the way to the target no longer points into the obstacles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from apf_mav.core.fields import RHO_FLOOR
+from apf_mav.core.geometry import FloatArray
+
+#: Escape kinds recorded in the planner state.
+NONE, TYPE1, TYPE2, TANGENT = 0, 1, 2, 3
+ESCAPE_NAMES = {NONE: "none", TYPE1: "type1", TYPE2: "type2", TANGENT: "tangent"}
+
+#: Horizontal vectors shorter than this have no direction.
+DIR_EPS = 1e-12
+
+
+def rotate_z(vectors: FloatArray, angles: FloatArray) -> FloatArray:
+    """Rotate (k, 3) vectors about the vertical by (k,) angles (counter-clockwise > 0)."""
+    c, s = np.cos(angles), np.sin(angles)
+    out = vectors.copy()
+    out[:, 0] = c * vectors[:, 0] - s * vectors[:, 1]
+    out[:, 1] = s * vectors[:, 0] + c * vectors[:, 1]
+    return out
+
+
+def type1_angle(rho_axis: FloatArray, radius_at_z: FloatArray) -> FloatArray:
+    """θ = arcsin(r_j / ρ_axis), ρ_axis the horizontal distance to the axis (≥ r inside: π/2)."""
+    ratio = np.clip(radius_at_z / np.maximum(rho_axis, DIR_EPS), 0.0, 1.0)
+    return np.arcsin(ratio)
+
+
+def side_sign(positions: FloatArray, targets: FloatArray, centers: FloatArray) -> FloatArray:
+    """±1 per drone: sign of cross_z(X_g − X, C − X), +1 when zero (see module docs)."""
+    gx, gy = targets[:, 0] - positions[:, 0], targets[:, 1] - positions[:, 1]
+    cx, cy = centers[:, 0] - positions[:, 0], centers[:, 1] - positions[:, 1]
+    cross = gx * cy - gy * cx
+    return np.where(cross < 0, -1.0, 1.0)
+
+
+def type2_weights(rho: FloatArray, pi: np.ndarray, n: int, active: np.ndarray) -> FloatArray:
+    """The paper's weights ρ_j / Σ_k ρ_k over active pairs of each drone (0 for inactive)."""
+    # Floored like the potentials: inside an obstacle (ρ ≤ 0) a weight must not turn negative
+    # and flip that obstacle's push inwards.
+    r = np.where(active, np.maximum(rho, RHO_FLOOR), 0.0)
+    total = np.bincount(pi, r, n)[pi]
+    return np.where(active & (total > 0), r / np.where(total > 0, total, 1.0), 0.0)
+
+
+def tangent_direction(
+    repulsion: FloatArray,
+    sign: FloatArray,
+    nearest_gap: FloatArray,
+    keep: float,
+) -> FloatArray:
+    """Boundary-following direction (k, 3) (horizontal, not normalised).
+
+    Parameters
+    ----------
+    repulsion : (k, 3) total obstacle repulsion; its horizontal part is the outward normal
+    sign : (k,) ±1, the side (+1: normal rotated counter-clockwise by 90°)
+    nearest_gap : (k,) paper distance to the nearest active obstacle
+    keep : the distance from the surface the escape holds (ρ_0 / 2)
+    """
+    nx, ny = repulsion[:, 0], repulsion[:, 1]
+    norm = np.hypot(nx, ny)
+    ok = norm > DIR_EPS
+    inv = np.where(ok, 1.0 / np.where(ok, norm, 1.0), 0.0)
+    nx, ny = nx * inv, ny * inv
+    # Push out when closer than `keep`, pull in when farther: holds the boundary.
+    c = np.clip((keep - nearest_gap) / keep, -1.0, 1.0)
+    out = np.zeros_like(repulsion)
+    out[:, 0] = -sign * ny + c * nx
+    out[:, 1] = sign * nx + c * ny
+    return out
+
+
+class Breadcrumbs:
+    """Progress-detector memory: per drone, a ring of positions spaced by distance flown.
+
+    Pure data with copy-on-write helpers; lives inside the planner state.
+    """
+
+    SLOTS = 17
+
+    __slots__ = ("count", "dist", "due", "head", "pos")
+
+    def __init__(self, n: int) -> None:
+        self.pos = np.zeros((n, self.SLOTS, 3))
+        self.dist = np.zeros((n, self.SLOTS))
+        self.head = np.zeros(n, dtype=np.intp)  # next slot to write
+        self.count = np.zeros(n, dtype=np.intp)
+        self.due = np.zeros(n)  # distance flown at which the next crumb drops
+
+    def copy(self) -> Breadcrumbs:
+        out = Breadcrumbs.__new__(Breadcrumbs)
+        out.pos, out.dist = self.pos.copy(), self.dist.copy()
+        out.head, out.count, out.due = self.head.copy(), self.count.copy(), self.due.copy()
+        return out
+
+    def update(
+        self, positions: FloatArray, travelled: FloatArray, fresh: np.ndarray, spacing: float
+    ) -> np.ndarray | None:
+        """Drop a crumb for every fresh drone that has flown ``spacing`` since its last one.
+
+        Returns the drones that got one (their trap test may have changed), or None.
+        """
+        due = fresh & (travelled >= self.due)
+        return self.drop(positions, travelled, due, spacing) if due.any() else None
+
+    def drop(
+        self, positions: FloatArray, travelled: FloatArray, dropped: np.ndarray, spacing: float
+    ) -> np.ndarray:
+        """Drop a crumb for the ``dropped`` drones (in place); returns ``dropped``."""
+        idx = np.flatnonzero(dropped)
+        h = self.head[idx]
+        self.pos[idx, h] = positions[idx]
+        self.dist[idx, h] = travelled[idx]
+        self.head[idx] = (h + 1) % self.SLOTS
+        self.count[idx] = np.minimum(self.count[idx] + 1, self.SLOTS)
+        self.due[idx] = travelled[idx] + spacing
+        return dropped
+
+    def trapped(
+        self,
+        positions: FloatArray,
+        travelled: FloatArray,
+        window: float,
+        ratio: float,
+        only: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Drones whose net displacement over ≥ ``window`` metres flown is < ratio × flown.
+
+        ``only`` restricts the test to some drones (the others are reported not trapped).
+        """
+        n = len(positions)
+        stuck = np.zeros(n, dtype=bool)
+        full = self.count == self.SLOTS
+        rows = np.flatnonzero(full if only is None else full & only)
+        if len(rows) == 0:
+            return stuck
+        oldest = self.head[rows]  # the slot written next holds the oldest crumb
+        span = travelled[rows] - self.dist[rows, oldest]
+        diff = positions[rows] - self.pos[rows, oldest]
+        net = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        stuck[rows] = (span >= window) & (net < ratio * span)
+        return stuck
+
+    def reset(self, mask: np.ndarray) -> None:
+        self.count[mask] = 0
+        self.due[mask] = 0.0

@@ -1,0 +1,128 @@
+"""One vehicle as the flight sees it: the :class:`VehicleLink` contract and the live
+:class:`VehicleState` behind it.
+
+The flight talks to every vehicle through :class:`VehicleLink` only; its MAVSDK 4
+implementation is :mod:`~apf_mav.flight.mavsdk_link`, and nothing else imports mavsdk.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Any, Protocol
+
+from apf_mav.mavlink import Autopilot, Param, point_to_enu
+from apf_mav.mavlink.protocol import LANDED_IN_AIR
+from apf_mav.mission import Origin
+
+__all__ = ["POLL_S", "Record", "Sample", "VehicleLink", "VehicleState", "poll_until"]
+
+#: How often waits on a vehicle's state look at it (s).
+POLL_S = 0.05
+
+
+@dataclass(frozen=True, slots=True)
+class Sample:
+    """One position sample as received: geodetic (lat °, lon °, alt m AMSL), NED velocity,
+    when it arrived (``time.monotonic()``). ``enu`` converts it (the flight converts the
+    whole fleet's samples at once with
+    :func:`~apf_mav.mavlink.frames.geodetic_to_enu`; MAVSDK's threads never do)."""
+
+    seq: int
+    geodetic: tuple[float, float, float]
+    velocity_ned: tuple[float, float, float]
+    received: float
+    origin: Origin
+
+    @property
+    def enu(self) -> tuple[float, float, float]:
+        return point_to_enu(self.origin, *self.geodetic)
+
+
+@dataclass
+class VehicleState:
+    """A vehicle's live state; written by MAVSDK's threads, one immutable value at a time."""
+
+    system_id: int
+    sample: Sample | None = None
+    armed: bool = False
+    mode: str = "UNKNOWN"
+    landed_state: int = 0  # MAV_LANDED_STATE: 1 on ground, 2 in air, 3 takeoff, 4 landing
+    battery: float = math.nan  # 0..1
+    sensors_ok: bool = False
+    gps_ok: bool = False
+    armable: bool = False
+    home: tuple[float, float, float] | None = None  # lat, lon, alt
+    autopilot: int = 0
+    last_heard: float = -math.inf  # monotonic time of the last message of any kind
+    statustexts: deque[str] = field(default_factory=lambda: deque(maxlen=20))
+    texts_heard: int = 0  # STATUSTEXTs received so far (the deque keeps the last 20)
+
+    @property
+    def in_air(self) -> bool:
+        return self.landed_state in LANDED_IN_AIR
+
+    def link_age(self, now: float | None = None) -> float:
+        return (time.monotonic() if now is None else now) - self.last_heard
+
+    def said_since(self, count: int) -> str | None:
+        """The latest STATUSTEXT if any came after the first ``count`` (see texts_heard)."""
+        if self.texts_heard > count and self.statustexts:
+            return self.statustexts[-1]
+        return None
+
+
+#: A record for the .tlog: (unix µs, system id, component id, message name, fields).
+Record = tuple[int, int, int, str, dict[str, Any]]
+
+
+class VehicleLink(Protocol):
+    """One vehicle, whatever carries it. Every method names the vehicle in its errors.
+
+    An async context manager: leaving it — normally, on an error or on cancellation —
+    leaves the vehicle holding (in the air) or as it was (on the ground).
+    """
+
+    name: str
+    system_id: int
+    state: VehicleState
+    autopilot: Autopilot
+    setpoints_sent: int
+
+    async def wait_ready(self, within: float) -> None: ...
+    async def set_params(self, params: Sequence[Param]) -> None: ...
+    async def request_position_rate(self, hz: float) -> None: ...
+    async def arm(self) -> None: ...
+    async def takeoff(self, altitude: float) -> None: ...
+    async def start_offboard(self) -> None: ...
+    def send_velocity(self, ned: tuple[float, float, float], yaw_deg: float) -> None: ...
+    async def hold(self) -> None: ...
+    async def land(self) -> None: ...
+    async def disarm(self) -> None: ...
+    def emergency_zero(self) -> None: ...
+    def emergency_hold(self) -> None: ...
+    async def __aenter__(self) -> VehicleLink: ...
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None: ...
+
+
+async def poll_until(done: Callable[[], bool], within: float, period: float = POLL_S) -> bool:
+    """Wait until ``done()`` is true, looking every ``period`` s; False if it is not within
+    ``within`` s. Vehicle states are written by MAVSDK's threads, which cannot set an
+    asyncio event: the waits poll."""
+    with contextlib.suppress(TimeoutError):
+        async with asyncio.timeout(within):
+            while not done():  # noqa: ASYNC110 (polled: see the docstring)
+                await asyncio.sleep(period)
+            return True
+    return False

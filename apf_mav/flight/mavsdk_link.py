@@ -1,0 +1,447 @@
+"""The MAVSDK 4 implementation of :class:`~apf_mav.flight.link.VehicleLink`.
+
+:class:`MavsdkFleet` owns the one ``Mavsdk`` of the whole fleet (one connection per
+vehicle, systems told apart by ``get_system_id()``, docs/design.md §5) and hands out a
+:class:`MavsdkVehicleLink` per vehicle.
+
+Threads. MAVSDK calls back on its own threads; the callbacks here only parse the message
+fields and assign immutable values (a tuple per position sample), so the event loop and the
+watchdog thread read a consistent :class:`VehicleState` without locks. Blocking MAVSDK calls
+(arm, takeoff, mode changes, parameters) run in an executor sized for the fleet, so that 50
+vehicles' commands never queue in front of each other; velocity setpoints are a
+non-blocking C call (≈ 2 µs, measured) and are made directly, from the loop or from the
+watchdog thread.
+
+Frames. Positions come from GLOBAL_POSITION_INT (lat, lon, alt AMSL) converted to the
+mission's ENU frame, never from a vehicle's own local NED frame (each has its own origin).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import functools
+import json
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import AsyncExitStack
+from types import TracebackType
+from typing import Any, TypeVar
+
+from apf_mav.errors import CommandError, FlightError, FlightTimeoutError, NotReadyError
+from apf_mav.flight.link import POLL_S, Record, Sample, VehicleState, poll_until
+from apf_mav.mavlink import PX4, Autopilot, Param, autopilot_for
+from apf_mav.mavlink.protocol import (
+    MAV_MODE_FLAG_SAFETY_ARMED,
+    SENSOR_GPS,
+    SENSOR_HEALTH_BASIC,
+    SENSOR_PREARM_CHECK,
+)
+from apf_mav.mission import Origin
+
+__all__ = ["RECORDED", "MavsdkFleet", "MavsdkVehicleLink"]
+
+T = TypeVar("T")
+
+#: Messages recorded from each vehicle (re-encoded into the .tlog) and parsed for its state.
+RECORDED = (
+    "HEARTBEAT",
+    "SYS_STATUS",
+    "EXTENDED_SYS_STATE",
+    "GLOBAL_POSITION_INT",
+    "HOME_POSITION",
+    "BATTERY_STATUS",
+    "STATUSTEXT",
+    "COMMAND_ACK",
+)
+
+#: Seconds the setpoint stream flows before the switch to offboard (PX4 wants > 2 Hz first).
+OFFBOARD_PRIME_S = 1.0
+#: Seconds a best-effort safety command (hold, land) may take on a link's exit.
+EXIT_COMMAND_TIMEOUT_S = 3.0
+#: Telemetry older than this (s) does not count as "heard" for readiness.
+READY_TELEMETRY_AGE_S = 2.0
+#: How long a refused command waits for the autopilot to say why (STATUSTEXT), in s.
+REASON_WAIT_S = 0.5
+#: The controller's own MAVLink component id (MAV_COMP_ID_ONBOARD_COMPUTER).
+CONTROLLER_COMPONENT = 191
+#: The autopilot's component id; HEARTBEATs of others (a camera, a gimbal) are not its mode.
+AUTOPILOT_COMPONENT = 1
+
+
+class MavsdkVehicleLink:
+    """:class:`VehicleLink` over one MAVSDK ``System``; built by :class:`MavsdkFleet`."""
+
+    def __init__(
+        self,
+        name: str,
+        system: Any,
+        origin: Origin,
+        executor: ThreadPoolExecutor,
+        record: Callable[[Record], None] | None = None,
+    ) -> None:
+        from mavsdk.plugins.action import Action
+        from mavsdk.plugins.mavlink_direct import MavlinkDirect
+        from mavsdk.plugins.offboard import Offboard
+        from mavsdk.plugins.param import Param as ParamPlugin
+        from mavsdk.plugins.telemetry import Telemetry
+
+        self.name = name
+        self.system = system
+        raw = system._system
+        self.system_id = int(raw.get_system_id())
+        self.state = VehicleState(self.system_id)
+        self.autopilot: Autopilot = PX4  # until the first HEARTBEAT says otherwise
+        self._origin = origin
+        self._executor = executor
+        self._record = record
+        self._telemetry = Telemetry(raw)
+        self._action = Action(raw)
+        self._offboard = Offboard(raw)
+        self._param = ParamPlugin(raw)
+        self._direct = MavlinkDirect(raw)
+        self._seq = 0
+        self._lock = threading.Lock()
+        self.offboard_started = False
+        self.setpoints_sent = 0
+        self.last_setpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._subs: list[Any] = []
+        for name_ in RECORDED:
+            self._subs.append(self._direct.subscribe_message(name_, self._on_message))
+
+    # -- telemetry ---------------------------------------------------------------------------
+    def _on_message(self, msg: Any, _user: Any) -> None:
+        """MAVSDK thread: parse, update the state, hand the fields to the recorder."""
+        if msg.system_id != self.system_id:
+            return
+        now = time.monotonic()
+        try:
+            f: dict[str, Any] = json.loads(msg.fields_json)
+        except ValueError:
+            return
+        s = self.state
+        s.last_heard = now
+        name = msg.message_name
+        if name == "GLOBAL_POSITION_INT":
+            geo = (f["lat"] * 1e-7, f["lon"] * 1e-7, f["alt"] * 1e-3)
+            with self._lock:
+                self._seq += 1
+                seq = self._seq
+            vel = (f["vx"] * 0.01, f["vy"] * 0.01, f["vz"] * 0.01)
+            s.sample = Sample(seq, geo, vel, now, self._origin)
+        elif name == "HEARTBEAT":
+            if msg.component_id != AUTOPILOT_COMPONENT:
+                return
+            s.autopilot = int(f["autopilot"])
+            self.autopilot = autopilot_for(s.autopilot)
+            s.armed = bool(int(f["base_mode"]) & MAV_MODE_FLAG_SAFETY_ARMED)
+            s.mode = self.autopilot.mode_name(int(f["custom_mode"]))
+        elif name == "EXTENDED_SYS_STATE":
+            s.landed_state = int(f["landed_state"])
+        elif name == "SYS_STATUS":
+            present = int(f["onboard_control_sensors_present"])
+            health = int(f["onboard_control_sensors_health"])
+            basic = present & SENSOR_HEALTH_BASIC
+            s.sensors_ok = (health & basic) == basic
+            s.gps_ok = bool(health & SENSOR_GPS) or not present & SENSOR_GPS
+            s.armable = bool(health & SENSOR_PREARM_CHECK)
+            if int(f["battery_remaining"]) >= 0:
+                s.battery = int(f["battery_remaining"]) / 100.0
+        elif name == "HOME_POSITION":
+            s.home = (f["latitude"] * 1e-7, f["longitude"] * 1e-7, f["altitude"] * 1e-3)
+        elif name == "STATUSTEXT":
+            s.statustexts.append(str(f.get("text", "")))
+            s.texts_heard += 1
+        if self._record is not None:
+            self._record((time.time_ns() // 1000, msg.system_id, msg.component_id, name, f))
+
+    # -- commands ------------------------------------------------------------------------------
+    async def _call(self, what: str, fn: Callable[[], T], within: float) -> T:
+        """Run a blocking MAVSDK call in the executor; its failure is one named line, with
+        the autopilot's latest STATUSTEXT (its reason) where it said anything since."""
+        loop = asyncio.get_running_loop()
+        said_before = self.state.texts_heard
+        try:
+            async with asyncio.timeout(within):
+                return await loop.run_in_executor(self._executor, fn)
+        except TimeoutError:
+            raise FlightTimeoutError(what, within, vehicle=self.name) from None
+        except FlightError:
+            raise
+        except Exception as e:  # ActionError, OffboardError, ParamError: one line, named
+            said = await self._reason_said(said_before)
+            raise CommandError(
+                what, _reason(e), vehicle=self.name, said=said, autopilot=self.autopilot.name
+            ) from e
+
+    async def _reason_said(self, count: int) -> str | None:
+        """The autopilot's STATUSTEXT after the first ``count``, waiting up to
+        :data:`REASON_WAIT_S` for it (its reason may come just after the refusal)."""
+        await poll_until(lambda: self.state.said_since(count) is not None, REASON_WAIT_S)
+        return self.state.said_since(count)
+
+    async def wait_ready(self, within: float) -> None:
+        """Connected, sensors and GPS healthy, armable, home set, landed state known."""
+        missing = ["telemetry"]
+        try:
+            async with asyncio.timeout(within):
+                while True:
+                    missing = self._not_ready()
+                    if not missing:
+                        ok = await self._call("health check", self._telemetry.health_all_ok, 5.0)
+                        if ok:
+                            return
+                        missing = ["MAVSDK health_all_ok"]
+                    await asyncio.sleep(2 * POLL_S)
+        except TimeoutError:
+            raise NotReadyError(self.name, within, missing) from None
+
+    def _not_ready(self) -> list[str]:
+        s = self.state
+        return [
+            what
+            for what, ok in (
+                ("telemetry", s.link_age() < READY_TELEMETRY_AGE_S),
+                ("sensors healthy", s.sensors_ok),
+                ("global position", s.gps_ok and s.sample is not None),
+                ("home position", s.home is not None),
+                ("landed state", s.landed_state != 0),
+                ("armable", s.armable),
+            )
+            if not ok
+        ]
+
+    async def set_params(self, params: Sequence[Param]) -> None:
+        for name, value, is_int in params:
+            call: Callable[[], Any] = (
+                functools.partial(self._param.set_param_int, name, int(value))
+                if is_int
+                else functools.partial(self._param.set_param_float, name, float(value))
+            )
+            await self._call(f"set {name}", call, 5.0)
+
+    async def request_position_rate(self, hz: float) -> None:
+        await self._call("position rate", lambda: self._telemetry.set_rate_position(float(hz)), 5.0)
+
+    async def arm(self) -> None:
+        await self._call("arming", self._action.arm, 10.0)
+        await self._until(lambda s: s.armed, 5.0, "arming (armed in HEARTBEAT)")
+
+    async def takeoff(self, altitude: float) -> None:
+        await self._call(
+            "setting take-off altitude",
+            lambda: self._action.set_takeoff_altitude(float(altitude)),
+            5.0,
+        )
+        await self._call("take-off", self._action.takeoff, 10.0)
+
+    async def start_offboard(self) -> None:
+        """Stream zero velocity for :data:`OFFBOARD_PRIME_S`, then switch; wait for the mode."""
+        self.send_velocity((0.0, 0.0, 0.0), 0.0)
+        with contextlib.suppress(TimeoutError):
+            async with asyncio.timeout(OFFBOARD_PRIME_S):
+                while True:
+                    await asyncio.sleep(POLL_S)
+                    self.send_velocity(self.last_setpoint, self._yaw)
+        await self._call("offboard start", self._offboard.start, 10.0)
+        self.offboard_started = True
+        await self._until(
+            lambda s: s.mode == self.autopilot.commanded_mode,
+            5.0,
+            "offboard start (mode in HEARTBEAT)",
+        )
+
+    _yaw = 0.0
+
+    def send_velocity(self, ned: tuple[float, float, float], yaw_deg: float) -> None:
+        """Hand one velocity setpoint (NED m/s, yaw degrees clockwise from north) to MAVSDK.
+
+        Non-blocking; safe from any thread. MAVSDK re-sends the last one at 20 Hz.
+        """
+        from mavsdk.plugins.offboard import VelocityNedYaw
+
+        self.last_setpoint = ned
+        self._yaw = yaw_deg
+        self._offboard.set_velocity_ned(VelocityNedYaw(ned[0], ned[1], ned[2], yaw_deg))
+        self.setpoints_sent += 1
+
+    def emergency_zero(self) -> None:
+        """Zero velocity now, from any thread (the watchdog's)."""
+        with contextlib.suppress(Exception):
+            self.send_velocity((0.0, 0.0, 0.0), self._yaw)
+
+    def emergency_hold(self) -> None:
+        """Blocking HOLD from any thread (the watchdog's); errors are swallowed."""
+        with contextlib.suppress(Exception):
+            self._action.hold()
+
+    async def hold(self) -> None:
+        """Autopilot HOLD (stops MAVSDK's setpoint re-sending if offboard was ours)."""
+        if self.offboard_started:
+            self.offboard_started = False
+            with contextlib.suppress(FlightError):
+                await self._call("offboard stop", self._offboard.stop, 5.0)
+                if self.state.mode == "HOLD":
+                    return
+        await self._call("hold", self._action.hold, 5.0)
+
+    async def land(self) -> None:
+        await self._call("land", self._action.land, 5.0)
+        self.offboard_started = False
+
+    async def disarm(self) -> None:
+        await self._call("disarm", self._action.disarm, 5.0)
+
+    async def _until(self, pred: Callable[[VehicleState], bool], within: float, what: str) -> None:
+        if not await poll_until(lambda: pred(self.state), within):
+            raise FlightTimeoutError(what, within, vehicle=self.name)
+
+    # -- lifetime ------------------------------------------------------------------------------
+    async def __aenter__(self) -> MavsdkVehicleLink:
+        return self
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        """Leave the vehicle safe: in the air and still ours → zero velocity, then HOLD."""
+        s = self.state
+        if s.armed and s.in_air and s.mode == self.autopilot.commanded_mode:
+            self.emergency_zero()
+            loop = asyncio.get_running_loop()
+            job = loop.run_in_executor(self._executor, self.emergency_hold)
+            # Shielded: a second cancellation still leaves the HOLD command in flight.
+            with contextlib.suppress(BaseException):
+                await asyncio.wait_for(asyncio.shield(job), EXIT_COMMAND_TIMEOUT_S)
+        self.close()
+
+    def close(self) -> None:
+        for h in self._subs:
+            with contextlib.suppress(Exception):
+                self._direct.unsubscribe_message(h)
+        self._subs.clear()
+
+
+def _reason(e: BaseException) -> str:
+    result = getattr(e, "result", None)
+    name = getattr(result, "name", None)
+    return str(name).lower().replace("_", " ") if name else (str(e) or type(e).__name__)
+
+
+class MavsdkFleet:
+    """One ``Mavsdk`` for the whole fleet, one connection per vehicle.
+
+    ``async with MavsdkFleet(origin, controller_id, [(name, system_id, url), ...]) as fleet``
+    connects, waits until every system id is heard and connected (``connect_timeout``), and
+    gives ``fleet.links`` in the order asked. Leaving it leaves every link (each vehicle
+    holding if in the air under offboard) and destroys the ``Mavsdk``.
+    """
+
+    def __init__(
+        self,
+        origin: Origin,
+        controller_system_id: int,
+        vehicles: Sequence[tuple[str, int, str]],
+        *,
+        connect_timeout: float = 20.0,
+        record: Callable[[Record], None] | None = None,
+        quiet: bool = True,
+    ) -> None:
+        self.origin = origin
+        self.controller_system_id = controller_system_id
+        self.vehicles = list(vehicles)
+        self.connect_timeout = connect_timeout
+        self.record = record
+        self.quiet = quiet
+        # Commands of every vehicle at once, plus the planner-free helpers.
+        self.executor = ThreadPoolExecutor(
+            max_workers=max(8, 2 * len(self.vehicles) + 4), thread_name_prefix="mavsdk"
+        )
+        self.links: list[MavsdkVehicleLink] = []
+        self.warnings: deque[str] = deque(maxlen=50)
+        self._stack = AsyncExitStack()
+
+    async def __aenter__(self) -> MavsdkFleet:
+        async with AsyncExitStack() as stack:
+            stack.push_async_callback(self._shutdown)
+            mavsdk = self._open()
+            stack.callback(mavsdk.destroy)
+            for name, _sid, url in self.vehicles:
+                try:
+                    await mavsdk.add_any_connection(url)
+                except Exception as e:
+                    raise FlightError(f"cannot open {url}: {e}", vehicle=name) from e
+            systems = await self._discover(mavsdk)
+            # Links leave (each vehicle made safe) before the Mavsdk is destroyed; all at once
+            # on the way out, since each exit may wait for a HOLD acknowledgement.
+            stack.push_async_callback(self._leave_links)
+            for name, sid, _ in self.vehicles:
+                system = systems[sid]
+                self.links.append(
+                    MavsdkVehicleLink(name, system, self.origin, self.executor, self.record)
+                )
+            self._stack = stack.pop_all()
+        return self
+
+    def _open(self) -> Any:
+        from mavsdk.asyncio import Configuration, Mavsdk
+
+        if self.quiet:
+            from mavsdk import logging as mlog
+
+            def on_log(level: Any, message: str, file: str | None, line: int) -> bool:
+                if int(level) >= 2:
+                    self.warnings.append(message)
+                return True
+
+            mlog.log_subscribe(on_log)
+        return Mavsdk(
+            Configuration.create_manual(self.controller_system_id, CONTROLLER_COMPONENT, True)
+        )
+
+    async def _discover(self, mavsdk: Any) -> dict[int, Any]:
+        wanted = {sid: name for name, sid, _ in self.vehicles}
+        found: dict[int, Any] = {}
+        try:
+            async with asyncio.timeout(self.connect_timeout):
+                while len(found) < len(wanted):
+                    for system in await mavsdk.get_systems():
+                        sid = await system.get_system_id()
+                        if sid in wanted and sid not in found and await system.is_connected():
+                            found[sid] = system
+                    if len(found) < len(wanted):
+                        await asyncio.sleep(2 * POLL_S)
+        except TimeoutError:
+            missing = [s for s in wanted if s not in found]
+            raise FlightTimeoutError(
+                "connection",
+                self.connect_timeout,
+                detail=f"no heartbeat from {', '.join(wanted[s] for s in missing)}, "
+                f"system ids {missing}",
+            ) from None
+        return found
+
+    async def _leave_links(self) -> None:
+        await asyncio.gather(
+            *(link.__aexit__(None, None, None) for link in self.links), return_exceptions=True
+        )
+
+    async def _shutdown(self) -> None:
+        if self.quiet:
+            from mavsdk import logging as mlog
+
+            mlog.log_unsubscribe()
+        self.executor.shutdown(wait=False, cancel_futures=True)
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        await self._stack.aclose()

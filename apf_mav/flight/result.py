@@ -1,0 +1,101 @@
+"""What a flight gives back (:class:`FlightResult`), the limits it flies within
+(:class:`FlightLimits`), and the signal its failsafes raise (:class:`Abort`)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal, NamedTuple
+
+import numpy as np
+
+from apf_mav.core.geometry import FloatArray
+from apf_mav.mission import Policy
+
+__all__ = [
+    "EXIT_ERROR",
+    "EXIT_OK",
+    "EXIT_SIGINT",
+    "EXIT_SIGTERM",
+    "Abort",
+    "FlightLimits",
+    "FlightOutcome",
+    "FlightResult",
+    "VehicleEnd",
+]
+
+#: Exit codes: done, an error (an aborted flight included), SIGINT, SIGTERM.
+EXIT_OK, EXIT_ERROR, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 130, 143
+
+#: How a flight ended: the formation arrived, a failsafe aborted it, a signal interrupted it.
+FlightOutcome = Literal["arrived", "aborted", "interrupted"]
+
+
+@dataclass(frozen=True)
+class FlightLimits:
+    """Timeouts (s) of the phases; tests shorten them."""
+
+    ready: float = 30.0
+    takeoff: float = 40.0
+    form_up: float = 60.0
+    mission: float = 600.0
+    return_leg: float = 300.0
+    landing: float = 90.0
+
+
+class VehicleEnd(NamedTuple):
+    """Where a vehicle was left: its mode as last reported, armed, in the air."""
+
+    mode: str
+    armed: bool
+    in_air: bool
+
+
+@dataclass
+class FlightResult:
+    """What a flight did: outcome, figures, the log."""
+
+    outcome: FlightOutcome
+    detail: str
+    exit_code: int
+    duration_s: float
+    ids: tuple[str, ...]
+    path_lengths: FloatArray
+    min_clearance: float
+    min_separation: float
+    max_formation_error: float
+    arrival_errors: FloatArray | None
+    tlog: Path | None
+    final_states: list[VehicleEnd]
+    events: list[str] = field(default_factory=list)
+    ticks: int = 0
+    tick_jitter: FloatArray = field(default_factory=lambda: np.zeros(0))
+    tick_to_sent: FloatArray = field(default_factory=lambda: np.zeros(0))
+    position_age: FloatArray = field(default_factory=lambda: np.zeros(0))
+    setpoints: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+
+class Abort(Exception):  # noqa: N818 - a control-flow signal, not an error
+    """A failsafe fired: why, who is lost, and the policy (``None``: the mission's
+    ``on_abort``).
+
+    ``lost`` vehicles are no longer commanded; of them, ``abandoned`` ones left the commanded
+    mode by themselves (a pilot, an autopilot failsafe) and get no command at all; ``code``
+    is the exit code (a signal's, or 1).
+    """
+
+    def __init__(
+        self,
+        reason: str,
+        lost: Sequence[int] = (),
+        policy: Policy | None = None,
+        code: int = EXIT_ERROR,
+        abandoned: Sequence[int] = (),
+    ) -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.lost = tuple(lost)
+        self.abandoned = tuple(abandoned)
+        self.policy: Policy | None = policy
+        self.code = code

@@ -1,0 +1,43 @@
+"""Telemetry logs in: :func:`read_log` reads a MAVLink .tlog of any origin or a PX4 ULog
+(told apart by their first bytes, not their names) into a :class:`TelemetryLog`: one
+:class:`VehicleLog` per system that reports a position, mapped by MAVLink system id
+(docs/design.md §6). See :mod:`~apf_mav.logs.tlog_reader` for frames and damage.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from apf_mav.errors import TelemetryError
+from apf_mav.logs.series import Diagnostic, StatusText, TelemetryLog, VehicleLog
+from apf_mav.logs.tlog_reader import read_tlog
+from apf_mav.logs.ulog import ULOG_MAGIC, read_ulog
+
+__all__ = [
+    "Diagnostic",
+    "StatusText",
+    "TelemetryLog",
+    "VehicleLog",
+    "read_log",
+    "read_tlog",
+    "read_ulog",
+]
+
+
+def read_log(path: str | Path, *, origin: tuple[float, float, float] | None = None) -> TelemetryLog:
+    """Read a .tlog or a .ulg (told apart by content); see the module docs.
+
+    Parameters
+    ----------
+    path : the log
+    origin : (lat°, lon°, alt m AMSL) of the ENU frame, normally the mission's
+    """
+    p = Path(path)
+    try:
+        with p.open("rb") as f:
+            head = f.read(len(ULOG_MAGIC))
+    except OSError as e:
+        raise TelemetryError(f"cannot read: {e.strerror or e}", file=p) from None
+    if head == ULOG_MAGIC:
+        return read_ulog(p, origin=origin)
+    return read_tlog(p, origin=origin)

@@ -1,0 +1,195 @@
+"""``replay --replan``: the mission's planner and the flight's own setpoint law re-run on
+a log's recorded positions, tick by tick, compared with the setpoints that were sent."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from apf_mav.control import SetpointLaw
+from apf_mav.core.geometry import FloatArray
+from apf_mav.errors import TelemetryError
+from apf_mav.logs.events import mission_window
+from apf_mav.logs.series import TelemetryLog, VehicleLog
+from apf_mav.mission import Mission
+from apf_mav.planner import FleetState, Planner
+
+__all__ = ["GOAL_DISTANCE_DIAGNOSTIC", "RACE_WINDOW", "ReplanResult", "replan"]
+
+
+@dataclass
+class ReplanResult:
+    """Per mission vehicle: ticks compared, max and RMS |replanned − recorded| (m/s)."""
+
+    ticks: int
+    window: tuple[float, float] | None  # the mission phase re-planned (None: every tick)
+    compared: dict[str, int]
+    max_diff: dict[str, float]
+    rms_diff: dict[str, float]
+    replanned: dict[str, FloatArray]  # id -> (c, 3) the re-planned velocities
+    recorded: dict[str, FloatArray]  # id -> (c, 3) the recorded setpoints
+    tick_t: dict[str, FloatArray]  # id -> (c,) their times
+
+
+#: A sample recorded up to this long (s) before a tick's setpoint may have arrived after the
+#: planner read its positions, and one recorded up to this long after it may have been seen
+#: (``apf-mav fly`` stamps a record after its link has updated the position); the recorded
+#: goal distance decides which one the planner saw.
+RACE_WINDOW = 0.1
+#: The goal-distance diagnostic ``apf-mav fly`` records per vehicle (DEBUG_VECT x).
+GOAL_DISTANCE_DIAGNOSTIC = "apf"
+
+
+def _ticks(st: FloatArray, sv: np.ndarray, half: float) -> list[tuple[int, int]]:
+    """[i, j) ranges of one setpoint per vehicle: a tick ends when a vehicle repeats or
+    ``half`` seconds have passed since its first setpoint."""
+    out: list[tuple[int, int]] = []
+    i = 0
+    while i < len(st):
+        j = i
+        members: set[int] = set()
+        while j < len(st) and int(sv[j]) not in members and st[j] - st[i] <= half:
+            members.add(int(sv[j]))
+            j += 1
+        out.append((i, j))
+        i = j
+    return out
+
+
+def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
+    """Run ``mission``'s planner on the recorded positions at every recorded setpoint tick
+    and compare the flight's setpoint law (:class:`~apf_mav.control.SetpointLaw`) with the
+    setpoints sent.
+
+    Ticks are the controller's setpoint bursts (one setpoint per vehicle). Where the log
+    marks ``apf-mav fly``'s mission phase, only its ticks are re-planned, with the planner
+    state fresh at its first tick as in the flight; the form-up and return phases fly to
+    explicit targets the log does not record. The planner sees each vehicle's latest sample
+    recorded at or before the tick's first setpoint (``fresh`` where it is new), except that
+    where the flight recorded its goal distances (DEBUG_VECT ``apf<system id>``) the sample
+    within :data:`RACE_WINDOW` s of the tick that matches them is taken: record times and
+    what the planner read can disagree by a thread switch. The acceleration limit
+    starts from each vehicle's previous recorded setpoint. Ticks before every vehicle has
+    been seen are skipped.
+    """
+    missing = [v.id for v in mission.vehicles if v.system_id not in log.vehicles]
+    if missing:
+        raise TelemetryError(
+            f"--replan needs every mission vehicle in the log; missing: {', '.join(missing)}",
+            file=log.path,
+        )
+    vls = [log.vehicles[v.system_id] for v in mission.vehicles]
+    n = len(vls)
+    parts = [
+        (vl.setpoint_t[ok], np.full(int(ok.sum()), i), vl.setpoint_velocity[ok])
+        for i, vl in enumerate(vls)
+        for ok in [np.isfinite(vl.setpoint_velocity).all(axis=1)]
+    ]
+    st = np.concatenate([p[0] for p in parts])
+    sv = np.concatenate([p[1] for p in parts]).astype(np.intp)
+    sval = np.concatenate([p[2] for p in parts]).reshape(-1, 3)
+    if len(st) == 0:
+        raise TelemetryError("--replan: the log has no velocity setpoints", file=log.path)
+    order = np.argsort(st, kind="stable")
+    st, sv, sval = st[order], sv[order], sval[order]
+    window = mission_window(log)
+    half = 0.5 / mission.flight.rate_hz
+    ranges = _ticks(st, sv, half)
+    starts_t = np.array([st[i] for i, _ in ranges])
+    dt = 1.0 / mission.flight.rate_hz
+    if len(starts_t) > 2:
+        measured = float(np.median(np.diff(starts_t)))
+        if abs(measured - dt) > 0.25 * dt:  # flown with another --rate
+            dt = measured
+    planner = Planner.from_mission(mission)
+    law = SetpointLaw.for_mission(mission)
+    commanded = np.ones(n, dtype=bool)
+    state = planner.initial_state()
+    leader = mission.leader_index
+    offsets = mission.slot_offsets
+    goal = mission.goal_array
+    rho_rec = [vl.diagnostics.get(GOAL_DISTANCE_DIAGNOSTIC) for vl in vls]
+    last = np.full(n, -2, dtype=np.intp)
+    previous = np.zeros((n, 3))
+    got: list[list[FloatArray]] = [[] for _ in range(n)]
+    want: list[list[FloatArray]] = [[] for _ in range(n)]
+    when: list[list[float]] = [[] for _ in range(n)]
+    ticks = 0
+    for i, j in ranges:
+        t0 = float(st[i])
+        members = [int(d) for d in sv[i:j]]
+        if window is not None and not window[0] <= t0 <= window[1]:
+            for p in range(i, j):
+                previous[sv[p]] = sval[p]
+            continue
+        idx = np.array([np.searchsorted(vl.t, t0, side="right") - 1 for vl in vls])
+        if not (idx >= 0).all():
+            continue
+        if all(r is not None for r in rho_rec):
+            idx = _match_samples(vls, idx, t0, rho_rec, leader, offsets, goal)
+        X = np.array([vl.position[k] for vl, k in zip(vls, idx, strict=True)])
+        commands, state = planner.step(FleetState(X, fresh=idx != last), state)
+        v = law.mission(commands, X, previous, dt, commanded)
+        ticks += 1
+        for p, d in zip(range(i, j), members, strict=True):
+            got[d].append(v[d])
+            want[d].append(sval[p])
+            when[d].append(float(st[p]))
+            previous[d] = sval[p]
+        last = idx
+    res = ReplanResult(ticks, window, {}, {}, {}, {}, {}, {})
+    for d, v_ in enumerate(mission.vehicles):
+        a = np.array(got[d]).reshape(-1, 3)
+        b = np.array(want[d]).reshape(-1, 3)
+        diff = np.linalg.norm(a - b, axis=1)
+        res.compared[v_.id] = len(diff)
+        res.max_diff[v_.id] = float(diff.max()) if len(diff) else math.nan
+        res.rms_diff[v_.id] = float(np.sqrt(np.mean(diff**2))) if len(diff) else math.nan
+        res.replanned[v_.id], res.recorded[v_.id] = a, b
+        res.tick_t[v_.id] = np.array(when[d])
+    return res
+
+
+def _match_samples(
+    vls: Sequence[VehicleLog],
+    idx: np.ndarray,
+    t0: float,
+    rho_rec: Sequence[Any],
+    leader: int,
+    offsets: FloatArray,
+    goal: FloatArray,
+) -> np.ndarray:
+    """The samples (one per vehicle) whose goal distances match the recorded ones at ``t0``:
+    the leader's against the goal first, then each follower's against its slot."""
+    out = idx.copy()
+
+    def recorded(k: int) -> float | None:
+        diag = rho_rec[k]
+        r = int(np.searchsorted(diag.t, t0 - 1e-9, side="left"))
+        if r >= len(diag.t) or diag.t[r] - t0 > RACE_WINDOW:
+            return None
+        return float(np.ravel(diag.values[r])[0])
+
+    def best(k: int, target: Any) -> None:
+        rho = recorded(k)
+        if rho is None:
+            return
+        vl = vls[k]
+        lo = int(np.searchsorted(vl.t, t0 - RACE_WINDOW, side="left"))
+        hi = int(np.searchsorted(vl.t, t0 + RACE_WINDOW, side="right")) - 1
+        cands = np.arange(max(lo - 1, 0), max(hi, int(idx[k])) + 1)
+        pts = vl.position[cands]
+        tgt = target(pts) if callable(target) else target
+        d = np.abs(np.linalg.norm(pts - tgt, axis=1) - rho)
+        out[k] = cands[int(np.argmin(d))]
+
+    best(leader, goal)
+    lp = vls[leader].position[out[leader]]
+    for k in range(len(vls)):
+        if k != leader:
+            best(k, lp + offsets[k])
+    return out

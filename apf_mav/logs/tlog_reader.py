@@ -1,0 +1,633 @@
+"""MAVLink .tlog files of any origin, read as time series (:func:`read_tlog`).
+
+*Format.* A .tlog is a run of records, each an 8-byte big-endian µs timestamp followed by
+one raw MAVLink 1 or 2 packet, as MAVProxy, QGroundControl, ``sitl_mock`` and ``apf-mav fly``
+write it.
+
+*Frames.* Positions are ENU metres at ``origin`` (the mission's); without one, at the lowest
+vehicle system id's first HOME_POSITION, else its first GPS_GLOBAL_ORIGIN, else its first
+GLOBAL_POSITION_INT. They come from GLOBAL_POSITION_INT converted with pymap3d, so vehicles'
+own local NED frames are never mixed; a vehicle that only sends LOCAL_POSITION_NED is placed
+through its own GPS_GLOBAL_ORIGIN (or HOME_POSITION), else left in its local frame
+(:attr:`VehicleLog.frame` says which). Velocities are ENU m/s. Times are seconds since the
+log's first record.
+
+*Damage.* The parser walks the records once in Python (only the framing: timestamp,
+start byte, length) and does everything else — CRC checks, field decoding, per-system
+grouping — vectorised with numpy, one message type at a time. A record whose start byte,
+timestamp (more than :data:`MAX_BACKSTEP_S` before the previous one, or
+:data:`MAX_GAP_S` after it) or CRC is wrong is skipped and counted; the parser then
+resynchronises on the next record that frames, checks and is followed by another one. A
+truncated last record is counted too. Nothing short of an empty file or a file without a
+single valid record is fatal; those raise :class:`~apf_mav.errors.TelemetryError`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pymap3d
+from numpy.typing import NDArray
+from pymavlink.dialects.v20 import ardupilotmega as _dialect
+
+from apf_mav.errors import TelemetryError
+from apf_mav.logs.series import (
+    BoolArray,
+    Diagnostic,
+    FloatArray,
+    IntArray,
+    StatusText,
+    TelemetryLog,
+    VehicleLog,
+)
+from apf_mav.mavlink.autopilots import decode_mode
+from apf_mav.mavlink.protocol import (
+    MAV_AUTOPILOT_INVALID,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+    NOT_VEHICLE_TYPES,
+)
+
+__all__ = ["MAX_BACKSTEP_S", "MAX_GAP_S", "read_tlog"]
+
+#: A record more than this many seconds older than the one before it is taken as damage.
+MAX_BACKSTEP_S = 60.0
+#: A record more than this many seconds after the one before it is taken as damage.
+MAX_GAP_S = 86_400.0
+#: Timestamps at or above this (µs, the year 2255) are not timestamps.
+_MAX_USEC = 1 << 53
+
+# MAVLink ids this reader decodes.
+HEARTBEAT = 0
+LOCAL_POSITION_NED = 32
+GLOBAL_POSITION_INT = 33
+GPS_GLOBAL_ORIGIN = 49
+SET_POSITION_TARGET_LOCAL_NED = 84
+POSITION_TARGET_LOCAL_NED = 85
+EXTENDED_SYS_STATE = 245
+HOME_POSITION = 242
+DEBUG_VECT = 250
+NAMED_VALUE_FLOAT = 251
+STATUSTEXT = 253
+
+_DECODED = (
+    HEARTBEAT,
+    LOCAL_POSITION_NED,
+    GLOBAL_POSITION_INT,
+    GPS_GLOBAL_ORIGIN,
+    SET_POSITION_TARGET_LOCAL_NED,
+    POSITION_TARGET_LOCAL_NED,
+    EXTENDED_SYS_STATE,
+    HOME_POSITION,
+    DEBUG_VECT,
+    NAMED_VALUE_FLOAT,
+    STATUSTEXT,
+)
+
+#: SET_POSITION_TARGET type_mask bits that ignore vx, vy, vz.
+_IGNORE_VELOCITY = 0b111000
+
+
+# --- .tlog: framing -----------------------------------------------------------------------
+def _crc_extra() -> dict[int, int]:
+    return {msgid: cls.crc_extra for msgid, cls in _dialect.mavlink_map.items()}
+
+
+_CRC_EXTRA = _crc_extra()
+
+
+def _x25(data: bytes | bytearray | memoryview, extra: int) -> int:
+    crc = 0xFFFF
+    for b in bytes(data) + bytes((extra,)):
+        tmp = b ^ (crc & 0xFF)
+        tmp = (tmp ^ (tmp << 4)) & 0xFF
+        crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+    return crc
+
+
+def _frame_len(data: bytes, f: int) -> int:
+    """Length of the MAVLink frame starting at ``f`` from its header, 0 if it cannot start
+    one (``data`` must hold at least ``f + 3`` bytes)."""
+    magic = data[f]
+    if magic == 0xFD:
+        return 12 + data[f + 1] + (13 if data[f + 2] & 1 else 0)
+    if magic == 0xFE:
+        return 8 + data[f + 1]
+    return 0
+
+
+def _crc_ok(data: bytes, f: int) -> bool | None:
+    """The frame at ``f``'s CRC is right (None: unknown message, cannot tell)."""
+    v2 = data[f] == 0xFD
+    ln = data[f + 1]
+    hdr = 10 if v2 else 6
+    msgid = (data[f + 7] | data[f + 8] << 8 | data[f + 9] << 16) if v2 else data[f + 5]
+    extra = _CRC_EXTRA.get(msgid)
+    if extra is None:
+        return None
+    end = f + hdr + ln
+    got = data[end] | data[end + 1] << 8
+    return _x25(data[f + 1 : end], extra) == got
+
+
+def _walk(data: bytes) -> tuple[list[int], int, int]:
+    """Record starts of a .tlog, and (skipped records or runs, skipped bytes).
+
+    Only framing is checked in the main loop; the CRC of every record is checked later,
+    vectorised. After damage, a position is taken as the next record only if it frames,
+    its timestamp is plausible, its CRC checks, and the record after it frames too (or it
+    ends the file).
+    """
+    n = len(data)
+    starts: list[int] = []
+    append = starts.append
+    skipped = skipped_bytes = 0
+    back = int(MAX_BACKSTEP_S * 1e6)
+    gap = int(MAX_GAP_S * 1e6)
+    from_bytes = int.from_bytes
+    pos = 0
+    prev = -1  # timestamp of the last accepted record (-1: none yet: resynchronise)
+    while pos < n:
+        if prev >= 0 and pos + 11 <= n:
+            magic = data[pos + 8]
+            if magic == 0xFD:
+                flen = 12 + data[pos + 9] + (13 if data[pos + 10] & 1 else 0)
+            elif magic == 0xFE:
+                flen = 8 + data[pos + 9]
+            else:
+                flen = 0
+            end = pos + 8 + flen
+            if flen and end <= n:
+                ts = from_bytes(data[pos : pos + 8], "big")
+                if prev - back <= ts <= prev + gap:
+                    append(pos)
+                    prev = ts
+                    pos = end
+                    continue
+            elif flen:  # frames, but the file ends inside it: a truncated last record
+                ts = from_bytes(data[pos : pos + 8], "big")
+                if prev - back <= ts <= prev + gap:
+                    skipped += 1
+                    skipped_bytes += n - pos
+                    break
+        found = _resync(data, pos, prev)
+        if found < 0:
+            skipped += 1
+            skipped_bytes += n - pos
+            break
+        if found > pos:
+            skipped += 1
+            skipped_bytes += found - pos
+        pos = found
+        prev = from_bytes(data[pos : pos + 8], "big")
+        append(pos)
+        pos += 8 + _frame_len(data, pos + 8)
+    return starts, skipped, skipped_bytes
+
+
+def _plausible(ts: int, prev: int) -> bool:
+    if prev < 0:
+        return ts < _MAX_USEC
+    return prev - int(MAX_BACKSTEP_S * 1e6) <= ts <= prev + int(MAX_GAP_S * 1e6)
+
+
+def _strong(data: bytes, pos: int, prev: int) -> bool:
+    """A record at ``pos`` that frames, has a plausible time and CRC, and is followed by a
+    record that frames (or by the end of the file)."""
+    n = len(data)
+    if pos < 0 or pos + 11 > n:
+        return False
+    flen = _frame_len(data, pos + 8)
+    end = pos + 8 + flen
+    if not flen or end > n:
+        return False
+    ts = int.from_bytes(data[pos : pos + 8], "big")
+    if not _plausible(ts, prev):
+        return False
+    crc = _crc_ok(data, pos + 8)
+    if crc is False:
+        return False
+    if end == n:  # the last record: alone, it must be the whole file
+        return crc is True and (prev >= 0 or pos == 0)
+    if end + 11 > n:
+        return False
+    nlen = _frame_len(data, end + 8)
+    if not nlen or end + 8 + nlen > n:
+        return False
+    return _plausible(int.from_bytes(data[end : end + 8], "big"), ts)
+
+
+def _resync(data: bytes, pos: int, prev: int) -> int:
+    """The first position >= ``pos`` where a record strongly starts, or -1.
+
+    Timestamps are first judged against ``prev``; if nothing after ``pos`` fits, the clock
+    jumped (a companion computer setting its clock from GPS mid-flight): look again with
+    absolute plausibility only.
+    """
+    found = _scan(data, pos, prev)
+    if found < 0 and prev >= 0:
+        found = _scan(data, pos, -1)
+    return found
+
+
+def _scan(data: bytes, pos: int, prev: int) -> int:
+    n = len(data)
+    look = pos + 8
+    while look < n:
+        a = data.find(b"\xfd", look)
+        b = data.find(b"\xfe", look)
+        hits = [h for h in (a, b) if h >= 0]
+        if not hits:
+            return -1
+        hit = min(hits)
+        if _strong(data, hit - 8, prev):
+            return hit - 8
+        look = hit + 1
+    return -1
+
+
+# --- .tlog: vectorised decoding ------------------------------------------------------------
+_STRUCT_TO_NUMPY = {
+    "b": "i1",
+    "B": "u1",
+    "h": "<i2",
+    "H": "<u2",
+    "i": "<i4",
+    "I": "<u4",
+    "q": "<i8",
+    "Q": "<u8",
+    "f": "<f4",
+    "d": "<f8",
+    "c": "S1",
+}
+
+
+def _dtype(msgid: int) -> np.dtype[Any]:
+    """The packed numpy dtype of a message's full (untruncated) payload."""
+    cls = _dialect.mavlink_map[msgid]
+    fmt = cls.unpacker.format
+    fmt = fmt.decode() if isinstance(fmt, bytes) else fmt
+    tokens = re.findall(r"(\d*)([a-zA-Z?])", fmt.lstrip("<"))
+    names = list(cls.ordered_fieldnames)
+    if len(tokens) != len(names):
+        raise AssertionError(f"{cls.msgname}: {fmt} vs {names}")
+    fields: list[tuple[str, Any] | tuple[str, Any, tuple[int, ...]]] = []
+    for name, (count, code) in zip(names, tokens, strict=True):
+        if code == "s":
+            fields.append((name, f"S{count or 1}"))
+        elif count and int(count) > 1:
+            fields.append((name, _STRUCT_TO_NUMPY[code], (int(count),)))
+        else:
+            fields.append((name, _STRUCT_TO_NUMPY[code]))
+    dt = np.dtype(fields)
+    if dt.itemsize != cls.unpacker.size:
+        raise AssertionError(f"{cls.msgname}: dtype {dt.itemsize} vs {cls.unpacker.size}")
+    return dt
+
+
+_DTYPES = {msgid: _dtype(msgid) for msgid in _DECODED}
+
+
+def _crc_vector(rows: NDArray[np.uint8], extra: int) -> IntArray:
+    """X.25 CRC (MAVLink's CRC-16/MCRF4XX) of many equal-length byte rows at once."""
+    crc: IntArray = np.full(len(rows), 0xFFFF, dtype=np.int64)
+    for j in range(rows.shape[1] + 1):
+        b = rows[:, j].astype(np.int64) if j < rows.shape[1] else np.int64(extra)
+        tmp = b ^ (crc & 0xFF)
+        tmp = (tmp ^ (tmp << 4)) & 0xFF
+        crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+    return crc
+
+
+@dataclass
+class _Table:
+    """The decoded records of one message type: fields plus who sent them and when."""
+
+    usec: IntArray
+    sysid: IntArray
+    compid: IntArray
+    rec: NDArray[Any]
+
+    def __len__(self) -> int:
+        return len(self.usec)
+
+    def take(self, mask: BoolArray | IntArray) -> _Table:
+        return _Table(self.usec[mask], self.sysid[mask], self.compid[mask], self.rec[mask])
+
+
+#: Rows decoded at once (bounds the index matrices' memory to a few MB).
+_CHUNK = 1 << 16
+
+
+def _gather(u8: NDArray[np.uint8], start: IntArray, width: int) -> NDArray[np.uint8]:
+    idx = start[:, None] + np.arange(width, dtype=np.int64)[None, :]
+    out: NDArray[np.uint8] = u8[np.minimum(idx, len(u8) - 1)]
+    return out
+
+
+def read_tlog(
+    path: str | Path, *, origin: tuple[float, float, float] | None = None
+) -> TelemetryLog:
+    """Read a MAVLink .tlog; see the module docs. Raises :class:`TelemetryError` for an
+    empty or unreadable file and for one without a single valid record."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise TelemetryError(f"cannot read: {e.strerror or e}", file=p) from None
+    if not data:
+        raise TelemetryError("empty file", file=p)
+    starts_list, skipped, skipped_bytes = _walk(data)
+    u8 = np.frombuffer(data, dtype=np.uint8)
+    starts = np.asarray(starts_list, dtype=np.int64)
+    if len(starts) == 0:
+        raise TelemetryError(f"not a MAVLink .tlog: no valid record in {len(data)} bytes", file=p)
+    f = starts + 8
+    last = len(u8) - 1
+
+    def col(k: int) -> IntArray:
+        out: IntArray = u8[np.minimum(f + k, last)].astype(np.int64)
+        return out
+
+    v2 = col(0) == 0xFD
+    plen = col(1)
+    hdr = np.where(v2, 10, 6)
+    sysid = np.where(v2, col(5), col(3))
+    compid = np.where(v2, col(6), col(4))
+    msgid = np.where(v2, col(7) | col(8) << 8 | col(9) << 16, col(5))
+    usec = np.zeros(len(starts), dtype=np.int64)
+    for k in range(8):  # big-endian µs; < 2**53, so int64 holds it
+        usec = usec << 8 | u8[starts + k].astype(np.int64)
+    flen = hdr + plen + 2 + np.where(v2 & (col(2) & 1 == 1), 13, 0)
+
+    # CRC, one (msgid, version, length) group at a time.
+    valid = np.ones(len(starts), dtype=bool)
+    key = msgid * 1024 + v2 * 512 + plen
+    order = np.argsort(key, kind="stable")
+    skey = key[order]
+    bounds = np.flatnonzero(np.diff(skey)) + 1
+    for idx in np.split(order, bounds):
+        mid = int(msgid[idx[0]])
+        extra = _CRC_EXTRA.get(mid)
+        if extra is None:
+            continue  # a message of another dialect: kept, never decoded
+        width = int(hdr[idx[0]] - 1 + plen[idx[0]])
+        for chunk in np.array_split(idx, max(1, len(idx) // _CHUNK)):
+            rows = _gather(u8, f[chunk] + 1, width)
+            want = _crc_vector(rows, extra)
+            tail = _gather(u8, f[chunk] + 1 + width, 2).astype(np.int64)
+            valid[chunk] = want == (tail[:, 0] | tail[:, 1] << 8)
+    bad = int((~valid).sum())
+    skipped += bad
+    skipped_bytes += int((flen[~valid] + 8).sum())
+    if not valid.any():
+        raise TelemetryError(f"not a MAVLink .tlog: no valid record in {len(data)} bytes", file=p)
+
+    tables: dict[int, _Table] = {}
+    for mid in _DECODED:
+        sel = np.flatnonzero(valid & (msgid == mid))
+        if len(sel) == 0:
+            continue
+        dt = _DTYPES[mid]
+        size = dt.itemsize
+        rec = np.empty(len(sel), dtype=dt)
+        for lo in range(0, len(sel), _CHUNK):
+            part = sel[lo : lo + _CHUNK]
+            raw = _gather(u8, f[part] + hdr[part], size)
+            raw[np.arange(size)[None, :] >= plen[part][:, None]] = 0  # MAVLink 2 truncation
+            rec[lo : lo + len(part)] = raw.reshape(-1).view(dt)
+        tables[mid] = _Table(usec[sel], sysid[sel], compid[sel], rec)
+
+    ok = np.flatnonzero(valid)
+    start_usec = int(usec[ok[0]])
+    log = _assemble(p, "tlog", tables, origin, start_usec)
+    log.records = len(ok)
+    log.skipped = skipped
+    log.skipped_bytes = skipped_bytes
+    log.duration = float(usec[ok].max() - start_usec) / 1e6
+    log.record_offsets = f[ok]
+    log.record_lengths = flen[ok]
+    log.record_usec = usec[ok]
+    return log
+
+
+def _text(a: NDArray[Any]) -> list[str]:
+    return [bytes(x).split(b"\0", 1)[0].decode("ascii", "replace") for x in a]
+
+
+_SUFFIX = re.compile(r"^(.*?[^\d._:#@-])[._:#@-]?(\d+)$")
+
+
+def _assemble(
+    path: Path,
+    fmt: str,
+    tables: dict[int, _Table],
+    origin: tuple[float, float, float] | None,
+    start_usec: int,
+) -> TelemetryLog:
+    def sec(usec: IntArray) -> FloatArray:
+        return (usec - start_usec) / 1e6
+
+    gpi = tables.get(GLOBAL_POSITION_INT)
+    lpn = tables.get(LOCAL_POSITION_NED)
+    vehicle_ids = sorted(
+        {int(s) for tb in (gpi, lpn) if tb is not None for s in np.unique(tb.sysid)}
+    )
+    if not vehicle_ids:
+        raise TelemetryError(
+            "no vehicle positions in the log (no GLOBAL_POSITION_INT or LOCAL_POSITION_NED)",
+            file=path,
+        )
+
+    def first_geo(mid: int, sid: int) -> tuple[float, float, float] | None:
+        tb = tables.get(mid)
+        if tb is None:
+            return None
+        sel = np.flatnonzero(tb.sysid == sid)
+        if len(sel) == 0:
+            return None
+        lat_key, lon_key, alt_key = (
+            ("lat", "lon", "alt")
+            if mid == GLOBAL_POSITION_INT
+            else ("latitude", "longitude", "altitude")
+        )
+        rec = tb.rec[sel]
+        # Autopilots without a fix send lat = lon = 0 (ArduPilot before GPS lock): not a place.
+        fixed = np.flatnonzero((rec[lat_key] != 0) | (rec[lon_key] != 0))
+        if len(fixed) == 0:
+            return None
+        r = rec[fixed[0]]
+        return (float(r[lat_key]) / 1e7, float(r[lon_key]) / 1e7, float(r[alt_key]) / 1e3)
+
+    if origin is not None:
+        source = "mission"
+    else:
+        # The lowest system id that gives one (docs/design.md §6); a vehicle with local positions
+        # only cannot anchor the frame, so the next one is asked.
+        kinds = (
+            (HOME_POSITION, "HOME_POSITION"),
+            (GPS_GLOBAL_ORIGIN, "GPS_GLOBAL_ORIGIN"),
+            (GLOBAL_POSITION_INT, "GLOBAL_POSITION_INT"),
+        )
+        first_fix = next(
+            (
+                (geo, f"first {name} of system {candidate}")
+                for candidate in vehicle_ids
+                for mid, name in kinds
+                if (geo := first_geo(mid, candidate)) is not None
+            ),
+            None,
+        )
+        origin, source = first_fix if first_fix is not None else (None, "none: local frames")
+    vehicles: dict[int, VehicleLog] = {}
+    for sid in vehicle_ids:
+        home = first_geo(HOME_POSITION, sid)
+        if gpi is not None and (gpi.sysid == sid).any():
+            tb = _main_component(gpi.take(gpi.sysid == sid))
+            r = tb.rec
+            lat, lon, alt = r["lat"] / 1e7, r["lon"] / 1e7, r["alt"] / 1e3
+            assert origin is not None  # a GLOBAL_POSITION_INT gives one
+            e, n_, u = pymap3d.geodetic2enu(lat, lon, alt, *origin)
+            pos = np.column_stack([e, n_, u]).astype(float)
+            vel = np.column_stack([r["vy"], r["vx"], -r["vz"].astype(float)]) / 100.0
+            t, frame = sec(tb.usec), "enu"
+        else:
+            assert lpn is not None
+            tb = _main_component(lpn.take(lpn.sysid == sid))
+            r = tb.rec
+            local = np.column_stack([r["y"], r["x"], -r["z"]]).astype(float)
+            vel = np.column_stack([r["vy"], r["vx"], -r["vz"]]).astype(float)
+            anchor = first_geo(GPS_GLOBAL_ORIGIN, sid) or home
+            frame = "local"
+            if anchor is not None and origin is not None:
+                shift = np.array(pymap3d.geodetic2enu(*anchor, *origin), dtype=float)
+                if anchor is home and home is not None:
+                    hp = tables[HOME_POSITION].take(tables[HOME_POSITION].sysid == sid).rec[0]
+                    shift -= np.array([hp["y"], hp["x"], -hp["z"]], dtype=float)
+                local = local + shift
+                frame = "enu"
+            pos, t = local, sec(tb.usec)
+        o = np.argsort(t, kind="stable")
+        v = VehicleLog(sid, t[o], pos[o], vel[o], frame=frame, home=home)
+        hb = tables.get(HEARTBEAT)
+        if hb is not None:
+            m = hb.rec
+            own = (
+                (hb.sysid == sid)
+                & (m["autopilot"] != MAV_AUTOPILOT_INVALID)
+                & ~np.isin(m["type"], list(NOT_VEHICLE_TYPES))
+            )
+            if own.any():
+                h = _main_component(hb.take(own))
+                v.mode_t = sec(h.usec)
+                v.mode = np.array(
+                    [
+                        decode_mode(int(a), int(b), int(c))
+                        for a, b, c in zip(
+                            h.rec["autopilot"],
+                            h.rec["base_mode"],
+                            h.rec["custom_mode"],
+                            strict=True,
+                        )
+                    ],
+                    dtype=object,
+                )
+                v.armed = (h.rec["base_mode"] & MAV_MODE_FLAG_SAFETY_ARMED) != 0
+        es = tables.get(EXTENDED_SYS_STATE)
+        if es is not None and (es.sysid == sid).any():
+            e_ = es.take(es.sysid == sid)
+            v.landed_t = sec(e_.usec)
+            v.landed_state = e_.rec["landed_state"].astype(np.int64)
+        sp = tables.get(SET_POSITION_TARGET_LOCAL_NED)
+        sel = None
+        if sp is not None:
+            sel = (sp.rec["target_system"] == sid) & (sp.sysid != sid)
+        if sp is None or sel is None or not sel.any():
+            sp = tables.get(POSITION_TARGET_LOCAL_NED)  # the autopilot's echo of its target
+            sel = None if sp is None else sp.sysid == sid
+        if sp is not None and sel is not None and sel.any():
+            s = sp.take(sel)
+            r = s.rec
+            vel_sp = np.column_stack([r["vy"], r["vx"], -r["vz"]]).astype(float)
+            ignored = (r["type_mask"] & _IGNORE_VELOCITY) != 0
+            vel_sp[ignored] = np.nan
+            v.setpoint_t = sec(s.usec)
+            v.setpoint_velocity = vel_sp
+            v.setpoint_type_mask = r["type_mask"].astype(np.int64)
+        vehicles[sid] = v
+
+    # Diagnostics: a vehicle's own, or the controller's with the vehicle's system id as a
+    # name suffix ("rho_g1", "U.3", "esc_2").
+    shared: dict[str, Diagnostic] = {}
+    for mid in (NAMED_VALUE_FLOAT, DEBUG_VECT):
+        found = tables.get(mid)
+        if found is None:
+            continue
+        raw_names, name_of = np.unique(found.rec["name"], return_inverse=True)
+        names = _text(raw_names)
+        if mid == NAMED_VALUE_FLOAT:
+            values = found.rec["value"].astype(float)
+        else:
+            rec = found.rec
+            values = np.column_stack([rec["x"], rec["y"], rec["z"]]).astype(float)
+        pair = found.sysid * len(raw_names) + name_of.ravel()
+        for key in np.unique(pair):
+            sid, name = int(key) // len(raw_names), names[int(key) % len(raw_names)]
+            sel_ = pair == key
+            series = Diagnostic(sec(found.usec[sel_]), values[sel_])
+            if sid in vehicles:
+                vehicles[sid].diagnostics[name] = series
+                continue
+            m_ = _SUFFIX.match(name)
+            if m_ and int(m_.group(2)) in vehicles:
+                vehicles[int(m_.group(2))].diagnostics[m_.group(1)] = series
+            else:
+                shared[name if name not in shared else f"{name}@{sid}"] = series
+    texts: list[StatusText] = []
+    st = tables.get(STATUSTEXT)
+    if st is not None:
+        # A long text comes in chunks sharing a non-zero id: join them into one.
+        open_chunk: dict[tuple[int, int], int] = {}  # (system, id) -> index in texts
+        for ti, sid, sev, text, ident, seq in zip(
+            sec(st.usec),
+            st.sysid,
+            st.rec["severity"],
+            _text(st.rec["text"]),
+            st.rec["id"],
+            st.rec["chunk_seq"],
+            strict=True,
+        ):
+            key = (int(sid), int(ident))
+            if ident and seq and key in open_chunk:
+                k = open_chunk[key]
+                first = texts[k]
+                texts[k] = StatusText(first.t, first.system_id, first.severity, first.text + text)
+                continue
+            if ident:
+                open_chunk[key] = len(texts)
+            texts.append(StatusText(float(ti), int(sid), int(sev), text))
+    return TelemetryLog(
+        path=path,
+        format=fmt,
+        origin=origin,
+        origin_source=source,
+        vehicles=vehicles,
+        statustexts=texts,
+        diagnostics=shared,
+        records=0,
+        skipped=0,
+        skipped_bytes=0,
+        duration=0.0,
+        start_usec=start_usec,
+    )
+
+
+def _main_component(tb: _Table) -> _Table:
+    """Only the records of the component that sent most of them (the autopilot, normally)."""
+    comps, counts = np.unique(tb.compid, return_counts=True)
+    if len(comps) <= 1:
+        return tb
+    return tb.take(tb.compid == comps[np.argmax(counts)])

@@ -1,0 +1,373 @@
+"""Loading mission files: text → YAML node tree and data → a validated model, every
+failure one :class:`~apf_mav.errors.MissionError` line naming the file, the line (where
+YAML gives one), the field path and the problem::
+
+    missions/x.yaml:14: vehicles[2].slot.distance: must be > 0 (got -3.0)
+
+The functions take the model class to build (:class:`~apf_mav.mission.schema.Mission`),
+so the schema can call them without this module importing it.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import types
+import typing
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any, Protocol, Self, TypeVar
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ValidationError
+
+from apf_mav.errors import MissionError
+from apf_mav.mission._validation import RULE, SUPPORTED_VERSION, Loc, dotted, show
+
+__all__ = ["Lines", "build", "dump_yaml", "load_yaml", "thaw"]
+
+
+class Loadable(Protocol):
+    """A model the loader can build: validated strictly, told where it came from."""
+
+    _source: Path | None
+
+    @classmethod
+    def model_validate(cls, obj: Any, *, strict: bool | None = None) -> Self: ...
+
+
+M = TypeVar("M", bound=Loadable)
+
+
+def load_yaml(model: type[M], path: Path) -> M:
+    """Read and validate the mission file ``path`` as ``model``."""
+    node, data = _parse(_read(path), path)
+    return build(model, data, file=path, lines=Lines(node), source=path)
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionError("no such file", file=path) from None
+    except IsADirectoryError:
+        raise MissionError("is a directory, not a mission file", file=path) from None
+    except PermissionError:
+        raise MissionError("permission denied", file=path) from None
+    except UnicodeDecodeError as exc:
+        raise MissionError(f"not UTF-8 text (byte {exc.start})", file=path) from None
+    except OSError as exc:
+        raise MissionError(f"cannot read: {exc.strerror or exc}", file=path) from None
+
+
+def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        data = loader.construct_document(node) if node is not None else None
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark is not None else None
+        problem = exc.problem or exc.context or "invalid YAML"
+        if exc.context and exc.problem and exc.context.startswith("while "):
+            started = exc.context_mark
+            since = f" started on line {started.line + 1}" if started is not None else ""
+            problem = f"{exc.problem} ({exc.context}{since})"
+        elif exc.context and exc.problem:
+            problem = f"{exc.context}, {exc.problem}"
+        raise MissionError(f"invalid YAML: {problem}", file=path, line=line) from None
+    except yaml.YAMLError as exc:
+        raise MissionError(f"invalid YAML: {exc}", file=path) from None
+    except RecursionError:
+        raise MissionError("invalid YAML: nested too deeply", file=path) from None
+    finally:
+        loader.dispose()
+    if node is None:
+        raise MissionError("empty file: expected a mission (version: 1, name, ...)", file=path)
+    try:
+        _no_duplicate_keys(node, (), path)
+    except RecursionError:
+        raise MissionError("nested too deeply", file=path) from None
+    return node, data
+
+
+def _no_duplicate_keys(
+    node: yaml.Node, loc: Loc, path: Path, ancestors: frozenset[int] = frozenset()
+) -> None:
+    if id(node) in ancestors:
+        raise MissionError(
+            "contains itself (a recursive YAML alias)",
+            file=path, line=node.start_mark.line + 1, path=dotted(loc) or None,
+        )  # fmt: skip
+    ancestors = ancestors | {id(node)}
+    if isinstance(node, yaml.MappingNode):
+        seen: dict[str, int] = {}
+        for key, value in node.value:
+            if isinstance(key, yaml.ScalarNode) and key.tag != "tag:yaml.org,2002:merge":
+                line = key.start_mark.line + 1
+                if key.value in seen:
+                    raise MissionError(
+                        f"duplicate key {key.value!r} (first on line {seen[key.value]})",
+                        file=path, line=line, path=dotted(loc) or None,
+                    )  # fmt: skip
+                seen[key.value] = line
+                _no_duplicate_keys(value, (*loc, key.value), path, ancestors)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _no_duplicate_keys(item, (*loc, i), path, ancestors)
+
+
+class Lines:
+    """Maps a field path to the line of the YAML node it came from (1-based)."""
+
+    def __init__(self, root: yaml.Node | None) -> None:
+        self.root = root
+
+    def __call__(self, loc: Loc) -> int | None:
+        node = self.root
+        if node is None:
+            return None
+        line = node.start_mark.line + 1
+        for part in loc:
+            if isinstance(node, yaml.MappingNode):
+                for key, value in node.value:
+                    if isinstance(key, yaml.ScalarNode) and key.value == str(part):
+                        line, node = key.start_mark.line + 1, value
+                        break
+                else:
+                    return line
+            elif isinstance(node, yaml.SequenceNode) and isinstance(part, int):
+                if not 0 <= part < len(node.value):
+                    return line
+                node = node.value[part]
+                line = node.start_mark.line + 1
+            else:
+                return line
+        return line
+
+
+def build(
+    model: type[M],
+    data: Any,
+    *,
+    file: str | Path | None,
+    lines: Lines | None,
+    source: Path | None,
+) -> M:
+    """Validate ``data`` (as YAML would give it) as ``model``; ``file`` and ``lines`` say
+    where it came from for the error, ``source`` is remembered on the result."""
+    def fail(problem: str, loc: Loc = ()) -> MissionError:
+        line = lines(loc) if lines is not None else None
+        return MissionError(problem, file=file, line=line, path=dotted(loc) or None)
+
+    if not isinstance(data, Mapping):
+        raise fail(
+            "the top level must be a mapping (version: 1, name, goal, vehicles, ...), "
+            f"got {_kind(data)}"
+        )
+    if "version" not in data:
+        raise fail(f"is required (version: {SUPPORTED_VERSION})", ("version",))
+    version = data["version"]
+    if type(version) is not int or version != SUPPORTED_VERSION:
+        raise fail(
+            f"unsupported version {show(version)} (this apf_mav reads version "
+            f"{SUPPORTED_VERSION})",
+            ("version",),
+        )
+    try:
+        for loc, value in _leaves(data, (), frozenset()):
+            if isinstance(value, float) and not math.isfinite(value):
+                raise fail(f"must be a finite number (got {value})", loc)
+        frozen = _freeze(data)
+    except _SelfContainingError as exc:
+        raise fail("contains itself", exc.loc) from None
+    except RecursionError:
+        raise fail("nested too deeply") from None
+    try:
+        mission = model.model_validate(frozen, strict=True)
+    except ValidationError as exc:
+        loc, error = _first(exc, lines)
+        raise fail(_problem(error, loc, model), loc) from None
+    mission._source = source
+    return mission
+
+
+def _first(exc: ValidationError, lines: Lines | None) -> tuple[Loc, Any]:
+    """The error to report: the first in the file; a misspelt key before the one it hides."""
+    errors = [(_full_loc(e), e) for e in exc.errors()]
+    misspelt = {loc[:-1] for loc, e in errors if e["type"] == "extra_forbidden"}
+
+    def rank(item: tuple[Loc, Any]) -> tuple[int, float]:
+        loc, error = item
+        if error["type"] == "missing" and loc[:-1] in misspelt:
+            return (1, 0)  # "unknown key 'heigth' (did you mean 'height'?)" says more
+        line = lines(loc) if lines is not None else None
+        return (0, line or 0)
+
+    return min(errors, key=rank)  # min is stable: pydantic's order breaks ties
+
+
+def _full_loc(error: Any) -> Loc:
+    loc: Loc = tuple(error["loc"])
+    if error["type"] == RULE:
+        loc = (*loc, *error["ctx"]["at"])
+    return loc
+
+
+def _problem(error: Any, loc: Loc, root: type[Any]) -> str:
+    """One pydantic error as a short problem statement, the value the user gave included."""
+    kind: str = error["type"]
+    ctx: dict[str, Any] = error.get("ctx") or {}
+    got = f"(got {show(error.get('input'))})"
+    if kind == RULE:
+        return str(ctx["problem"])
+    if kind == "missing":
+        return "is required"
+    if kind == "extra_forbidden":
+        known = _known_keys(root, loc[:-1])
+        close = difflib.get_close_matches(str(loc[-1]), known, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        return f"unknown key{hint}"
+    simple = {
+        "float_type": "must be a number",
+        "float_parsing": "must be a number",
+        "int_type": "must be an integer",
+        "int_parsing": "must be an integer",
+        "int_from_float": "must be an integer",
+        "string_type": "must be a string",
+        "bool_type": "must be true or false",
+        "bool_parsing": "must be true or false",
+        "model_type": "must be a mapping",
+        "model_attributes_type": "must be a mapping",
+        "dict_type": "must be a mapping",
+        "tuple_type": "must be a list",
+        "list_type": "must be a list",
+        "finite_number": "must be a finite number",
+    }
+    if kind in simple:
+        return f"{simple[kind]} {got}"
+    bounds = {
+        "greater_than": ("gt", ">"),
+        "greater_than_equal": ("ge", ">="),
+        "less_than": ("lt", "<"),
+        "less_than_equal": ("le", "<="),
+    }
+    if kind in bounds:
+        key, op = bounds[kind]
+        return f"must be {op} {ctx[key]:g} {got}"
+    if kind == "literal_error":
+        return f"must be {ctx['expected']} {got}"
+    if kind == "string_too_short":
+        return "must not be empty"
+    if kind == "too_short":
+        n = ctx["min_length"]
+        return f"needs at least {n} item{'' if n == 1 else 's'}"
+    if kind == "string_pattern_mismatch":
+        return f"may contain only letters, digits and _ . - {got}"
+    message = str(error["msg"])
+    return f"{message[:1].lower()}{message[1:]} {got}"
+
+
+def _known_keys(root: type[Any], loc: Loc) -> list[str]:
+    """The field names of the model at ``loc`` below ``root`` (for "did you mean")."""
+    annotation: Any = root
+    for part in loc:
+        model = _model_in(annotation)
+        if isinstance(part, int):
+            annotation = _item_type(annotation)
+            continue
+        fields = {f.alias or n: f for n, f in (model.model_fields if model else {}).items()}
+        if part not in fields:
+            return []
+        annotation = fields[part].annotation
+    model = _model_in(annotation)
+    if model is None:
+        return []
+    return [f.alias or name for name, f in model.model_fields.items()]
+
+
+def _model_in(annotation: Any) -> type[BaseModel] | None:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        for arg in typing.get_args(annotation):
+            found = _model_in(arg)
+            if found is not None:
+                return found
+    return None
+
+
+def _item_type(annotation: Any) -> Any:
+    args = typing.get_args(annotation)
+    return args[0] if typing.get_origin(annotation) is tuple and args else None
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "nothing"
+    if isinstance(value, list | tuple):
+        return "a list"
+    if isinstance(value, str):
+        return "a string"
+    return f"{type(value).__name__} {show(value)}"
+
+
+class _SelfContainingError(Exception):
+    def __init__(self, loc: Loc) -> None:
+        self.loc = loc
+
+
+def _leaves(data: Any, loc: Loc, ancestors: frozenset[int]) -> Iterator[tuple[Loc, Any]]:
+    """Every scalar in ``data`` with its path; a container inside itself is refused."""
+    if isinstance(data, Mapping | list | tuple):
+        if id(data) in ancestors:
+            raise _SelfContainingError(loc)
+        ancestors = ancestors | {id(data)}
+    if isinstance(data, Mapping):
+        for key, value in data.items():
+            yield from _leaves(value, (*loc, key), ancestors)
+    elif isinstance(data, list | tuple):
+        for i, value in enumerate(data):
+            yield from _leaves(value, (*loc, i), ancestors)
+    else:
+        yield loc, data
+
+
+def _freeze(data: Any) -> Any:
+    """Lists -> tuples, numpy -> Python (strict validation wants exact types)."""
+    if isinstance(data, Mapping):
+        return {key: _freeze(value) for key, value in data.items()}
+    if isinstance(data, np.ndarray):
+        return _freeze(data.tolist())
+    if isinstance(data, list | tuple):
+        return tuple(_freeze(value) for value in data)
+    if isinstance(data, np.generic):
+        return data.item()
+    return data
+
+
+def thaw(data: Any) -> Any:
+    """Tuples -> lists, for YAML output and editing."""
+    if isinstance(data, Mapping):
+        return {key: thaw(value) for key, value in data.items()}
+    if isinstance(data, list | tuple):
+        return [thaw(value) for value in data]
+    return data
+
+
+class _Dumper(yaml.SafeDumper):
+    """Writes vectors (lists of numbers) inline, as the mission files do."""
+
+
+def _represent_list(dumper: yaml.SafeDumper, data: list[Any]) -> yaml.Node:
+    flow = all(isinstance(v, int | float) for v in data)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
+
+
+_Dumper.add_representer(list, _represent_list)
+
+
+def dump_yaml(data: Mapping[str, Any]) -> str:
+    """``data`` as a YAML document, vectors inline as the mission files write them."""
+    return yaml.dump(data, Dumper=_Dumper, sort_keys=False)

@@ -1,0 +1,162 @@
+"""Planner configuration: the paper's Table 1 plus the switches of ``method: robust``.
+
+The defaults are the paper's Table 1. Each robustness fix is a named switch; ``None`` means
+"what the method implies" (on for ``robust``, off for ``paper`` and ``traditional``), so a
+mission can, for example, run ``robust`` with one fix turned off to see what that fix buys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Method = Literal["traditional", "paper", "robust"]
+METHODS: tuple[Method, ...] = ("traditional", "paper", "robust")
+
+
+class PlannerConfig(BaseModel):
+    """The ``planner:`` section of a mission file."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    method: Method = "robust"
+    k_att: float = Field(default=1.0, gt=0, description="K_att, attractive gain")
+    k_obs: float = Field(default=10.0, ge=0, description="K_obs, obstacle repulsive gain")
+    k_rep: float = Field(default=5.0, ge=0, description="K_rep, inter-drone repulsive gain")
+    rho_0: float = Field(default=3.0, gt=0, description="rho_0, obstacle influence distance (m)")
+    rho_rep0: float = Field(default=3.0, gt=0, description="rho_rep0, inter-drone influence (m)")
+    step: float = Field(default=0.1, gt=0, description="d, metres per planner step")
+    reach_exponent: float = Field(default=0.7, ge=0, description="the paper's exponent ℜ")
+    u_min: float = Field(default=0.001, ge=0, description="U_min, |ΔU| local-minimum threshold")
+    goal_tolerance: float = Field(default=0.2, gt=0, description="leader 'reached' radius (m)")
+    slot_tolerance: float = Field(default=0.3, gt=0, description="follower 'in slot' radius (m)")
+    vehicle_radius: float = Field(default=0.2, gt=0, description="collision radius of a drone (m)")
+    max_steps: int | None = Field(default=None, gt=0, description="default 3·|goal−start|/d + 1500")
+    escape_distance: float = Field(
+        default=3.0, gt=0, description="metres flown with an escape active (the paper gives none)"
+    )
+    trap_window: float = Field(
+        default=4.0, gt=0, description="metres of travel the progress detector looks back over"
+    )
+    trap_ratio: float = Field(
+        default=0.25,
+        gt=0,
+        lt=1,
+        description="net/travelled displacement below which a drone is trapped",
+    )
+
+    # --- the fixes of method: robust (None = on for robust, off otherwise) ---------------
+    goal_line_of_sight: bool | None = Field(
+        default=None,
+        description=(
+            "Goal near an obstacle: with ℜ = 0.7 a goal within ~1 m of an obstacle keeps a "
+            "second minimum in front of it. Within 3·rho_0 of its target, a drone held back by "
+            "obstacles whose straight way in keeps rho_0/2 from every obstacle (or as much as "
+            "the target itself has, never under vehicle_radius) drops the obstacle repulsion "
+            "and flies straight in. Followers do so only once the leader has arrived."
+        ),
+    )
+    progress_detector: bool | None = Field(
+        default=None,
+        description=(
+            "Bouncing traps: at fixed step d a trapped drone bounces between two points, so "
+            "|ΔU| < U_min almost never fires. Also flag a drone whose net displacement over "
+            "the last trap_window metres flown is below trap_ratio of that distance."
+        ),
+    )
+    follower_slot_progress: bool | None = Field(
+        default=None,
+        description=(
+            "False triggers for followers: a follower chasing a moving slot sees ΔU change "
+            "with the slot, not with its own progress. A follower is only flagged while its "
+            "distance to its slot is not shrinking and an obstacle is within rho_0."
+        ),
+    )
+    tangent_escape: bool | None = Field(
+        default=None,
+        description=(
+            "Narrow Type 2 gaps: the paper's weighting only rescales the repulsion and leaves "
+            "the drone in a new trap in front of a gap it cannot pass. The escape (for Type 1 "
+            "and Type 2 traps alike) instead follows the obstacles' boundary (horizontal "
+            "tangent of the total repulsion, held at rho_0/2, side chosen by the Type 1 rule) "
+            "until the drone is closer to its target than where it was trapped and the way "
+            "ahead no longer points into the obstacles."
+        ),
+    )
+    cap_repulsion: bool | None = Field(
+        default=None,
+        description=(
+            "Cylinder tops: the paper's rho is infinite above h, so drones skim over tops where "
+            "nothing repels. Above h, rho becomes the true distance to the top (cap or apex), "
+            "continuous with the side distance at z = h."
+        ),
+    )
+    follower_reach_floor: bool | None = Field(
+        default=None,
+        description=(
+            "Followers' weakened avoidance: a follower's rho_g^ℜ shrinks near its moving slot, "
+            "which weakens its avoidance exactly when it passes an obstacle. For followers the "
+            "factor uses max(rho_g, rho_0)."
+        ),
+    )
+    collision_guard: bool | None = Field(
+        default=None,
+        description=(
+            "Last line of defence: a step that would end within vehicle_radius (+2 cm) of an "
+            "obstacle, or within twice that of another drone, gets just enough of the outward "
+            "normal to stay out (repeated projection when several constraints meet)."
+        ),
+    )
+
+    def for_method(self, method: Method | None) -> PlannerConfig:
+        """This configuration planned with ``method`` (itself for ``None`` or its own)."""
+        if method is None or method == self.method:
+            return self
+        return self.model_copy(update={"method": method})
+
+    def switches(self) -> Switches:
+        """The effective on/off value of every fix for this configuration's method."""
+        default = self.method == "robust"
+
+        def pick(value: bool | None) -> bool:
+            return default if value is None else value
+
+        return Switches(
+            improved_repulsion=self.method != "traditional",
+            escapes=self.method != "traditional",
+            goal_line_of_sight=pick(self.goal_line_of_sight),
+            progress_detector=pick(self.progress_detector),
+            follower_slot_progress=pick(self.follower_slot_progress),
+            tangent_escape=pick(self.tangent_escape),
+            cap_repulsion=pick(self.cap_repulsion),
+            follower_reach_floor=pick(self.follower_reach_floor),
+            collision_guard=pick(self.collision_guard),
+        )
+
+
+FIX_NAMES: tuple[str, ...] = (
+    "goal_line_of_sight",
+    "progress_detector",
+    "follower_slot_progress",
+    "tangent_escape",
+    "cap_repulsion",
+    "follower_reach_floor",
+    "collision_guard",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class Switches:
+    """Resolved behaviour flags, read by the planner on its hot path."""
+
+    improved_repulsion: bool
+    escapes: bool
+    goal_line_of_sight: bool
+    progress_detector: bool
+    follower_slot_progress: bool
+    tangent_escape: bool
+    cap_repulsion: bool
+    follower_reach_floor: bool
+    collision_guard: bool

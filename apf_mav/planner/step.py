@@ -1,0 +1,358 @@
+"""One planner step for the whole fleet, shared by the offline simulator and the flight.
+
+``Planner.step(fleet, state) -> (Commands, state')`` is pure: positions in, motion
+directions out, with the planner's memory (previous potentials, breadcrumbs, escapes) an
+explicit :class:`PlannerState` that is copied, never mutated, so a step is reproducible and
+replayable. Everything is in the world frame (ENU metres).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from apf_mav.core import fields, formation, geometry, minima
+from apf_mav.core.geometry import FloatArray, ObstacleLike, Obstacles, PairIndex
+from apf_mav.planner import escapes, guards
+from apf_mav.planner.config import Method, PlannerConfig, Switches
+from apf_mav.planner.state import Commands, Event, FleetState, PlannerState, Tick
+
+__all__ = ["FORCE_EPS", "Planner", "PlanningProblem"]
+
+#: Forces shorter than this give no direction (the drone holds).
+FORCE_EPS = 1e-12
+
+
+class PlanningProblem(Protocol):
+    """What the planner needs of a mission (:class:`apf_mav.mission.Mission` is one)."""
+
+    @property
+    def planner(self) -> PlannerConfig: ...
+    @property
+    def obstacles(self) -> Sequence[ObstacleLike]: ...
+    @property
+    def goal_array(self) -> FloatArray: ...
+    @property
+    def slot_offsets(self) -> FloatArray: ...
+    @property
+    def leader_index(self) -> int: ...
+
+
+class Planner:
+    """The improved-APF leader–follower planner.
+
+    Parameters
+    ----------
+    config : the ``planner:`` section (method, gains, switches)
+    obstacles : the obstacle set
+    goal : (3,) the leader's goal
+    offsets : (n, 3) slot offsets X_g − X_0 (the leader's row ignored)
+    leader : index of the leader
+
+    :meth:`batch` plans several independent formations (one per mission) in one step, each
+    drone seeing only its own formation's obstacles and drones: the evaluation runs its
+    trials that way.
+    """
+
+    def __init__(
+        self,
+        config: PlannerConfig,
+        obstacles: Obstacles,
+        goal: Sequence[float] | FloatArray,
+        offsets: FloatArray,
+        leader: int = 0,
+    ) -> None:
+        offsets = geometry.check_points(offsets, "offsets")
+        n = len(offsets)
+        if not 0 <= leader < n:
+            raise ValueError(f"leader index {leader} out of range for {n} drones")
+        goals = np.broadcast_to(np.asarray(goal, dtype=float).reshape(1, 3), (n, 3))
+        self._setup(config, obstacles, goals, offsets, np.full(n, leader, dtype=np.intp))
+
+    def _setup(
+        self,
+        config: PlannerConfig,
+        obstacles: Obstacles,
+        goals: FloatArray,
+        offsets: FloatArray,
+        leader_of: NDArray[np.intp],
+        drone_group: NDArray[np.intp] | None = None,
+        obstacle_group: NDArray[np.intp] | None = None,
+    ) -> None:
+        self.config = config
+        self.switches: Switches = config.switches()
+        self.obstacles = obstacles
+        self.drone_group = drone_group
+        self.index = PairIndex(obstacles, obstacle_group)
+        self.n = len(offsets)
+        self.leader_of = leader_of
+        self.is_follower = leader_of != np.arange(self.n)
+        self.goals = np.array(goals, dtype=float)
+        self.offsets = np.where(self.is_follower[:, None], offsets, 0.0)
+        self.tolerance = np.where(self.is_follower, config.slot_tolerance, config.goal_tolerance)
+        self._reach_floor = np.where(self.is_follower, config.rho_0, 0.0)
+        self._dense_drones = self.n <= 64 and drone_group is None
+        self._all_fresh = np.ones(self.n, dtype=bool)
+        self._no_repulsion = fields.Repulsion(np.zeros(0), np.zeros((0, 3)), np.zeros(0, bool))
+        self._los_range = guards.LOS_RANGE_RHO0 * config.rho_0
+        self._los_samples = guards.los_samples(config.rho_0)
+        self._slant_max = float(obstacles.slant.max()) if len(obstacles) else 1.0
+
+    @classmethod
+    def from_mission(cls, mission: PlanningProblem, method: Method | None = None) -> Planner:
+        """The planner of a mission, planned with ``method`` if given."""
+        return cls(
+            mission.planner.for_method(method),
+            Obstacles.from_specs(mission.obstacles),
+            mission.goal_array,
+            mission.slot_offsets,
+            mission.leader_index,
+        )
+
+    @classmethod
+    def batch(cls, missions: Sequence[PlanningProblem], method: Method | None = None) -> Planner:
+        """One planner for several independent missions sharing one planner configuration.
+
+        Drones are numbered mission after mission; :attr:`drone_group` gives each drone's
+        mission. The configuration is the first mission's (with ``method``).
+        """
+        if not missions:
+            raise ValueError("batch needs at least one mission")
+        config = missions[0].planner.for_method(method)
+        goals: list[FloatArray] = []
+        offsets: list[FloatArray] = []
+        leader_of: list[NDArray[np.intp]] = []
+        dgroup: list[NDArray[np.intp]] = []
+        ogroup: list[NDArray[np.intp]] = []
+        specs: list[Any] = []
+        base = 0
+        for g, m in enumerate(missions):
+            k = len(m.slot_offsets)
+            goals.append(np.broadcast_to(m.goal_array, (k, 3)))
+            offsets.append(m.slot_offsets)
+            leader_of.append(np.full(k, base + m.leader_index, dtype=np.intp))
+            dgroup.append(np.full(k, g, dtype=np.intp))
+            specs.extend(m.obstacles)
+            ogroup.append(np.full(len(m.obstacles), g, dtype=np.intp))
+            base += k
+        planner = cls.__new__(cls)
+        planner._setup(
+            config,
+            Obstacles.from_specs(specs),
+            np.concatenate(goals),
+            np.concatenate(offsets),
+            np.concatenate(leader_of),
+            np.concatenate(dgroup),
+            np.concatenate(ogroup),
+        )
+        return planner
+
+    def initial_state(self) -> PlannerState:
+        return PlannerState.initial(self.n)
+
+    def targets_for(self, positions: FloatArray) -> FloatArray:
+        """Goal for leaders, leader + offset for every follower. (n, 3)."""
+        return formation.targets(positions, self.goals, self.offsets, self.leader_of)
+
+    # ------------------------------------------------------------------------------------
+    def step(self, fleet: FleetState, state: PlannerState) -> tuple[Commands, PlannerState]:
+        cfg, sw = self.config, self.switches
+        X = fleet.positions
+        n = self.n
+        if X.shape != (n, 3):
+            raise ValueError(f"positions must have shape ({n}, 3), got {X.shape}")
+        explicit = fleet.targets is not None
+        if fleet.targets is not None:
+            T = geometry.check_points(fleet.targets, "targets")
+            follower = np.zeros(n, dtype=bool)
+            tol = np.full(n, cfg.goal_tolerance)
+        else:
+            T = self.targets_for(X)
+            follower = self.is_follower
+            tol = self.tolerance
+        fresh = self._all_fresh if fleet.fresh is None else fleet.fresh
+        events: list[Event] = []
+
+        rho_g, grad_g = fields.goal_terms(X, T)
+        u_att, f_att = fields.attraction(X, T, cfg.k_att)
+
+        # --- obstacle repulsion, per (drone, obstacle) pair ------------------------------
+        obs = self.obstacles
+        pi, pj = self.index.pairs(X, cfg.rho_0, self.drone_group)
+        rho, grad = geometry.paper_distance(X, obs, pi, pj, cap=sw.cap_repulsion)
+        # With no obstacle within rho_0 of any drone (and no escape under way) the step is
+        # attraction and inter-drone repulsion only: skip the obstacle machinery.
+        # An escape under way is always carried on (and ended) here, even with no pair left.
+        has_pairs = bool((state.escape != minima.NONE).any()) or (
+            len(pi) > 0 and float(rho.min()) <= cfg.rho_0
+        )
+        dense_m = len(obs) if self.index.dense and has_pairs else None
+        floor = self._reach_floor if sw.follower_reach_floor and not explicit else None
+        rep = (
+            self._no_repulsion
+            if not has_pairs
+            else fields.obstacle_repulsion(
+                rho,
+                grad,
+                pi,
+                rho_g,
+                grad_g,
+                k_obs=cfg.k_obs,
+                rho_0=cfg.rho_0,
+                reach_exponent=cfg.reach_exponent,
+                improved=sw.improved_repulsion,
+                rho_g_floor=floor,
+            )
+        )
+        if has_pairs:
+            u_obs = fields.sum_pairs(rep.potential, pi, n, dense_m)
+            n_active = fields.sum_pairs(rep.active.astype(float), pi, n, dense_m)
+            f_obs_plain = fields.sum_pairs(rep.force, pi, n, dense_m)
+        else:
+            u_obs, n_active, f_obs_plain = np.zeros(n), np.zeros(n), np.zeros((n, 3))
+
+        # --- inter-drone repulsion --------------------------------------------------------
+        sep: FloatArray | None = None
+        di = dk = np.zeros(0, dtype=np.intp)
+        if self._dense_drones:
+            u_rep, f_rep, sep = fields.drone_repulsion_dense(
+                X, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0
+            )
+        else:
+            reach = max(cfg.rho_rep0, 2.0 * cfg.vehicle_radius + 2.0 * cfg.step)
+            di, dk = geometry.drone_pairs(X, reach, self.drone_group)
+            u_rep, f_rep = fields.drone_repulsion(X, di, dk, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0)
+        u_all = u_att + u_obs + u_rep
+
+        # --- memory: distance flown on fresh samples --------------------------------------
+        new = state.successor()
+        new.step = state.step + 1
+        if state.step == 0:
+            moved = np.zeros(n)
+        else:
+            # A drone not seen yet has nan positions: it has flown nothing so far.
+            unseen = np.isnan(state.positions[:, 0])
+            if unseen.any():
+                prev = np.where(unseen[:, None], X, state.positions)
+            else:
+                prev = state.positions
+            step_len = np.sqrt(np.einsum("ij,ij->i", X - prev, X - prev))
+            moved = step_len if fleet.fresh is None else np.where(fresh, step_len, 0.0)
+        new.travelled = state.travelled + moved
+        escaping = new.escape != minima.NONE
+        if escaping.any():
+            new.escape_flown = new.escape_flown + np.where(escaping, moved, 0.0)
+            new._owned.add("escape_flown")
+        dropped = None
+        if sw.progress_detector:
+            due = fresh & (new.travelled >= new.crumbs.due)
+            if due.any():
+                new.own("crumbs")
+                spacing = cfg.trap_window / (minima.Breadcrumbs.SLOTS - 1)
+                dropped = new.crumbs.drop(X, new.travelled, due, spacing)
+        away = rho_g > tol
+
+        f_pair = rep.force
+        if sw.escapes and has_pairs:
+            tick = Tick(
+                positions=X,
+                targets=T,
+                rho=rho,
+                pi=pi,
+                pj=pj,
+                active=rep.active,
+                n_active=n_active,
+                potential=u_all,
+                goal_distance=rho_g,
+                fresh=fresh,
+                away=away,
+                follower=follower,
+                dropped=dropped,
+            )
+            escapes.end_escapes(new, tick, f_obs_plain, cfg, events)
+            escapes.detect(new, state, tick, cfg, sw, obs, events)
+            f_pair = escapes.apply_pair_escapes(new, tick, rep, obs)
+        changed = f_pair is not rep.force
+        f_obs = fields.sum_pairs(f_pair, pi, n, dense_m) if changed else f_obs_plain
+        f_all = f_att + f_obs + f_rep
+
+        tangent = new.escape == minima.TANGENT
+        if tangent.any():
+            idx = np.flatnonzero(tangent)
+            gap = escapes.nearest_gap(rho, pi, rep.active, n)[idx]
+            along = minima.tangent_direction(
+                f_obs_plain[idx], new.escape_sign[idx], gap, 0.5 * cfg.rho_0
+            )
+            mag = np.linalg.norm(f_att[idx, :2], axis=1)
+            f_all[idx] = mag[:, None] * along + f_rep[idx]
+            f_all[idx, 2] += f_att[idx, 2]
+
+        if sw.goal_line_of_sight and has_pairs and rho_g.min() <= self._los_range:
+            # Only where the obstacles hold the drone back from its target.
+            held = np.einsum("ij,ij->i", f_obs, f_att) < 0
+            if follower.any():
+                # A follower's slot moves with its leader and may skim an obstacle the leader
+                # passes: its way in is only taken once the leader has arrived.
+                arrived = rho_g[self.leader_of] <= cfg.goal_tolerance
+                held &= ~follower | arrived
+            clear = guards.line_of_sight(
+                X,
+                T,
+                rho_g,
+                n_active,
+                held,
+                config=cfg,
+                obstacles=obs,
+                index=self.index,
+                drone_group=self.drone_group,
+                samples=self._los_samples,
+                slant_max=self._slant_max,
+            )
+            if clear is not None:
+                f_all[clear] = f_att[clear] + f_rep[clear]
+                escapes.stop_escapes(new, clear, "line of sight to target", events)
+
+        norm = np.sqrt(np.einsum("ij,ij->i", f_all, f_all))
+        moving = norm > FORCE_EPS
+        direction = f_all / np.where(moving, norm, 1.0)[:, None]
+        direction[~moving] = 0.0
+        step_length = np.minimum(cfg.step, rho_g)
+        if sw.collision_guard:
+            direction = guards.collision_guard(
+                X,
+                direction,
+                step_length,
+                rho,
+                pi,
+                pj,
+                sep,
+                di,
+                dk,
+                config=cfg,
+                obstacles=obs,
+                capped=sw.cap_repulsion,
+                slant_max=self._slant_max,
+            )
+
+        if fleet.fresh is None:
+            # Copies: the commands must not share memory with the planner's state.
+            new.potential, new.positions, new.goal_distance = u_all.copy(), X.copy(), rho_g.copy()
+        else:
+            new.potential = np.where(fresh, u_all, state.potential)
+            new.positions = np.where(fresh[:, None], X, state.positions)
+            new.goal_distance = np.where(fresh, rho_g, state.goal_distance)
+        commands = Commands(
+            direction=direction,
+            step_length=step_length,
+            force=f_all,
+            potential=u_all,
+            targets=T,
+            goal_distance=rho_g,
+            escape=new.escape.copy(),
+            events=tuple(events),
+        )
+        new._owned.clear()
+        return commands, new

@@ -1,0 +1,399 @@
+"""Table 2, honestly: randomised scenarios for each of the paper's four rows.
+
+Every method flies the *same* layouts (one seeded generator per row and trial). A trial is
+a success when the simulator's outcome is ``reached`` (docs/design.md §4.9); collisions are
+counted apart. Success rates come with Wilson 95 % confidence intervals.
+
+The generators (distances in metres, angles in degrees, all uniform unless said):
+
+``near``  — single drone, target near an obstacle (paper: 40 % → 100 %)
+    start (0, 0, z0), z0 ∈ [0, 10]; target at horizontal range [35, 55], bearing [0, 360),
+    altitude [15, 40]. One obstacle, a cone or a cylinder (even odds), placed *behind* the
+    target (its axis on the far side, within ±50° of the line of flight), its surface
+    ``gap`` ∈ [0.3, 3.3] from the target at the target's altitude; radius there [1.5, 4];
+    the cylinder's top and the cone's apex 5–30 above the target.
+``type1`` — single drone, one cylinder across the way (paper: 30 % → 95 %)
+    start and target 30–50 apart at one altitude [5, 30], bearing [0, 360); a cylinder of
+    radius [2, 4] and height 60 at 35–65 % of the way; in 70 % of the trials its axis is
+    exactly on the line, which then runs along ±x or ±y so that it stays exact in floating
+    point (``ALIGNED_TYPE1``: no other single-cylinder layout traps traditional APF, which
+    slides round any offset, even one of rounding size), else ``offset`` ∈ (0, 1.3] off it.
+``type2`` — single drone, two cylinders across the way (paper: 20 % → 90 %)
+    the same flight; two cylinders of radius [2, 3.5] side by side across the line at
+    35–65 % of the way, surfaces ``gap`` ∈ [0.2, 1.25] apart (traditional APF passes gaps
+    of ~1 m and more), the gap's centre ``offset`` ∈ [0, 1.2] off the line.
+``formation`` — Table 3's formation through six obstacles (paper: 50 % → 98 %)
+    leader (0, 0, 0) → (72, 73, 40) + [−5, 5]³, the five followers of Table 3 on their
+    slots; five cylinders (radius [2, 3.5], height [45, 60]) at 15–85 % of the way, each
+    axis ``offset`` ∈ [−5, 5] off the diagonal, and one cone (radius [6, 10], height
+    [50, 65]) beside the goal: its axis r_at + [0.4, 2] to either side of the goal across the
+    line of flight (r_at its radius at the goal's altitude) and shifted ±5 % of the way along
+    it, so the goal's clearance to it is 0.5–4.5 m (median 2.3 m over 200 layouts).
+
+Layouts that fail validation (a start or target inside an obstacle) or put a final slot
+within 0.5 m of an obstacle are drawn again from the same generator, so a trial's layout
+depends only on (seed, row, trial).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from apf_mav.core.geometry import Obstacles, min_clearance
+from apf_mav.errors import MissionError
+from apf_mav.mission import Mission
+from apf_mav.planner.config import FIX_NAMES, METHODS, Method
+from apf_mav.sim.simulate import SimResult, simulate_batch
+
+#: The paper's Table 2: (traditional, improved) success rates.
+PAPER_TABLE2: dict[str, tuple[float, float]] = {
+    "near": (0.40, 1.00),
+    "type1": (0.30, 0.95),
+    "type2": (0.20, 0.90),
+    "formation": (0.50, 0.98),
+}
+ROW_TITLES: dict[str, str] = {
+    "near": "Single drone, target near obstacle",
+    "type1": "Single drone, Type 1 local minimum",
+    "type2": "Single drone, Type 2 local minimum",
+    "formation": "Drone formation with multiple obstacles",
+}
+ROWS: tuple[str, ...] = tuple(PAPER_TABLE2)
+
+#: Table 3's followers: slot offsets from the leader (its initial positions).
+TABLE3_OFFSETS: tuple[tuple[float, float, float], ...] = (
+    (-3.0, 0.0, 1.5),
+    (-3.0, 0.0, -1.5),
+    (-6.0, 0.0, 3.0),
+    (-6.0, 0.0, 0.0),
+    (-6.0, 0.0, -3.0),
+)
+
+Generator = Callable[[np.random.Generator], dict[str, Any]]
+
+#: Share of Type 1 trials with the cylinder's axis exactly on the line of flight.
+ALIGNED_TYPE1 = 0.7
+
+
+def _unit(deg: float) -> np.ndarray:
+    a = math.radians(deg)
+    return np.array([math.cos(a), math.sin(a)])
+
+
+def _single(
+    name: str, start: np.ndarray, goal: np.ndarray, obstacles: list[dict[str, Any]]
+) -> dict[str, Any]:
+    return {
+        "version": 1,
+        "name": name,
+        "ground": None,
+        "goal": [float(v) for v in goal],
+        "vehicles": [
+            {"id": "uav", "role": "leader", "start": [float(v) for v in start], "system_id": 1}
+        ],
+        "obstacles": obstacles,
+    }
+
+
+def _cyl(center: np.ndarray, radius: float, height: float) -> dict[str, Any]:
+    return {
+        "type": "cylinder",
+        "center": [float(center[0]), float(center[1])],
+        "radius": float(radius),
+        "height": float(height),
+    }
+
+
+def _cone(center: np.ndarray, radius: float, height: float) -> dict[str, Any]:
+    return {
+        "type": "cone",
+        "center": [float(center[0]), float(center[1])],
+        "radius": float(radius),
+        "height": float(height),
+    }
+
+
+def gen_near(rng: np.random.Generator) -> dict[str, Any]:
+    start = np.array([0.0, 0.0, rng.uniform(0, 10)])
+    bearing = rng.uniform(0, 360)
+    goal_xy = rng.uniform(35, 55) * _unit(bearing)
+    goal = np.array([goal_xy[0], goal_xy[1], rng.uniform(15, 40)])
+    gap = rng.uniform(0.3, 3.3)
+    r_at = rng.uniform(1.5, 4.0)
+    side = _unit(bearing + rng.uniform(-50, 50))
+    center = goal_xy + (r_at + gap) * side
+    above = rng.uniform(5, 30)
+    if rng.random() < 0.5:
+        obstacle = _cyl(center, r_at, goal[2] + above)
+    else:
+        height = goal[2] + above
+        # radius at the goal's altitude is r_at: base radius r = r_at · h / (h − z).
+        obstacle = _cone(center, r_at * height / above, height)
+    return _single("near", start, goal, [obstacle])
+
+
+def _line_flight(
+    rng: np.random.Generator, axis: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Start, goal, unit direction, length; ``axis``: along ±x or ±y exactly."""
+    z = rng.uniform(5, 30)
+    bearing = rng.uniform(0, 360)
+    length = rng.uniform(30, 50)
+    u = _unit(bearing)
+    if axis:
+        u = np.array([(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)][int(bearing // 90) % 4])
+    start = np.array([0.0, 0.0, z])
+    goal = np.array([length * u[0], length * u[1], z])
+    return start, goal, u, length
+
+
+def gen_type1(rng: np.random.Generator) -> dict[str, Any]:
+    aligned = rng.random() < ALIGNED_TYPE1
+    start, goal, u, length = _line_flight(rng, axis=aligned)
+    normal = np.array([-u[1], u[0]])
+    at = rng.uniform(0.35, 0.65) * length
+    # A single cylinder traps traditional APF only when its axis is on the line of flight
+    # (any offset, even 1 mm, lets the drone slide round): align it exactly in
+    # ALIGNED_TYPE1 of the trials, as the paper's "aligned" scenario.
+    offset = 0.0 if aligned else rng.uniform(0, 1.3) * rng.choice([-1.0, 1.0])
+    center = at * u + offset * normal
+    return _single("type1", start, goal, [_cyl(center, rng.uniform(2, 4), 60.0)])
+
+
+def gen_type2(rng: np.random.Generator) -> dict[str, Any]:
+    start, goal, u, length = _line_flight(rng)
+    normal = np.array([-u[1], u[0]])
+    at = rng.uniform(0.35, 0.65) * length
+    gap = rng.uniform(0.2, 1.25)
+    offset = rng.uniform(0, 1.2) * rng.choice([-1.0, 1.0])
+    r1, r2 = rng.uniform(2, 3.5, size=2)
+    mid = at * u + offset * normal
+    c1 = mid + (0.5 * gap + r1) * normal
+    c2 = mid - (0.5 * gap + r2) * normal
+    return _single("type2", start, goal, [_cyl(c1, r1, 60.0), _cyl(c2, r2, 60.0)])
+
+
+def gen_formation(rng: np.random.Generator) -> dict[str, Any]:
+    goal = np.array([72.0, 73.0, 40.0]) + rng.uniform(-5, 5, size=3)
+    u = goal[:2] / np.linalg.norm(goal[:2])
+    normal = np.array([-u[1], u[0]])
+    span = float(np.linalg.norm(goal[:2]))
+    obstacles = []
+    for frac in np.sort(rng.uniform(0.15, 0.85, size=5)):
+        center = frac * span * u + rng.uniform(-5, 5) * normal
+        obstacles.append(_cyl(center, rng.uniform(2, 3.5), rng.uniform(45, 60)))
+    cone_h = rng.uniform(50, 65)
+    cone_r = rng.uniform(6, 10)
+    r_at_goal = cone_r * (cone_h - goal[2]) / cone_h
+    side = normal * rng.choice([-1.0, 1.0])
+    along = rng.uniform(-0.05, 0.05) * span
+    center = goal[:2] + along * u + (r_at_goal + rng.uniform(0.4, 2.0)) * side
+    obstacles.append(_cone(center, cone_r, cone_h))
+    vehicles: list[dict[str, Any]] = [
+        {"id": "leader", "role": "leader", "start": [0.0, 0.0, 0.0], "system_id": 1}
+    ]
+    for k, off in enumerate(TABLE3_OFFSETS, start=1):
+        vehicles.append(
+            {
+                "id": f"f{k}",
+                "role": "follower",
+                "start": list(off),
+                "slot": {"offset": list(off)},
+                "system_id": k + 1,
+            }
+        )
+    return {
+        "version": 1,
+        "name": "formation",
+        "ground": None,
+        "goal": [float(v) for v in goal],
+        "vehicles": vehicles,
+        "obstacles": obstacles,
+    }
+
+
+GENERATORS: dict[str, Generator] = {
+    "near": gen_near,
+    "type1": gen_type1,
+    "type2": gen_type2,
+    "formation": gen_formation,
+}
+
+
+#: Every drone's final position (goal + slot) keeps at least this clearance: a slot inside
+#: or against an obstacle can never be reached by any method.
+FINAL_CLEARANCE = 0.5
+
+
+def layout(row: str, seed: int, trial: int, attempts: int = 100) -> Mission:
+    """The mission of one trial: the same (row, seed, trial) always gives the same layout."""
+    rng = np.random.default_rng([seed, ROWS.index(row), trial])
+    last = ""
+    for _ in range(attempts):
+        try:
+            mission = Mission.from_dict(GENERATORS[row](rng), source=f"<{row} trial {trial}>")
+        except MissionError as exc:  # a start or target inside an obstacle: draw again
+            last = str(exc)
+            continue
+        obstacles = Obstacles.from_specs(mission.obstacles)
+        if min_clearance(mission.final_positions, obstacles).min() >= FINAL_CLEARANCE:
+            return mission
+        last = "a final slot inside or against an obstacle"
+    raise RuntimeError(f"{row}: no valid layout in {attempts} draws ({last})")
+
+
+@dataclass(frozen=True)
+class Trial:
+    row: str
+    trial: int
+    method: str  # a method, or an ablation "robust-<fix>"
+    outcome: str
+    steps: int
+    path_length: float
+    min_clearance: float
+
+
+@dataclass
+class Cell:
+    """One (row, method) cell of the table."""
+
+    trials: int = 0
+    reached: int = 0
+    collided: int = 0
+    outcomes: dict[str, int] = field(default_factory=dict)
+    path_lengths: list[float] = field(default_factory=list)
+    min_clearance: float = float("inf")  # over every run of the cell
+
+    def add(self, t: Trial) -> None:
+        self.trials += 1
+        self.min_clearance = min(self.min_clearance, t.min_clearance)
+        self.outcomes[t.outcome] = self.outcomes.get(t.outcome, 0) + 1
+        if t.outcome == "reached":
+            self.reached += 1
+            self.path_lengths.append(t.path_length)
+        if t.outcome == "collided":
+            self.collided += 1
+
+    @property
+    def rate(self) -> float:
+        return self.reached / self.trials if self.trials else float("nan")
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson(self.reached, self.trials)
+
+    @property
+    def mean_path(self) -> float:
+        return float(np.mean(self.path_lengths)) if self.path_lengths else float("nan")
+
+
+def wilson(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score 95 % interval for a binomial proportion."""
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+#: An ablation variant is written ``robust-<fix>``: robust with that one fix switched off.
+ABLATIONS: tuple[str, ...] = tuple(f"robust-{fix}" for fix in FIX_NAMES)
+
+
+def variant(label: str) -> tuple[Method, dict[str, Any]]:
+    """The method and planner overrides of a column label (a method or an ablation)."""
+    if label in METHODS:
+        return label, {}
+    base, _, fix = label.partition("-")
+    if base != "robust" or fix not in FIX_NAMES:
+        raise ValueError(f"unknown method or ablation {label!r}")
+    return "robust", {f"planner.{fix}": False}
+
+
+def run_chunk(row: str, seed: int, trials: list[int], method: str) -> list[Trial]:
+    """Simulate some trials of one row with one method or ablation (in lockstep); picklable
+    for workers."""
+    base, overrides = variant(method)
+    missions = [layout(row, seed, t) for t in trials]
+    if overrides:
+        missions = [m.with_overrides(overrides) for m in missions]
+    results: list[SimResult] = simulate_batch(missions, base)
+    return [
+        Trial(
+            row=row,
+            trial=t,
+            method=method,
+            outcome=r.outcome,
+            steps=r.steps,
+            path_length=float(r.path_lengths[0]),
+            min_clearance=r.min_obstacle_clearance,
+        )
+        for t, r in zip(trials, results, strict=True)
+    ]
+
+
+def chunks(n: int, size: int) -> Iterable[list[int]]:
+    for start in range(0, n, size):
+        yield list(range(start, min(n, start + size)))
+
+
+def evaluate(
+    trials: int = 200,
+    seed: int = 0,
+    workers: int = 1,
+    rows: Iterable[str] = ROWS,
+    methods: Iterable[str] = METHODS,
+    chunk: int = 50,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[dict[tuple[str, str], Cell], list[Trial]]:
+    """Run every (row, method) on the same layouts; returns the table cells and all trials.
+
+    ``methods`` may also hold ablations (:data:`ABLATIONS`): ``robust-<fix>`` is robust with
+    that fix off, which shows what each fix buys.
+    """
+    rows, methods = list(rows), list(methods)  # both are walked more than once
+    for row in rows:
+        if row not in GENERATORS:
+            raise ValueError(f"unknown row {row!r}")
+    for m in methods:
+        variant(m)  # fail early on a bad label
+    jobs = [
+        (row, seed, part, method)
+        for row in rows
+        for method in methods
+        for part in chunks(trials, chunk)
+    ]
+    # Formation chunks are the longest: start them first so the workers finish together.
+    jobs.sort(key=lambda j: j[0] != "formation")
+    cells: dict[tuple[str, str], Cell] = {}
+    all_trials: list[Trial] = []
+    total = sum(len(j[2]) for j in jobs)
+    done = 0
+
+    def collect(result: list[Trial]) -> None:
+        nonlocal done
+        for t in result:
+            cells.setdefault((t.row, t.method), Cell()).add(t)
+            all_trials.append(t)
+        done += len(result)
+        if progress is not None:
+            progress(done, total)
+
+    if workers <= 1:
+        for job in jobs:
+            collect(run_chunk(*job))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(run_chunk, *job) for job in jobs]
+            for fut in as_completed(futures):
+                collect(fut.result())
+    all_trials.sort(key=lambda t: (ROWS.index(t.row), t.trial, methods.index(t.method)))
+    return cells, all_trials

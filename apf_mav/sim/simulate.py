@@ -1,0 +1,314 @@
+"""Offline simulator: ideal kinematics at the paper's fixed step d.
+
+Every drone moves ``min(d, ρ_g)`` along its planner direction each step (docs/design.md §4.8).
+The run ends with the first of (docs/design.md §4.9):
+
+* ``collided`` — a true 3-D obstacle clearance below ``vehicle_radius``, or two drones
+  closer than twice it;
+* ``reached`` — the leader within ``goal_tolerance`` of the goal and every follower within
+  ``slot_tolerance`` of its slot, at the same step;
+* ``trapped`` — a drone away from its target has moved less than 0.5 m over the last 400
+  steps;
+* ``timeout`` — ``max_steps`` steps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from apf_mav.core import geometry
+from apf_mav.core.geometry import FloatArray, Obstacles
+from apf_mav.planner import Event, FleetState, Planner
+from apf_mav.planner.config import Method
+
+if TYPE_CHECKING:
+    from apf_mav.mission import Mission
+
+Outcome = Literal["reached", "trapped", "collided", "timeout"]
+OUTCOMES: tuple[Outcome, ...] = ("reached", "trapped", "collided", "timeout")
+
+#: docs/design.md §4.9: "moved less than 0.5 m over the last 400 steps".
+TRAP_STEPS = 400
+TRAP_DISTANCE = 0.5
+
+#: The trap rule is evaluated over windows of this many steps at once (exactly: the
+#: earliest trapped step ends the run; the steps simulated past it are discarded).
+TRAP_BATCH = 64
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """What one offline run produced.
+
+    Attributes
+    ----------
+    outcome : reached | trapped | collided | timeout
+    steps : number of steps taken
+    positions : (steps + 1, n, 3) every drone's position at every step
+    goal_distance : (steps + 1, n) ρ_g of every drone (to the goal or its slot)
+    min_obstacle_clearance : smallest true 3-D clearance of any drone to any obstacle
+    clearance_per_drone : (n,) the same per drone
+    min_separation : smallest distance between two drones (inf for one drone)
+    events : local-minimum detections and escapes
+    path_lengths : (n,) metres flown
+    formation_error : (n,) final distance of each drone to its target
+    method : the planner method used
+    detail : one line on why the run ended
+    leader : index of the leader among the drones
+    """
+
+    outcome: Outcome
+    steps: int
+    positions: FloatArray
+    goal_distance: FloatArray
+    min_obstacle_clearance: float
+    clearance_per_drone: FloatArray
+    min_separation: float
+    events: tuple[Event, ...]
+    path_lengths: FloatArray
+    formation_error: FloatArray
+    method: Method
+    detail: str
+    leader: int = 0
+
+    @property
+    def max_formation_error(self) -> float:
+        """Largest final distance of a follower to its slot (0 without followers)."""
+        followers = np.delete(self.formation_error, self.leader)
+        return float(followers.max()) if len(followers) else 0.0
+
+
+def default_max_steps(mission: Mission) -> int:
+    """3·|goal − start|/d + 1500 (docs/design.md §3)."""
+    span = float(np.linalg.norm(mission.goal_array - mission.starts[mission.leader_index]))
+    return int(3.0 * span / mission.planner.step) + 1500
+
+
+def simulate(
+    mission: Mission, method: Method | None = None, max_steps: int | None = None
+) -> SimResult:
+    """Fly ``mission`` offline with the planner; see the module docs for the outcomes."""
+    return simulate_batch([mission], method, max_steps)[0]
+
+
+def simulate_batch(
+    missions: Sequence[Mission], method: Method | None = None, max_steps: int | None = None
+) -> list[SimResult]:
+    """Fly several independent missions in lockstep, one planner step for all of them.
+
+    Each mission is its own group: its drones see only its obstacles and its drones, and it
+    ends on its own outcome while the others go on. The result of each mission equals that
+    of :func:`simulate` up to floating-point summation order. The planner configuration is
+    the first mission's (all missions of one evaluation row share it).
+    """
+    if not missions:
+        return []
+    planner = (
+        Planner.from_mission(missions[0], method)
+        if len(missions) == 1
+        else Planner.batch(missions, method)
+    )
+    cfg = planner.config
+    sizes = np.array([len(m.vehicles) for m in missions])
+    base = np.concatenate(([0], np.cumsum(sizes)))
+    group = np.repeat(np.arange(len(missions)), sizes)
+    groups = planner.drone_group  # None for a single mission
+    limits = np.array(
+        [max_steps or cfg.max_steps or default_max_steps(m) for m in missions], dtype=np.intp
+    )
+    horizon = int(limits.max())
+    X = np.concatenate([m.starts for m in missions]).astype(float)
+    n = len(X)
+    obs, index, radius = planner.obstacles, planner.index, cfg.vehicle_radius
+    positions = np.empty((horizon + 1, n, 3))
+    goal_distance = np.empty((horizon + 1, n))
+    positions[0] = X
+    state = planner.initial_state()
+    n_groups = len(missions)
+    running = np.ones(n_groups, dtype=bool)
+    end_step = np.zeros(n_groups, dtype=np.intp)
+    outcomes: list[Outcome] = ["timeout"] * n_groups
+    details = [""] * n_groups
+    events: list[list[Event]] = [[] for _ in missions]
+    step = 0
+    budget = 0.0  # a lower bound of every clearance and half-separation since the last check
+    trap_checked = TRAP_STEPS - 1  # the trap rule has been evaluated up to this step
+    tol = planner.tolerance
+    single = n_groups == 1
+
+    def end(g: int, at: int, outcome: Outcome, detail: str) -> None:
+        running[g] = False
+        end_step[g] = at
+        outcomes[g], details[g] = outcome, detail
+
+    def check_traps(upto: int) -> None:
+        """Apply the trap rule to steps trap_checked+1 … upto at once (vectorised over the
+        window; exact: a group ends at its earliest trapped step)."""
+        nonlocal trap_checked
+        lo = trap_checked + 1
+        trap_checked = max(trap_checked, upto)
+        if upto < lo or upto < TRAP_STEPS:
+            return
+        lo = max(lo, TRAP_STEPS)
+        diff = positions[lo : upto + 1] - positions[lo - TRAP_STEPS : upto + 1 - TRAP_STEPS]
+        moved = np.sqrt(np.einsum("kij,kij->ki", diff, diff))
+        stuck = (moved < TRAP_DISTANCE) & (goal_distance[lo : upto + 1] > tol)
+        if not stuck.any():
+            return
+        for k, i in zip(*np.nonzero(stuck), strict=True):
+            g = int(group[i])
+            if running[g]:
+                at = lo + int(k)
+                end(
+                    g,
+                    at,
+                    "trapped",
+                    f"drone {i - base[g]} moved {moved[k, i]:.2f} m in {TRAP_STEPS} steps, "
+                    f"{goal_distance[at, i]:.2f} m from its target",
+                )
+
+    while True:
+        commands, state = planner.step(FleetState(X), state)
+        goal_distance[step] = commands.goal_distance
+        for e in commands.events:
+            g = int(group[e.drone])
+            if running[g]:
+                events[g].append(Event(e.step, e.drone - int(base[g]), e.kind, e.detail))
+        # Clearances change by at most the distance flown: re-check only when the bound
+        # from the last exact check could have fallen below the collision radius.
+        if budget <= radius:
+            hits, budget = _collisions(X, obs, index, radius, groups)
+        else:
+            hits = {}
+        away = commands.goal_distance > tol
+        arrived = np.array([not away.any()]) if single else np.bincount(group, away, n_groups) == 0
+        # Collided and reached take precedence over a trap at the same step, but not over
+        # a trap at an earlier one: settle the pending trap window first.
+        ending = arrived | (step >= limits)
+        for g in hits:
+            ending[g] = True
+        if (ending & running).any() or step - trap_checked >= TRAP_BATCH:
+            check_traps(step - 1)
+            for g in map(int, np.flatnonzero(running & ending)):
+                hit = hits.get(g)
+                if hit:
+                    end(g, step, "collided", _local(hit, int(base[g])))
+                elif arrived[g]:
+                    end(g, step, "reached", f"formation at goal after {step} steps")
+            check_traps(step)
+            for g in map(int, np.flatnonzero(running & (step >= limits))):
+                end(g, step, "timeout", f"max_steps {limits[g]} reached")
+        if not running.any():
+            break
+        disp = commands.displacement
+        if not single:
+            disp[~running[group]] = 0.0
+        X = X + disp
+        budget -= float(np.sqrt(np.einsum("ij,ij->i", disp, disp).max()))
+        step += 1
+        positions[step] = X
+
+    results = []
+    for g, m in enumerate(missions):
+        sl = slice(int(base[g]), int(base[g + 1]))
+        last = int(end_step[g])
+        pos = positions[: last + 1, sl].copy()
+        gd = goal_distance[: last + 1, sl].copy()
+        obs_g = Obstacles.from_specs(m.obstacles)
+        per_drone = _trajectory_clearance(pos, obs_g)
+        seg = np.linalg.norm(np.diff(pos, axis=0), axis=2)
+        kept = tuple(e for e in events[g] if e.step - 1 <= last)
+        results.append(
+            SimResult(
+                outcome=outcomes[g],
+                steps=last,
+                positions=pos,
+                goal_distance=gd,
+                min_obstacle_clearance=float(per_drone.min()),
+                clearance_per_drone=per_drone,
+                min_separation=_min_separation(pos),
+                events=kept,
+                path_lengths=seg.sum(axis=0),
+                formation_error=gd[-1].copy(),
+                method=cfg.method,
+                detail=details[g],
+                leader=m.leader_index,
+            )
+        )
+    return results
+
+
+def _local(hit: tuple[str, int, int | None, float], base: int) -> str:
+    kind, a, b, value = hit
+    if kind == "obstacle":
+        return f"drone {a - base} hit obstacle {b} (clearance {value:.3f} m)"
+    assert b is not None
+    return f"drones {a - base} and {b - base} collided (separation {value:.3f} m)"
+
+
+#: How far beyond the collision radius an exact check looks; it sets how many steps may
+#: pass before the next check.
+CHECK_REACH = 2.0
+
+
+def _collisions(
+    X: FloatArray,
+    obs: Obstacles,
+    index: geometry.PairIndex,
+    radius: float,
+    groups: NDArray[np.intp] | None,
+) -> tuple[dict[int, tuple[str, int, int | None, float]], float]:
+    """First collision of each group at positions X: group -> (kind, drone, other, value),
+    and a lower bound on every obstacle clearance and half drone separation (capped at
+    ``radius + CHECK_REACH``).
+
+    For an obstacle hit, ``other`` is the obstacle index within the batch's obstacle set.
+    """
+    found: dict[int, tuple[str, int, int | None, float]] = {}
+    reach = radius + CHECK_REACH
+    bound = reach
+
+    def group_of(i: int) -> int:
+        return 0 if groups is None else int(groups[i])
+
+    if len(obs):
+        pi, pj = index.pairs(X, reach, groups)
+        near = geometry.near_pairs(X, obs, pi, pj, reach)
+        if near.any():
+            pi, pj = pi[near], pj[near]
+            dist, _ = geometry.clearance(X, obs, pi, pj)
+            bound = min(bound, float(dist.min()))
+            for p in np.flatnonzero(dist < radius):
+                found.setdefault(
+                    group_of(int(pi[p])), ("obstacle", int(pi[p]), int(pj[p]), float(dist[p]))
+                )
+    di, dk = geometry.drone_pairs(X, 2.0 * reach, groups)
+    if len(di):
+        sep = np.linalg.norm(X[di] - X[dk], axis=1)
+        bound = min(bound, 0.5 * float(sep.min()) if len(sep) else bound)
+        for p in np.flatnonzero(sep < 2.0 * radius):
+            found.setdefault(
+                group_of(int(di[p])), ("drones", int(di[p]), int(dk[p]), float(sep[p]))
+            )
+    return found, bound
+
+
+def _trajectory_clearance(positions: FloatArray, obs: geometry.Obstacles) -> FloatArray:
+    """Per-drone minimum true clearance over a whole trajectory (steps, n, 3)."""
+    steps, n, _ = positions.shape
+    best = geometry.min_clearance(positions.reshape(-1, 3), obs)
+    per_drone: FloatArray = best.reshape(steps, n).min(axis=0)
+    return per_drone
+
+
+def _min_separation(positions: FloatArray) -> float:
+    n = positions.shape[1]
+    if n < 2:
+        return float("inf")
+    i, k = np.triu_indices(n, 1)
+    return float(np.linalg.norm(positions[:, i] - positions[:, k], axis=2).min())
