@@ -153,14 +153,25 @@ class FlightError(ApfMavError):
 
 class NotReadyError(FlightError):
     """A vehicle that did not become ready to fly within ``seconds``; ``missing`` says what
-    it still lacked: ``vehicle f1: not ready within 30 s: no global position, no armable``."""
+    it still lacked, ``said`` the autopilot's own latest reason:
+    ``vehicle f1: not ready within 30 s: no armable (PX4: Preflight Fail: …)``."""
 
-    def __init__(self, vehicle: str, seconds: float, missing: list[str]) -> None:
+    def __init__(
+        self,
+        vehicle: str,
+        seconds: float,
+        missing: list[str],
+        *,
+        said: str | None = None,
+        autopilot: str | None = None,
+    ) -> None:
+        tail = f" ({autopilot or 'autopilot'}: {said})" if said else ""
         super().__init__(
-            f"not ready within {seconds:g} s: no {', no '.join(missing)}", vehicle=vehicle
+            f"not ready within {seconds:g} s: no {', no '.join(missing)}{tail}", vehicle=vehicle
         )
         self.seconds = seconds
         self.missing = list(missing)
+        self.said = said
 
 
 class FlightTimeoutError(FlightError):

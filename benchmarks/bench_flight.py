@@ -17,6 +17,13 @@ the ticking phases (form-up and mission):
 
 Targets: 50 vehicles at 50 Hz held (≥ 49 Hz sent each), jitter p99 ≤ 5 ms,
 tick-to-sent p99 ≤ 5 ms, position age p99 ≤ 1/rate + 5 ms, on 2 cores.
+
+    px4-sitl run 3 -- python benchmarks/bench_flight.py --px4
+
+flies ``missions/formation_px4_sitl.yaml`` on the three real PX4 SITL instances the launcher
+started, then the same mission on the mock (its default airframe, in another process), and
+prints for each: setpoints per vehicle per second, tick jitter p50 / p99, position age p99,
+and the time from take-off to arrival.
 """
 
 from __future__ import annotations
@@ -133,12 +140,72 @@ def run_one(n: int, rate: float, seconds: float, workdir: Path) -> dict[str, flo
     }
 
 
+def _event_time(result: FlightResult, prefix: str) -> float:
+    """Seconds into the flight of its first event starting with ``prefix``."""
+    for line in result.events:
+        stamp, _, text = line.strip().partition(" s  ")
+        if text.startswith(prefix):
+            return float(stamp)
+    raise SystemExit(f"no {prefix!r} event: {result.detail}")
+
+
+def fly_mission(mission: Mission, urls: list[str]) -> dict[str, float]:
+    """Fly ``mission`` on ``urls``; the loop's figures and the take-off → arrival time."""
+    window: dict[str, float] = {}
+
+    def on_tick(flight: Flight) -> None:
+        window.setdefault("start", time.monotonic())
+        window["end"] = time.monotonic()
+
+    with tempfile.TemporaryDirectory(prefix="bench_flight_") as tmp:
+        result = asyncio.run(
+            fly(mission, urls, log_dir=Path(tmp), on_tick=on_tick, connect_timeout=60.0)
+        )
+    span = window["end"] - window["start"]
+    return {
+        "outcome_ok": float(result.outcome == "arrived"),
+        "sent_mean": float((result.setpoints / span).mean()),
+        "jitter_p50": float(np.percentile(result.tick_jitter, 50)) * 1e3,
+        "jitter_p99": float(np.percentile(result.tick_jitter, 99)) * 1e3,
+        "age_p99": float(np.percentile(result.position_age, 99)) * 1e3,
+        "to_arrival": _event_time(result, "arrived") - _event_time(result, "armed"),
+        "clearance": result.min_clearance,
+        "separation": result.min_separation,
+    }
+
+
+def px4_versus_mock() -> int:
+    """The SITL mission on real PX4 (the launcher's instances), then on the mock."""
+    path = Path(__file__).resolve().parent.parent / "missions" / "formation_px4_sitl.yaml"
+    mission = Mission.from_yaml(path)
+    rows = {"PX4 v1.16 SITL": fly_mission(mission, [v.connection for v in mission.vehicles])}
+    with MockFleetProcess.start(mission=path, timeout=60.0) as mock:
+        rows["sitl_mock"] = fly_mission(mission, [mock.url(v.system_id) for v in mission.vehicles])
+    for name, r in rows.items():
+        print(
+            f"{name:15s}: {'arrived' if r['outcome_ok'] else 'NOT ARRIVED'} | sent/vehicle "
+            f"{r['sent_mean']:.1f}/s | jitter p50 {r['jitter_p50']:.2f} ms p99 "
+            f"{r['jitter_p99']:.2f} ms | position age p99 {r['age_p99']:.1f} ms | take-off → "
+            f"arrival {r['to_arrival']:.1f} s | clearance {r['clearance']:.2f} m, separation "
+            f"{r['separation']:.2f} m",
+            flush=True,
+        )
+    px4, mock_ = rows["PX4 v1.16 SITL"], rows["sitl_mock"]
+    print(f"PX4 / mock: take-off → arrival {px4['to_arrival'] / mock_['to_arrival']:.2f}×")
+    return 0 if all(r["outcome_ok"] for r in rows.values()) else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="6,20,50")
     ap.add_argument("--rates", default="20,50")
     ap.add_argument("--seconds", type=float, default=15.0, help="mission length at cruise")
+    ap.add_argument(
+        "--px4", action="store_true", help="the SITL mission on real PX4, then on the mock"
+    )
     a = ap.parse_args(argv)
+    if a.px4:
+        return px4_versus_mock()
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_flight_") as tmp:
         for n in (int(x) for x in a.sizes.split(",")):

@@ -1,36 +1,35 @@
-# Three PX4 SITL instances (SIH quadrotors), as the README's SITL recipe starts them:
-# instance i listens for MAVSDK on udpin://127.0.0.1:14540+i and has system id i+1.
-# Each instance must stand on its own home (PX4_HOME_LAT/LON of the recipe):
-#   leader (0, 0)    = 47.3977420, 8.5455940
-#   f1     (-4, 4)   = 47.3977780, 8.5455410
-#   f2     (-4, -4)  = 47.3977060, 8.5455410
-# at the origin's altitude (PX4_HOME_ALT=488). A leader and two followers in a V fly
-# 40 m north-east past two cylinders, then return to above their homes and land.
+# Three PX4 v1.16 SITL instances (SIH quadrotors), as the px4-sitl launcher starts them:
+# instance i has system id i+1, talks to MAVSDK on udpin://127.0.0.1:14540+i, and stands
+# i × 5 m east of 47.397742, 8.545594 at 489.4 m AMSL — the homes below, the origin here.
+# A leader and two followers in a V climb to their starts, fly 40 m north past a cylinder
+# and a cone, return to above their homes on their own altitude layers and land.
 version: 1
 name: formation_px4_sitl
-origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}
+origin: {lat: 47.397742, lon: 8.545594, alt: 489.4}
 ground: 0.0
-goal: [30, 28, 10]
+goal: [5, 44, 10]
 vehicles:
-  - {id: leader, role: leader, start: [0, 0, 8], home: [0, 0], system_id: 1,
-     connection: "udpin://127.0.0.1:14540"}
+  # The leader is the middle instance, so that no two climb-outs cross on the way to the
+  # starts.
+  - {id: leader, role: leader, start: [5, 6, 8], home: [5, 0], system_id: 2,
+     connection: "udpin://127.0.0.1:14541"}
   - id: f1
     role: follower
-    start: [-4, 4, 8]
-    home: [-4, 4]
-    slot: {offset: [-4, 4, 0]}
-    system_id: 2
-    connection: "udpin://127.0.0.1:14541"
+    start: [1, 2, 8]
+    home: [0, 0]
+    slot: {offset: [-4, -4, 0]}
+    system_id: 1
+    connection: "udpin://127.0.0.1:14540"
   - id: f2
     role: follower
-    start: [-4, -4, 8]
-    home: [-4, -4]
-    slot: {offset: [-4, -4, 0]}
+    start: [9, 2, 8]
+    home: [10, 0]
+    slot: {offset: [4, -4, 0]}
     system_id: 3
     connection: "udpin://127.0.0.1:14542"
 obstacles:
-  - {type: cylinder, center: [12, 14], radius: 2.0, height: 25.0}
-  - {type: cylinder, center: [22, 16], radius: 1.5, height: 25.0}
+  - {type: cylinder, center: [5, 20], radius: 2.0, height: 25.0}
+  - {type: cone, center: [13, 31], radius: 3.0, height: 20.0}
 planner:
   method: robust
 flight:
@@ -38,13 +37,14 @@ flight:
   cruise_speed: 2.5
   max_speed: 5.0
   min_altitude: 2.0
-  goal_tolerance: 0.7      # PX4 SITL's GPS altitudes disagree by decimetres
+  goal_tolerance: 0.7      # SITL's GPS altitudes disagree by decimetres
   slot_tolerance: 1.2
   min_separation: 2.0
   arrival_hold_s: 2.0
   link_timeout_s: 1.5
+  ready_timeout_s: 60
   yaw: fixed
   on_arrival: return
   on_abort: land
-  geofence: {min: [-30, -30, 0], max: [60, 60, 30]}
+  geofence: {min: [-30, -30, 0], max: [40, 70, 30]}
   controller_system_id: 245

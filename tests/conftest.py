@@ -1,8 +1,10 @@
-"""Project-wide pytest options."""
+"""Project-wide pytest options: ``--slow`` and the SITL suites' ``--sitl``."""
 
 from __future__ import annotations
 
 import pytest
+
+AUTOPILOTS = ("px4", "ardupilot")
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -13,11 +15,27 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     )
     parser.addoption(
         "--sitl",
-        action="append",
-        default=[],
-        metavar="URL",
-        help="MAVSDK URL of a running PX4 SITL instance (repeat for several); "
-        "tests marked 'sitl' are skipped without it",
+        choices=AUTOPILOTS,
+        default=None,
+        help="run the SITL suite of this autopilot (tests/sitl), against the instances a SITL "
+        "launcher started beside pytest; tests marked 'sitl' are skipped without it",
+    )
+    parser.addoption(
+        "--sitl-root",
+        default=None,
+        metavar="DIR",
+        help="the SITL launcher's root (its run/ folder holds the instances' pid files)",
+    )
+    parser.addoption(
+        "--sitl-required",
+        action="store_true",
+        help="with --sitl: no autopilot answering is a failure, not a skip (for CI)",
+    )
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers", "sitl(autopilot): needs real SITL instances of that autopilot (--sitl)"
     )
 
 
@@ -27,9 +45,18 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         for item in items:
             if "slow" in item.keywords:
                 item.add_marker(skip_slow)
-    if config.getoption("--sitl"):
-        return
-    skip = pytest.mark.skip(reason="needs a running PX4 SITL: pass --sitl udpin://127.0.0.1:14540")
+    chosen = config.getoption("--sitl")
     for item in items:
-        if "sitl" in item.keywords:
-            item.add_marker(skip)
+        mark = item.get_closest_marker("sitl")
+        if mark is None:
+            continue
+        wanted = mark.args[0] if mark.args else None
+        if chosen is None:
+            item.add_marker(
+                pytest.mark.skip(
+                    reason=f"needs {wanted} SITL: run inside its launcher with --sitl {wanted}"
+                )
+            )
+        elif wanted != chosen:
+            reason = f"a {wanted} test; this run is --sitl {chosen}"
+            item.add_marker(pytest.mark.skip(reason=reason))

@@ -17,7 +17,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 #: Each floor of apf_mav and the floors it may import (besides itself). Siblings on one
-#: floor (sim, control, mavlink) do not import each other.
+#: floor (sim and control) do not import each other; mavlink stands on control (an
+#: autopilot states how its airframe follows a setpoint, in control's terms).
 ALLOWED: dict[str, frozenset[str]] = {
     "errors": frozenset(),
     "core": frozenset({"errors"}),
@@ -25,7 +26,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     "mission": frozenset({"planner", "core", "errors"}),
     "sim": frozenset({"mission", "planner", "core", "errors"}),
     "control": frozenset({"mission", "planner", "core", "errors"}),
-    "mavlink": frozenset({"mission", "core", "errors"}),
+    "mavlink": frozenset({"control", "mission", "planner", "core", "errors"}),
     "logs": frozenset({"sim", "control", "mavlink", "mission", "planner", "core", "errors"}),
     "flight": frozenset(
         {"logs", "control", "mavlink", "mission", "planner", "core", "errors"}

@@ -12,11 +12,12 @@ altitude floor and the geofence (:func:`enforce_limits`), and ``max_speed``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from apf_mav.control.barrier import safety_barrier
+from apf_mav.control.barrier import DEFAULT_LAG, Lag, Motion, safety_barrier
 from apf_mav.core import formation
 from apf_mav.core.geometry import FloatArray, Obstacles
 from apf_mav.mission import FlightConfig, Mission
@@ -72,6 +73,7 @@ def velocity_commands(
     obstacles: Obstacles | None = None,
     vehicle_radius: float = 0.2,
     active: np.ndarray | None = None,
+    motion: Motion | None = None,
 ) -> FloatArray:
     """ENU velocity setpoints (n, 3) from one planner tick.
 
@@ -84,8 +86,10 @@ def velocity_commands(
         explicit target on its own, as in form-up and return)
     formation_error : (n,) followers' distance to their slots; the leader slows down while
         a follower is out of ``slot_tolerance``
-    obstacles, vehicle_radius, active : for :func:`safety_barrier` (``active``: the vehicles
-        commanded, the others are only kept away from)
+    obstacles, vehicle_radius, active, motion : for :func:`safety_barrier` (``active``:
+        the vehicles commanded, the others are only kept away from; ``motion``: the model
+        of where their velocities are going, vehicles at rest with :data:`DEFAULT_LAG` if
+        not given)
     """
     rho = commands.goal_distance
     speed = np.minimum(flight.cruise_speed, np.sqrt(2.0 * DECEL * rho))
@@ -108,7 +112,11 @@ def velocity_commands(
     scale = np.where(mag > cap, cap / np.maximum(mag, SPEED_EPS), 1.0)
     v = previous + dv * scale[:, None]
     if obstacles is not None:
-        v = safety_barrier(v, positions, obstacles, vehicle_radius, flight.min_separation, active)
+        if motion is None:
+            motion = Motion.start([DEFAULT_LAG] * len(v), dt)
+        v = safety_barrier(
+            v, positions, obstacles, vehicle_radius, flight.min_separation, motion, active
+        )
     v = enforce_limits(v, positions, flight, ground)
     # no setpoint faster than max_speed
     mag = np.linalg.norm(v, axis=1)
@@ -153,7 +161,9 @@ class SetpointLaw:
 
     Build it with :meth:`for_mission`; call :meth:`mission` for a mission-phase tick (the
     formation: leader to the goal, followers to their slots) and :meth:`explicit` for a tick
-    to explicit targets (form-up, return legs).
+    to explicit targets (form-up, return legs). The barrier's :class:`Motion` is explicit
+    state, like the planner's: :meth:`start_motion` once, then ``motion.sent(setpoints)``
+    after every tick with what was sent.
     """
 
     flight: FlightConfig
@@ -163,9 +173,16 @@ class SetpointLaw:
     leader: int
     is_follower: np.ndarray
     offsets: FloatArray
+    lags: tuple[Lag, ...]
 
     @classmethod
-    def for_mission(cls, mission: Mission) -> SetpointLaw:
+    def for_mission(cls, mission: Mission, lags: Sequence[Lag] | None = None) -> SetpointLaw:
+        """The law of ``mission``, each vehicle following setpoints as its ``lags`` say
+        (:data:`DEFAULT_LAG` for every vehicle if not given)."""
+        n = len(mission.vehicles)
+        lags = tuple(lags) if lags is not None else (DEFAULT_LAG,) * n
+        if len(lags) != n:
+            raise ValueError(f"{len(lags)} lags for {n} vehicles")
         return cls(
             flight=mission.flight,
             ground=float(mission.ground or 0.0),
@@ -174,7 +191,12 @@ class SetpointLaw:
             leader=mission.leader_index,
             is_follower=np.array([not v.is_leader for v in mission.vehicles]),
             offsets=mission.slot_offsets,
+            lags=lags,
         )
+
+    def start_motion(self, period: float) -> Motion:
+        """The barrier's model with every vehicle at rest, one setpoint every ``period`` s."""
+        return Motion.start(self.lags, period)
 
     def formation_errors(self, positions: FloatArray) -> FloatArray:
         """(n,) each follower's distance to its slot (the leader's: 0)."""
@@ -187,9 +209,10 @@ class SetpointLaw:
         previous: FloatArray,
         dt: float,
         active: np.ndarray,
+        motion: Motion,
     ) -> FloatArray:
         """ENU setpoints (n, 3) of a mission-phase tick; ``active``: the vehicles commanded."""
-        return self._tick(commands, positions, previous, dt, active, formation=True)
+        return self._tick(commands, positions, previous, dt, active, motion, formation=True)
 
     def explicit(
         self,
@@ -198,9 +221,10 @@ class SetpointLaw:
         previous: FloatArray,
         dt: float,
         active: np.ndarray,
+        motion: Motion,
     ) -> FloatArray:
         """ENU setpoints (n, 3) of a tick to explicit targets (form-up, return legs)."""
-        return self._tick(commands, positions, previous, dt, active, formation=False)
+        return self._tick(commands, positions, previous, dt, active, motion, formation=False)
 
     def _tick(
         self,
@@ -209,6 +233,7 @@ class SetpointLaw:
         previous: FloatArray,
         dt: float,
         active: np.ndarray,
+        motion: Motion,
         *,
         formation: bool,
     ) -> FloatArray:
@@ -225,4 +250,5 @@ class SetpointLaw:
             obstacles=self.obstacles,
             vehicle_radius=self.vehicle_radius,
             active=active,
+            motion=motion,
         )

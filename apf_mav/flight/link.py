@@ -18,6 +18,7 @@ from types import TracebackType
 from typing import Any, Protocol
 
 from apf_mav.mavlink import Autopilot, Param, point_to_enu
+from apf_mav.mavlink.autopilot import VehicleView
 from apf_mav.mavlink.protocol import LANDED_IN_AIR
 from apf_mav.mission import Origin
 
@@ -25,6 +26,10 @@ __all__ = ["POLL_S", "Record", "Sample", "VehicleLink", "VehicleState", "poll_un
 
 #: How often waits on a vehicle's state look at it (s).
 POLL_S = 0.05
+#: How an autopilot's STATUSTEXT names the check that failed (PX4, ArduPilot).
+SPECIFIC_REASONS = ("Preflight Fail", "PreArm", "Arm:")
+#: STATUSTEXT's text field: a text this long may continue in the next chunk (same id).
+STATUSTEXT_CHUNK = 50
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,9 +65,34 @@ class VehicleState:
     armable: bool = False
     home: tuple[float, float, float] | None = None  # lat, lon, alt
     autopilot: int = 0
+    custom_mode: int = -1  # the HEARTBEAT's, as the autopilot numbers it
+    system_status: int = 0  # MAV_STATE of the HEARTBEAT (3 standby, 4 active, 5 critical)
     last_heard: float = -math.inf  # monotonic time of the last message of any kind
     statustexts: deque[str] = field(default_factory=lambda: deque(maxlen=20))
     texts_heard: int = 0  # STATUSTEXTs received so far (the deque keeps the last 20)
+    _chunks: tuple[int, list[str]] | None = None  # (id, parts) of a text still arriving
+
+    def hear_text(self, text: str, text_id: int = 0) -> None:
+        """One STATUSTEXT message: a whole text, or a chunk of a longer one (``text_id`` ≠ 0,
+        complete with its first chunk shorter than the field). Texts are kept stripped
+        (PX4 ends the ones it also sends as events with a tab)."""
+        text = text.rstrip("\x00")
+        if self._chunks is not None and self._chunks[0] != text_id:
+            self._keep("".join(self._chunks[1]))  # its closing chunk never came
+            self._chunks = None
+        if text_id == 0:
+            self._keep(text)
+            return
+        if self._chunks is None:
+            self._chunks = (text_id, [])
+        self._chunks[1].append(text)
+        if len(text.encode()) < STATUSTEXT_CHUNK:
+            self._keep("".join(self._chunks[1]))
+            self._chunks = None
+
+    def _keep(self, text: str) -> None:
+        self.statustexts.append(text.strip())
+        self.texts_heard += 1
 
     @property
     def in_air(self) -> bool:
@@ -76,6 +106,21 @@ class VehicleState:
         if self.texts_heard > count and self.statustexts:
             return self.statustexts[-1]
         return None
+
+    def reason_since(self, count: int) -> str | None:
+        """The autopilot's most specific word since the first ``count`` STATUSTEXTs: its
+        own check that failed ("Preflight Fail: …", "PreArm: …", "Arm: …") over the generic
+        line that follows it; else the latest."""
+        new = min(self.texts_heard - count, len(self.statustexts))
+        if new <= 0:
+            return None
+        texts = list(self.statustexts)[-new:]
+        specific = [t for t in texts if t.startswith(SPECIFIC_REASONS)]
+        return (specific or texts)[-1]
+
+    def view(self) -> VehicleView:
+        """What an autopilot needs of this state (see :class:`~apf_mav.mavlink.Autopilot`)."""
+        return VehicleView(self.mode, self.armed, self.landed_state, self.system_status)
 
 
 #: A record for the .tlog: (unix µs, system id, component id, message name, fields).
@@ -97,7 +142,7 @@ class VehicleLink(Protocol):
 
     async def wait_ready(self, within: float) -> None: ...
     async def set_params(self, params: Sequence[Param]) -> None: ...
-    async def request_position_rate(self, hz: float) -> None: ...
+    async def request_rates(self, position_hz: float) -> None: ...
     async def arm(self) -> None: ...
     async def takeoff(self, altitude: float) -> None: ...
     async def start_offboard(self) -> None: ...

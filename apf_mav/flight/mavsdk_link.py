@@ -22,6 +22,7 @@ import asyncio
 import contextlib
 import functools
 import json
+import math
 import threading
 import time
 from collections import deque
@@ -35,6 +36,8 @@ from apf_mav.errors import CommandError, FlightError, FlightTimeoutError, NotRea
 from apf_mav.flight.link import POLL_S, Record, Sample, VehicleState, poll_until
 from apf_mav.mavlink import PX4, Autopilot, Param, autopilot_for
 from apf_mav.mavlink.protocol import (
+    CONTROLLER_COMPONENT,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MAV_MODE_FLAG_SAFETY_ARMED,
     SENSOR_GPS,
     SENSOR_HEALTH_BASIC,
@@ -66,8 +69,19 @@ EXIT_COMMAND_TIMEOUT_S = 3.0
 READY_TELEMETRY_AGE_S = 2.0
 #: How long a refused command waits for the autopilot to say why (STATUSTEXT), in s.
 REASON_WAIT_S = 0.5
-#: The controller's own MAVLink component id (MAV_COMP_ID_ONBOARD_COMPUTER).
-CONTROLLER_COMPONENT = 191
+#: Arming is retried this long (s), every ARM_RETRY_PERIOD_S, while the refusal is a
+#: passing one.
+ARM_RETRY_S = 15.0
+ARM_RETRY_PERIOD_S = 1.0
+#: A mode asked for and not yet reported is asked for again after this long (s).
+MODE_RETRY_S = 2.0
+#: Parameters: each call's timeout (s), and how close a read-back must be (relative).
+PARAM_TIMEOUT_S = 5.0
+PARAM_TOLERANCE = 1e-4
+#: EXTENDED_SYS_STATE (landed state) rate asked for (Hz).
+LANDED_STATE_HZ = 5.0
+#: MAV_CMD_DO_SET_MODE.
+MAV_CMD_DO_SET_MODE = 176
 #: The autopilot's component id; HEARTBEATs of others (a camera, a gimbal) are not its mode.
 AUTOPILOT_COMPONENT = 1
 
@@ -82,6 +96,7 @@ class MavsdkVehicleLink:
         origin: Origin,
         executor: ThreadPoolExecutor,
         record: Callable[[Record], None] | None = None,
+        controller: tuple[int, int] = (245, CONTROLLER_COMPONENT),
     ) -> None:
         from mavsdk.plugins.action import Action
         from mavsdk.plugins.mavlink_direct import MavlinkDirect
@@ -98,6 +113,7 @@ class MavsdkVehicleLink:
         self._origin = origin
         self._executor = executor
         self._record = record
+        self._controller = controller
         self._telemetry = Telemetry(raw)
         self._action = Action(raw)
         self._offboard = Offboard(raw)
@@ -126,6 +142,9 @@ class MavsdkVehicleLink:
         s.last_heard = now
         name = msg.message_name
         if name == "GLOBAL_POSITION_INT":
+            if f["lat"] == 0 and f["lon"] == 0:
+                # No fix yet (ArduPilot streams zeros until its GPS locks): not a place.
+                return
             geo = (f["lat"] * 1e-7, f["lon"] * 1e-7, f["alt"] * 1e-3)
             with self._lock:
                 self._seq += 1
@@ -138,7 +157,9 @@ class MavsdkVehicleLink:
             s.autopilot = int(f["autopilot"])
             self.autopilot = autopilot_for(s.autopilot)
             s.armed = bool(int(f["base_mode"]) & MAV_MODE_FLAG_SAFETY_ARMED)
-            s.mode = self.autopilot.mode_name(int(f["custom_mode"]))
+            s.custom_mode = int(f["custom_mode"])
+            s.mode = self.autopilot.mode_name(s.custom_mode)
+            s.system_status = int(f["system_status"])
         elif name == "EXTENDED_SYS_STATE":
             s.landed_state = int(f["landed_state"])
         elif name == "SYS_STATUS":
@@ -153,8 +174,7 @@ class MavsdkVehicleLink:
         elif name == "HOME_POSITION":
             s.home = (f["latitude"] * 1e-7, f["longitude"] * 1e-7, f["altitude"] * 1e-3)
         elif name == "STATUSTEXT":
-            s.statustexts.append(str(f.get("text", "")))
-            s.texts_heard += 1
+            s.hear_text(str(f.get("text", "")), int(f.get("id", 0) or 0))
         if self._record is not None:
             self._record((time.time_ns() // 1000, msg.system_id, msg.component_id, name, f))
 
@@ -178,18 +198,31 @@ class MavsdkVehicleLink:
             ) from e
 
     async def _reason_said(self, count: int) -> str | None:
-        """The autopilot's STATUSTEXT after the first ``count``, waiting up to
-        :data:`REASON_WAIT_S` for it (its reason may come just after the refusal)."""
+        """The autopilot's reason among its STATUSTEXTs after the first ``count``, waiting up
+        to :data:`REASON_WAIT_S` for one (it may come just after the refusal)."""
         await poll_until(lambda: self.state.said_since(count) is not None, REASON_WAIT_S)
-        return self.state.said_since(count)
+        return self.state.reason_since(count)
 
     async def wait_ready(self, within: float) -> None:
-        """Connected, sensors and GPS healthy, armable, home set, landed state known."""
+        """Ready to arm and fly: connected, sensors and GPS healthy, home set, landed state
+        known, in a mode it can arm in (the autopilot's ``arm_in_mode``, switched to here),
+        armable there, and what the autopilot itself needs (ArduCopter: booted)."""
         missing = ["telemetry"]
+        asked = -math.inf
+        said_before = self.state.texts_heard
         try:
             async with asyncio.timeout(within):
                 while True:
                     missing = self._not_ready()
+                    arm_mode = self.autopilot.arm_in_mode
+                    if self.state.custom_mode < 0:
+                        missing.append("heartbeat")  # which autopilot it is, its mode
+                    elif arm_mode is not None and self.state.custom_mode != arm_mode:
+                        missing.append(f"{self.autopilot.mode_name(arm_mode)} mode")
+                        booting = self.autopilot.not_ready(self.state.view())
+                        if not booting and time.monotonic() - asked > MODE_RETRY_S:
+                            asked = time.monotonic()
+                            await self.set_mode(arm_mode)
                     if not missing:
                         ok = await self._call("health check", self._telemetry.health_all_ok, 5.0)
                         if ok:
@@ -197,11 +230,14 @@ class MavsdkVehicleLink:
                         missing = ["MAVSDK health_all_ok"]
                     await asyncio.sleep(2 * POLL_S)
         except TimeoutError:
-            raise NotReadyError(self.name, within, missing) from None
+            said = self.state.reason_since(said_before)
+            raise NotReadyError(
+                self.name, within, missing, said=said, autopilot=self.autopilot.name
+            ) from None
 
     def _not_ready(self) -> list[str]:
         s = self.state
-        return [
+        common = [
             what
             for what, ok in (
                 ("telemetry", s.link_age() < READY_TELEMETRY_AGE_S),
@@ -213,29 +249,101 @@ class MavsdkVehicleLink:
             )
             if not ok
         ]
+        return self.autopilot.not_ready(s.view()) + common
+
+    async def set_mode(self, custom_mode: int) -> None:
+        """DO_SET_MODE with the autopilot's own ``custom_mode`` (a raw COMMAND_LONG: MAVSDK
+        has no call for an arbitrary mode); the HEARTBEAT says whether it took."""
+        from mavsdk.plugins.mavlink_direct import MavlinkMessage
+
+        main, sub = self.autopilot.mode_command(custom_mode)
+        fields = {
+            "target_system": self.system_id,
+            "target_component": AUTOPILOT_COMPONENT,
+            "command": MAV_CMD_DO_SET_MODE,
+            "confirmation": 0,
+            "param1": MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            "param2": main,
+            "param3": sub,
+            **{f"param{k}": 0 for k in range(4, 8)},
+        }
+        command = MavlinkMessage(
+            message_name="COMMAND_LONG",
+            system_id=self._controller[0],
+            component_id=self._controller[1],
+            target_system_id=self.system_id,
+            target_component_id=AUTOPILOT_COMPONENT,
+            fields_json=json.dumps(fields),
+        )
+        await self._call(
+            f"mode {self.autopilot.mode_name(custom_mode)}",
+            lambda: self._direct.send_command(command),
+            5.0,
+        )
 
     async def set_params(self, params: Sequence[Param]) -> None:
-        for name, value, is_int in params:
-            call: Callable[[], Any] = (
-                functools.partial(self._param.set_param_int, name, int(value))
-                if is_int
-                else functools.partial(self._param.set_param_float, name, float(value))
+        """Set each parameter and read it back: a set that reports an error may still have
+        been applied (ArduPilot), and one that reports success must have been."""
+        for p in params:
+            want = float(p.value)
+            if p.mask is not None:
+                have = await self._call(
+                    f"read {p.name}", functools.partial(self._param.get_param_int, p.name), 5.0
+                )
+                want = float((int(have) & ~p.mask) | (int(p.value) & p.mask))
+                if want == have:
+                    continue
+            setter: Callable[[], Any] = (
+                functools.partial(self._param.set_param_int, p.name, int(want))
+                if p.is_int
+                else functools.partial(self._param.set_param_float, p.name, want)
             )
-            await self._call(f"set {name}", call, 5.0)
+            getter: Callable[[], Any] = functools.partial(
+                self._param.get_param_int if p.is_int else self._param.get_param_float, p.name
+            )
+            with contextlib.suppress(CommandError):  # judged by the read-back below
+                await self._call(f"set {p.name}", setter, PARAM_TIMEOUT_S)
+            got = float(await self._call(f"read {p.name}", getter, PARAM_TIMEOUT_S))
+            if abs(got - want) > PARAM_TOLERANCE * max(1.0, abs(want)):
+                raise CommandError(
+                    f"set {p.name}", f"reads back {got:g}, not {want:g}", vehicle=self.name
+                )
 
-    async def request_position_rate(self, hz: float) -> None:
-        await self._call("position rate", lambda: self._telemetry.set_rate_position(float(hz)), 5.0)
+    async def request_rates(self, position_hz: float) -> None:
+        """Positions at ``position_hz`` (the planner's rate), landed state at
+        :data:`LANDED_STATE_HZ` (MAVSDK's telemetry asks for 1 Hz)."""
+        await self._call(
+            "position rate", lambda: self._telemetry.set_rate_position(float(position_hz)), 5.0
+        )
+        await self._call(
+            "landed-state rate",
+            lambda: self._telemetry.set_rate_landed_state(LANDED_STATE_HZ),
+            5.0,
+        )
 
-    async def arm(self) -> None:
-        await self._call("arming", self._action.arm, 10.0)
+    async def arm(self, within: float = ARM_RETRY_S) -> None:
+        """Arm, retrying for ``within`` s while the autopilot's refusal is a passing one
+        (PX4's TEMPORARILY_REJECTED after boot); the last refusal carries its reason."""
+        end = time.monotonic() + within
+        while True:
+            try:
+                await self._call("arming", self._action.arm, 10.0)
+                break
+            except CommandError as e:
+                if time.monotonic() > end or not self.autopilot.retry_refusal(e.reason, e.said):
+                    raise
+            await asyncio.sleep(ARM_RETRY_PERIOD_S)
         await self._until(lambda s: s.armed, 5.0, "arming (armed in HEARTBEAT)")
 
     async def takeoff(self, altitude: float) -> None:
-        await self._call(
-            "setting take-off altitude",
-            lambda: self._action.set_takeoff_altitude(float(altitude)),
-            5.0,
-        )
+        """Take off to ``altitude`` m above home: the autopilot's take-off parameter was set
+        in preflight (PX4), or the altitude goes with the command (ArduCopter)."""
+        if self.autopilot.takeoff_altitude_param is None:
+            await self._call(
+                "setting take-off altitude",
+                lambda: self._action.set_takeoff_altitude(float(altitude)),
+                5.0,
+            )
         await self._call("take-off", self._action.takeoff, 10.0)
 
     async def start_offboard(self) -> None:
@@ -284,7 +392,7 @@ class MavsdkVehicleLink:
             self.offboard_started = False
             with contextlib.suppress(FlightError):
                 await self._call("offboard stop", self._offboard.stop, 5.0)
-                if self.state.mode == "HOLD":
+                if self.state.mode == self.autopilot.hold_mode:
                     return
         await self._call("hold", self._action.hold, 5.0)
 
@@ -383,13 +491,20 @@ class MavsdkFleet:
             for name, sid, _ in self.vehicles:
                 system = systems[sid]
                 self.links.append(
-                    MavsdkVehicleLink(name, system, self.origin, self.executor, self.record)
+                    MavsdkVehicleLink(
+                        name,
+                        system,
+                        self.origin,
+                        self.executor,
+                        self.record,
+                        (self.controller_system_id, CONTROLLER_COMPONENT),
+                    )
                 )
             self._stack = stack.pop_all()
         return self
 
     def _open(self) -> Any:
-        from mavsdk.asyncio import Configuration, Mavsdk
+        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 
         if self.quiet:
             from mavsdk import logging as mlog
@@ -400,9 +515,13 @@ class MavsdkFleet:
                 return True
 
             mlog.log_subscribe(on_log)
-        return Mavsdk(
-            Configuration.create_manual(self.controller_system_id, CONTROLLER_COMPONENT, True)
-        )
+        # A ground station's identity under the mission's controller id: autopilots send
+        # their reasons (STATUSTEXT) to ground stations only (PX4), and ArduPilot's GCS
+        # failsafe watches this system id's heartbeat (docs/design.md §5).
+        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+        config.system_id = self.controller_system_id
+        config.component_id = CONTROLLER_COMPONENT
+        return Mavsdk(config)
 
     async def _discover(self, mavsdk: Any) -> dict[int, Any]:
         wanted = {sid: name for name, sid, _ in self.vehicles}

@@ -34,9 +34,10 @@ FlightOutcome = Literal["arrived", "aborted", "interrupted"]
 
 @dataclass(frozen=True)
 class FlightLimits:
-    """Timeouts (s) of the phases; tests shorten them."""
+    """Timeouts (s) of the phases; tests shorten them. ``ready``: ``None`` is the mission's
+    ``flight.ready_timeout_s``."""
 
-    ready: float = 30.0
+    ready: float | None = None
     takeoff: float = 40.0
     form_up: float = 60.0
     mission: float = 600.0
@@ -45,11 +46,15 @@ class FlightLimits:
 
 
 class VehicleEnd(NamedTuple):
-    """Where a vehicle was left: its mode as last reported, armed, in the air."""
+    """Where a vehicle was left: its mode as last reported, armed, in the air, and what it
+    is doing in words ("landed, disarmed", "holding" …) — PX4 reports the user's intended
+    mode again once a failsafe clears (OFFBOARD, disarmed, after a landing), so the mode
+    alone says little."""
 
     mode: str
     armed: bool
     in_air: bool
+    doing: str
 
 
 @dataclass
@@ -69,6 +74,7 @@ class FlightResult:
     tlog: Path | None
     final_states: list[VehicleEnd]
     events: list[str] = field(default_factory=list)
+    held: dict[str, str] = field(default_factory=dict)  # vehicle id -> why left hovering
     ticks: int = 0
     tick_jitter: FloatArray = field(default_factory=lambda: np.zeros(0))
     tick_to_sent: FloatArray = field(default_factory=lambda: np.zeros(0))

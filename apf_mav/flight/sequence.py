@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from apf_mav.control import SetpointLaw, yaw_degrees
+from apf_mav.control.barrier import LATE_TICK_S
 from apf_mav.core import geometry
 from apf_mav.core.geometry import FloatArray, Obstacles
 from apf_mav.errors import FlightError, FlightTimeoutError
@@ -68,8 +69,12 @@ LAYER_SPACING = 3.0
 LAYER_MARGIN = 2.0
 #: A vehicle is "at" an explicit target (form-up, return legs) within this of it (m).
 WAYPOINT_TOLERANCE = 0.5
-#: Take-off is complete within this of the start's altitude (m).
+#: Take-off is complete within this of its target altitude (m).
 TAKEOFF_TOLERANCE = 1.0
+#: Seconds between the last preflight parameter write and the take-off command.
+PARAM_SETTLE_S = 2.0
+#: MAV_LANDED_STATE_IN_AIR (not taking off, not landing).
+LANDED_STATE_IN_AIR = 2
 #: The slowest descent the landing timeout allows for (m/s), and the slack on top (s): PX4
 #: may descend at MPC_LAND_SPEED (0.7 m/s by default) all the way down.
 LAND_SPEED_MIN = 0.5
@@ -95,6 +100,7 @@ class VehicleSnapshot:
     link_age: float
     commanded: bool
     lost: bool
+    said: str | None  # the autopilot's latest STATUSTEXT
 
 
 @dataclass(frozen=True)
@@ -140,6 +146,8 @@ class Flight:
         self._origin = mission.origin
         self.planner = Planner.from_mission(mission)
         self.law = SetpointLaw.for_mission(mission)
+        self.motion = self.law.start_motion(self.period)
+        self._sent_at: float | None = None  # when the last tick's setpoints went out
         self.obstacles: Obstacles = self.law.obstacles
         self.leader = mission.leader_index
         self.is_follower = self.law.is_follower
@@ -160,6 +168,9 @@ class Flight:
         self.target_distance = np.full(self.n, np.nan)
         self.watchdog = Watchdog(self.links, self.period)
         self.started = time.monotonic()
+        self.held: dict[int, str] = {}  # vehicles left hovering, and why
+        self._takeoff_alt = np.zeros(self.n)
+        self._params_written = -math.inf
         self._signal: int | None = None
         self._ticking = False
         self._task: asyncio.Task[Any] | None = None
@@ -310,6 +321,7 @@ class Flight:
                     link_age=s.link_age(now),
                     commanded=bool(self.commanded[i]),
                     lost=i in self.lost,
+                    said=s.statustexts[-1].strip() if s.statustexts else None,
                 )
             )
         return FlightSnapshot(
@@ -350,7 +362,13 @@ class Flight:
 
     async def _preflight(self) -> None:
         self.phase = "preflight"
-        await self._all(lambda i: self.links[i].wait_ready(self.limits.ready), range(self.n))
+        ready = self.limits.ready or self.flight.ready_timeout_s
+        await self._all(lambda i: self.links[i].wait_ready(ready), range(self.n))
+        # Each vehicle's barrier plans with its own autopilot's response, known by now.
+        self.law = SetpointLaw.for_mission(
+            self.mission, [link.autopilot.lag for link in self.links]
+        )
+        self.motion = self.law.start_motion(self.period)
         pos, _, _ = self.positions()
         for i in range(self.n):
             for k in range(i):
@@ -365,16 +383,22 @@ class Flight:
         for i in range(self.n):
             if clear[i] < self.mission.planner.vehicle_radius:
                 raise FlightError("stands inside an obstacle", vehicle=self.ids[i])
+        self._takeoff_alt = np.maximum(self.mission.starts[:, 2] - pos[:, 2], 0.0)
 
         async def params(i: int) -> None:
             link = self.links[i]
             v = self.mission.vehicles[i]
+            ap = link.autopilot
             await link.set_params(
-                link.autopilot.failsafe_params(self.flight, v.home_xy, self.ground)
+                ap.failsafe_params(
+                    self.flight, v.home_xy, self.ground, self.flight.controller_system_id
+                )
+                + ap.takeoff_params(float(self._takeoff_alt[i]))
             )
-            await link.request_position_rate(self.rate_hz)
+            await link.request_rates(self.rate_hz)
 
         await self._all(params, range(self.n))
+        self._params_written = time.monotonic()
         self.event(
             f"preflight ok: {self.n} vehicle(s) ready, failsafes set "
             f"(on_abort {self.flight.on_abort}), positions at {self.rate_hz:g} Hz"
@@ -385,17 +409,29 @@ class Flight:
         await self._all(lambda i: self.links[i].arm(), range(self.n))
         self.event("armed")
         self.phase = "take-off"
+        # PX4's navigator may take off to a stale MIS_TAKEOFF_ALT written less than ~1 s
+        # before (docs/design.md §5): the parameters settle first.
+        await asyncio.sleep(max(0.0, self._params_written + PARAM_SETTLE_S - time.monotonic()))
         starts = self.mission.starts
         pos, _, _ = self.positions()
+        floor = self.ground + self.flight.min_altitude
 
         async def up(i: int) -> None:
             link = self.links[i]
-            alt = float(starts[i, 2] - pos[i, 2])
-            await link.takeoff(alt)
+            target = float(pos[i, 2] + self._takeoff_alt[i])
+            await link.takeoff(float(self._takeoff_alt[i]))
+
+            # Done when in the air and climbed: to the target, or to the floor where the
+            # autopilot ended its own climb lower (form-up climbs the rest in offboard).
             def climbed() -> bool:
                 s = link.state
                 z = s.sample.enu[2] if s.sample is not None else -math.inf
-                return s.in_air and s.mode == "HOLD" and z > starts[i, 2] - TAKEOFF_TOLERANCE
+                if s.landed_state != LANDED_STATE_IN_AIR:
+                    return False
+                if z >= target - TAKEOFF_TOLERANCE:
+                    return True
+                own = link.autopilot.takeoff_mode
+                return own is not None and s.mode != own and z >= min(target, floor)
 
             if not await poll_until(climbed, self.limits.takeoff):
                 s = link.state
@@ -408,7 +444,7 @@ class Flight:
                 )
 
         await self._all(up, range(self.n))
-        self.event("airborne at the start altitudes")
+        self.event("airborne")
 
     async def _start_offboard(self) -> None:
         self.phase = "offboard"
@@ -469,6 +505,7 @@ class Flight:
         self._plan_ref = np.full((self.n, 3), np.nan)
         start = time.monotonic()
         k = 0
+        self._sent_at = None
         self._ticking = True
         self.watchdog.arm()
         try:
@@ -540,25 +577,36 @@ class Flight:
             self.event(f"{log_events.PLANNER} {self.ids[ev.drone]} {ev.kind} {ev.detail}")
         self.targets = cmds.targets
         self.target_distance = cmds.goal_distance
+        if self._sent_at is not None:  # a late tick: the vehicles flew on meanwhile
+            late = now - self._sent_at - self.period
+            if late > LATE_TICK_S:
+                self.motion = self.motion.later(late)
         if targets is None:
-            v = self.law.mission(cmds, pos, self.setpoint, self.period, self.commanded)
+            v = self.law.mission(
+                cmds, pos, self.setpoint, self.period, self.commanded, self.motion
+            )
             followers = self.is_follower & self.commanded
             if followers.any():
                 worst = float(self.law.formation_errors(pos)[followers].max())
                 self.max_formation_error = max(self.max_formation_error, worst)
         else:
-            v = self.law.explicit(cmds, pos, self.setpoint, self.period, self.commanded)
+            v = self.law.explicit(
+                cmds, pos, self.setpoint, self.period, self.commanded, self.motion
+            )
         v[~self.commanded] = 0.0
         if not np.all(np.isfinite(v)):
             raise Abort("setpoint not finite")
         for i in np.flatnonzero(self.commanded):
             self.yaw[i] = yaw_degrees(v[i], float(self.yaw[i]), self.flight)
             self.links[i].send_velocity(enu_to_ned(v[i]), float(self.yaw[i]))
-        self._to_sent.append(time.monotonic() - now)
+        self._sent_at = time.monotonic()
+        self._to_sent.append(self._sent_at - now)
         if flying.any():  # statistics: after the setpoints are out
             clear = geometry.min_clearance(pos[flying], self.obstacles)
             self.min_clearance = min(self.min_clearance, float(clear.min()))
-        self.setpoint = v
+        sent = v.astype(np.float32).astype(float)  # what the autopilots got (and the log has)
+        self.setpoint = sent
+        self.motion = self.motion.sent(sent)
         self._setpoint_counts += self.commanded
         self.ticks += 1
         self.watchdog.beat()
@@ -618,6 +666,8 @@ class Flight:
             self.event("second signal: leaving every vehicle holding", CRITICAL)
             for i in range(self.n):
                 self.links[i].emergency_zero()
+                if self.links[i].state.in_air:
+                    self.held.setdefault(i, "a second signal: left holding at once")
         outcome: FlightOutcome = (
             "interrupted" if a.code in (EXIT_SIGINT, EXIT_SIGTERM) else "aborted"
         )
@@ -639,24 +689,42 @@ class Flight:
         if policy == "hold":
             self.phase = "hold"
             await self._all(self._hold, who)
-            self.event("holding: vehicles left hovering in HOLD")
+            modes = sorted({self.links[i].autopilot.hold_mode for i in who})
+            for i in who:
+                self.held.setdefault(i, "holding, as the mission's policy says")
+            self.event(f"holding: vehicles left hovering in {' / '.join(modes)}")
             return
         if policy == "return":
             self.phase = "return"
             await self._return(who)
-        else:
-            # Landing in place (an abort: preflight refuses on_arrival land for shared
-            # columns) must not bring a vehicle down onto another one below it: those hold.
-            above = self._above_another(who)
-            if above:
-                names = ", ".join(self.ids[i] for i in above)
-                self.event(f"holding, not landing onto a vehicle below: {names}", WARNING)
-                await self._all(self._hold, above)
-                who = [i for i in who if i not in above]
-                if not who:
-                    return
-        self.phase = "landing"
-        await self._land(who)
+            self.phase = "landing"
+            await self._land(who)
+            return
+        await self._land_in_columns(who)
+
+    async def _land_in_columns(self, who: Sequence[int]) -> None:
+        """Land in place, a column bottom first: landing must not bring a vehicle down onto
+        another one below it (an abort: preflight refuses on_arrival land for shared
+        columns), so a vehicle above another holds until the one below is down."""
+        remaining = list(who)
+        while remaining:
+            above = set(self._above_another(remaining))
+            going = [i for i in remaining if i not in above]
+            waiting = [i for i in remaining if i in above]
+            if not going:
+                # What is below does not land (a lost vehicle): these stay holding.
+                names = ", ".join(self.ids[i] for i in waiting)
+                for i in waiting:
+                    self.held[i] = "above a vehicle that did not land"
+                self.event(f"left holding above a vehicle that did not land: {names}", WARNING)
+                return
+            if waiting:
+                names = ", ".join(self.ids[i] for i in waiting)
+                self.event(f"holding until the vehicle below has landed: {names}", WARNING)
+                await self._all(self._hold, [i for i in waiting if self.commanded[i]])
+            self.phase = "landing"
+            await self._land(going)
+            remaining = waiting
 
     def _above_another(self, who: Sequence[int]) -> list[int]:
         """The vehicles of ``who`` with another airborne vehicle below them, closer than
@@ -770,9 +838,16 @@ class Flight:
             arrival_errors=self.arrival_errors,
             tlog=self.tlog.path if self.tlog is not None else None,
             final_states=[
-                VehicleEnd(ln.state.mode, ln.state.armed, ln.state.in_air) for ln in self.links
+                VehicleEnd(
+                    ln.state.mode,
+                    ln.state.armed,
+                    ln.state.in_air,
+                    ln.autopilot.doing(ln.state.view(), ln.state.in_air),
+                )
+                for ln in self.links
             ],
             events=list(self.events),
+            held={self.ids[i]: why for i, why in self.held.items()},
             ticks=self.ticks,
             tick_jitter=arr(self._jitter),
             tick_to_sent=arr(self._to_sent),

@@ -10,12 +10,14 @@ import threading
 import time
 from collections.abc import Sequence
 
+from apf_mav.control.barrier import TICK_LATENESS_S
 from apf_mav.flight.link import VehicleLink
 
 __all__ = ["WATCHDOG_GRACE_S", "WATCHDOG_HOLD_S", "Watchdog"]
 
-#: The watchdog zeroes velocities when no tick has ended for a period plus this (s).
-WATCHDOG_GRACE_S = 0.2
+#: The watchdog zeroes velocities when no tick has ended for a period plus this (s): the
+#: lateness the velocity barrier plans for.
+WATCHDOG_GRACE_S = TICK_LATENESS_S
 #: ... and commands HOLD itself when the loop stays silent this long after tripping (s).
 WATCHDOG_HOLD_S = 2.0
 #: How often the watchdog looks (s).

@@ -11,10 +11,12 @@ from typing import Any
 import numpy as np
 
 from apf_mav.control import SetpointLaw
+from apf_mav.control.barrier import DEFAULT_LAG, LATE_TICK_S, Lag
 from apf_mav.core.geometry import FloatArray
 from apf_mav.errors import TelemetryError
 from apf_mav.logs.events import mission_window
 from apf_mav.logs.series import TelemetryLog, VehicleLog
+from apf_mav.mavlink import autopilot_for
 from apf_mav.mission import Mission
 from apf_mav.planner import FleetState, Planner
 
@@ -42,6 +44,14 @@ class ReplanResult:
 RACE_WINDOW = 0.1
 #: The goal-distance diagnostic ``apf-mav fly`` records per vehicle (DEBUG_VECT x).
 GOAL_DISTANCE_DIAGNOSTIC = "apf"
+
+
+def lag_of(vehicle: VehicleLog) -> Lag:
+    """The response the flight's barrier assumed for ``vehicle``: its autopilot's, from the
+    HEARTBEATs of the log (the default for a log without them)."""
+    if vehicle.autopilot == 0:
+        return DEFAULT_LAG
+    return autopilot_for(vehicle.autopilot).lag
 
 
 def _ticks(st: FloatArray, sv: np.ndarray, half: float) -> list[tuple[int, int]]:
@@ -106,8 +116,10 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
         if abs(measured - dt) > 0.25 * dt:  # flown with another --rate
             dt = measured
     planner = Planner.from_mission(mission)
-    law = SetpointLaw.for_mission(mission)
+    # The barrier planned with each vehicle's autopilot's response, as the flight did.
+    law = SetpointLaw.for_mission(mission, [lag_of(vl) for vl in vls])
     commanded = np.ones(n, dtype=bool)
+    motion = law.start_motion(dt)
     state = planner.initial_state()
     leader = mission.leader_index
     offsets = mission.slot_offsets
@@ -119,12 +131,17 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
     want: list[list[FloatArray]] = [[] for _ in range(n)]
     when: list[list[float]] = [[] for _ in range(n)]
     ticks = 0
+    sent_at: float | None = None
     for i, j in ranges:
         t0 = float(st[i])
         members = [int(d) for d in sv[i:j]]
+        if sent_at is not None and t0 - sent_at - dt > LATE_TICK_S:  # as the flight does
+            motion = motion.later(t0 - sent_at - dt)
+        sent_at = float(st[j - 1])
         if window is not None and not window[0] <= t0 <= window[1]:
             for p in range(i, j):
                 previous[sv[p]] = sval[p]
+            motion = motion.sent(previous)  # the barrier's model follows every tick
             continue
         idx = np.array([np.searchsorted(vl.t, t0, side="right") - 1 for vl in vls])
         if not (idx >= 0).all():
@@ -133,13 +150,14 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
             idx = _match_samples(vls, idx, t0, rho_rec, leader, offsets, goal)
         X = np.array([vl.position[k] for vl, k in zip(vls, idx, strict=True)])
         commands, state = planner.step(FleetState(X, fresh=idx != last), state)
-        v = law.mission(commands, X, previous, dt, commanded)
+        v = law.mission(commands, X, previous, dt, commanded, motion)
         ticks += 1
         for p, d in zip(range(i, j), members, strict=True):
             got[d].append(v[d])
             want[d].append(sval[p])
             when[d].append(float(st[p]))
             previous[d] = sval[p]
+        motion = motion.sent(previous)
         last = idx
     res = ReplanResult(ticks, window, {}, {}, {}, {}, {}, {})
     for d, v_ in enumerate(mission.vehicles):

@@ -65,6 +65,7 @@ class VehicleLog:
     setpoint_type_mask : (s,) the setpoints' type_mask
     diagnostics : name -> series, the planner's values for this vehicle
     home : its first HOME_POSITION (lat°, lon°, alt m AMSL), if any
+    autopilot : the MAV_AUTOPILOT its HEARTBEATs name (0 if none: a log of bare positions)
     """
 
     system_id: int
@@ -82,6 +83,7 @@ class VehicleLog:
     setpoint_type_mask: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     diagnostics: dict[str, Diagnostic] = field(default_factory=dict)
     home: tuple[float, float, float] | None = None
+    autopilot: int = 0
 
     def mode_at(self, t: FloatArray) -> NDArray[np.object_]:
         """The flight mode in force at each time (``""`` before the first HEARTBEAT)."""

@@ -25,11 +25,10 @@ from typing import Any, BinaryIO
 from pymavlink.dialects.v20 import common as mavlink
 
 from apf_mav.errors import TelemetryError
+from apf_mav.mavlink.protocol import CONTROLLER_COMPONENT, MAV_TYPE_GCS
 
 __all__ = ["CONTROLLER_COMPONENT", "VELOCITY_TYPE_MASK", "TlogWriter"]
 
-#: The controller's MAVLink component id (MAV_COMP_ID_ONBOARD_COMPUTER is 191).
-CONTROLLER_COMPONENT = 191
 #: SET_POSITION_TARGET_LOCAL_NED type mask of a velocity + yaw setpoint (MAVSDK's).
 VELOCITY_TYPE_MASK = 0x9C7
 _STAMP = struct.Struct(">Q")
@@ -118,7 +117,7 @@ class TlogWriter:
 
     def heartbeat(self) -> None:
         msg = mavlink.MAVLink_heartbeat_message(
-            mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+            MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
             mavlink.MAV_STATE_ACTIVE, 3,
         )  # fmt: skip
         self.write(msg, self.controller_system_id, CONTROLLER_COMPONENT)

@@ -5,7 +5,8 @@ one raw MAVLink 1 or 2 packet, as MAVProxy, QGroundControl, ``sitl_mock`` and ``
 write it.
 
 *Frames.* Positions are ENU metres at ``origin`` (the mission's); without one, at the lowest
-vehicle system id's first HOME_POSITION, else its first GPS_GLOBAL_ORIGIN, else its first
+vehicle system id's take-off home (its first HOME_POSITION once armed, else its last), else its
+first GPS_GLOBAL_ORIGIN, else its first
 GLOBAL_POSITION_INT. They come from GLOBAL_POSITION_INT converted with pymap3d, so vehicles'
 own local NED frames are never mixed; a vehicle that only sends LOCAL_POSITION_NED is placed
 through its own GPS_GLOBAL_ORIGIN (or HOME_POSITION), else left in its local frame
@@ -442,7 +443,41 @@ def _assemble(
             file=path,
         )
 
+    def first_arming_usec(sid: int) -> int | None:
+        hb = tables.get(HEARTBEAT)
+        if hb is None:
+            return None
+        armed = np.flatnonzero(
+            (hb.sysid == sid) & ((hb.rec["base_mode"] & MAV_MODE_FLAG_SAFETY_ARMED) != 0)
+        )
+        return int(hb.usec[armed[0]]) if len(armed) else None
+
+    def take_off_home(sid: int) -> Any:
+        """The HOME_POSITION record ``sid`` took off from: autopilots reset home where they
+        arm (PX4's sits 0.45 m below the ground until then), so the first one sent once
+        armed, else the last before; None without one."""
+        tb = tables.get(HOME_POSITION)
+        if tb is None:
+            return None
+        sel = np.flatnonzero(
+            (tb.sysid == sid) & ((tb.rec["latitude"] != 0) | (tb.rec["longitude"] != 0))
+        )
+        if len(sel) == 0:
+            return None
+        armed_at = first_arming_usec(sid)
+        after = sel[tb.usec[sel] >= armed_at] if armed_at is not None else sel[:0]
+        return tb.rec[after[0] if len(after) else sel[-1]]
+
     def first_geo(mid: int, sid: int) -> tuple[float, float, float] | None:
+        if mid == HOME_POSITION:
+            r = take_off_home(sid)
+            if r is None:
+                return None
+            return (
+                float(r["latitude"]) / 1e7,
+                float(r["longitude"]) / 1e7,
+                float(r["altitude"]) / 1e3,
+            )
         tb = tables.get(mid)
         if tb is None:
             return None
@@ -452,7 +487,11 @@ def _assemble(
         lat_key, lon_key, alt_key = (
             ("lat", "lon", "alt")
             if mid == GLOBAL_POSITION_INT
-            else ("latitude", "longitude", "altitude")
+            else (
+                "latitude",
+                "longitude",
+                "altitude",
+            )
         )
         rec = tb.rec[sel]
         # Autopilots without a fix send lat = lon = 0 (ArduPilot before GPS lock): not a place.
@@ -505,7 +544,7 @@ def _assemble(
             if anchor is not None and origin is not None:
                 shift = np.array(pymap3d.geodetic2enu(*anchor, *origin), dtype=float)
                 if anchor is home and home is not None:
-                    hp = tables[HOME_POSITION].take(tables[HOME_POSITION].sysid == sid).rec[0]
+                    hp = take_off_home(sid)
                     shift -= np.array([hp["y"], hp["x"], -hp["z"]], dtype=float)
                 local = local + shift
                 frame = "enu"
@@ -536,6 +575,8 @@ def _assemble(
                     dtype=object,
                 )
                 v.armed = (h.rec["base_mode"] & MAV_MODE_FLAG_SAFETY_ARMED) != 0
+                ids, counts = np.unique(h.rec["autopilot"], return_counts=True)
+                v.autopilot = int(ids[np.argmax(counts)])
         es = tables.get(EXTENDED_SYS_STATE)
         if es is not None and (es.sysid == sid).any():
             e_ = es.take(es.sysid == sid)

@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 
 from apf_mav.errors import TelemetryError
 from apf_mav.logs.series import FloatArray, StatusText, TelemetryLog, VehicleLog
+from apf_mav.mavlink.protocol import MAV_AUTOPILOT_PX4
 from apf_mav.mavlink.px4 import NAV_STATE_NAMES
 
 __all__ = ["ULOG_MAGIC", "read_ulog"]
@@ -101,7 +102,7 @@ def read_ulog(
             pos = pos + np.array(pymap3d.geodetic2enu(*ref, *origin), dtype=float)
         else:
             frame = "local"
-    v = VehicleLog(sid, t, pos, vel, frame=frame, home=home)
+    v = VehicleLog(sid, t, pos, vel, frame=frame, home=home, autopilot=MAV_AUTOPILOT_PX4)
     vs = topics.get("vehicle_status")
     if vs is not None and len(vs["timestamp"]):
         v.mode_t = sec(vs["timestamp"])

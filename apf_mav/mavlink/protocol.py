@@ -8,6 +8,7 @@ are not vehicles.
 from __future__ import annotations
 
 __all__ = [
+    "CONTROLLER_COMPONENT",
     "LANDED_IN_AIR",
     "LANDED_ON_GROUND",
     "LANDED_UNDEFINED",
@@ -16,6 +17,7 @@ __all__ = [
     "MAV_AUTOPILOT_PX4",
     "MAV_MODE_FLAG_CUSTOM_MODE_ENABLED",
     "MAV_MODE_FLAG_SAFETY_ARMED",
+    "MAV_TYPE_GCS",
     "NOT_VEHICLE_TYPES",
     "SENSOR_GPS",
     "SENSOR_HEALTH_BASIC",
@@ -46,3 +48,9 @@ LANDED_IN_AIR = (2, 3, 4)
 #: MAV_TYPE values of things that are not vehicles: GCS 6, ONBOARD_CONTROLLER 18,
 #: GIMBAL 26, ADSB 27, CAMERA 30, CHARGING_STATION 31, ... (their heartbeats are ignored).
 NOT_VEHICLE_TYPES = frozenset({6, 18, 26, 27, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39})
+
+#: The controller's MAVLink component id (MAV_COMP_ID_MISSIONPLANNER) and HEARTBEAT type
+#: (MAV_TYPE_GCS): it commands the fleet from outside the vehicles, as a ground station
+#: does, and autopilots send their STATUSTEXT reasons to ground stations only (PX4).
+CONTROLLER_COMPONENT = 190
+MAV_TYPE_GCS = 6

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import math
 
-from apf_mav.mavlink.autopilot import Autopilot, Param
+from apf_mav.mavlink.autopilot import Autopilot, Lag, Param
 from apf_mav.mission import FlightConfig
 
-__all__ = ["NAV_STATE_NAMES", "PX4", "Px4", "mode_name"]
+__all__ = ["NAV_STATE_NAMES", "PX4", "PX4_LAG", "Px4", "mode_name"]
 
 _MAIN = {
     1: "MANUAL",
@@ -61,14 +61,15 @@ NAV_STATE_NAMES = {
     22: "VTOL_TAKEOFF",
 }
 
-#: PX4 parameter values: COM_OBL_RC_ACT 4 Land, 5 Hold; NAV_DLL_ACT 1 Hold, 3 Land;
-#: GF_ACTION 2 Hold, 5 Land.
+#: PX4 parameter values: COM_OBL_RC_ACT 4 Land, 5 Hold; GF_ACTION 2 Hold, 5 Land.
 _OBL_LAND, _OBL_HOLD = 4, 5
-_DLL_HOLD, _DLL_LAND = 1, 3
 _GF_HOLD, _GF_LAND = 2, 5
 #: The autopilot's geofence is the mission's box enlarged by this much (m): the box itself
 #: is enforced on every command by the flight, the autopilot's fence only backs it up.
 FENCE_MARGIN = 5.0
+#: The horizontal velocity response measured on PX4 v1.16 SITL (SIH): ~0.1 s dead time, a
+#: first-order lag of 0.6–0.8 s; MPC_ACC_HOR is 3 m/s², 2.5 is counted on (docs/design.md §5).
+PX4_LAG = Lag(dead_time=0.1, tau=0.75, accel=2.5)
 
 
 def mode_name(custom_mode: int) -> str:
@@ -82,29 +83,49 @@ def mode_name(custom_mode: int) -> str:
     return _MAIN.get(main, f"PX4({main}.{sub})")
 
 
+#: AUTO.LOITER (HOLD): PX4 arms there; in OFFBOARD, POSCTL or LAND it refuses.
+HOLD = (4 << 16) | (3 << 24)
+
+
 class Px4(Autopilot):
-    """PX4 (v1.14 and later)."""
+    """PX4 (v1.14 and later; measured on v1.16)."""
 
     name = "PX4"
+    arm_in_mode = HOLD
     commanded_mode = "OFFBOARD"
+    hold_mode = "HOLD"
+    takeoff_mode = "TAKEOFF"
+    takeoff_altitude_param = "MIS_TAKEOFF_ALT"
+    lag = PX4_LAG
 
     def mode_name(self, custom_mode: int) -> str:
         return mode_name(custom_mode)
 
+    def mode_command(self, custom_mode: int) -> tuple[int, int]:
+        # PX4's DO_SET_MODE takes the main mode in param2 and the sub mode in param3.
+        return (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+
     def failsafe_params(
-        self, flight: FlightConfig, home_xy: tuple[float, float], ground: float
+        self,
+        flight: FlightConfig,
+        home_xy: tuple[float, float],
+        ground: float,
+        controller_system_id: int,
     ) -> list[Param]:
+        # The controller's death stops the setpoints: the offboard-loss failsafe lands or
+        # holds the vehicle after COM_OF_LOSS_T. NAV_DLL_ACT (the GCS data-link action) is
+        # left alone: with it set, PX4 refuses to arm without a GCS (docs/design.md §5).
         # The autopilot's own fallback never flies anywhere: RTL goes straight through the
         # obstacles (docs/design.md §3), so `return` falls back to landing where it is.
         hold = flight.on_abort == "hold"
         out = [
             Param("COM_OF_LOSS_T", float(flight.link_timeout_s), False),
             Param("COM_OBL_RC_ACT", _OBL_HOLD if hold else _OBL_LAND, True),
-            Param("NAV_DLL_ACT", _DLL_HOLD if hold else _DLL_LAND, True),
         ]
         fence = flight.geofence
         if fence is not None:
-            # PX4's fence is a cylinder around home: the smallest one holding the box.
+            # PX4's fence is a cylinder around home: the smallest one holding the box. Its
+            # parameters need no GCS.
             xs, ys = (fence.min[0], fence.max[0]), (fence.min[1], fence.max[1])
             corners = [(x, y) for x in xs for y in ys]
             radius = max(math.dist(home_xy, c) for c in corners)
@@ -114,6 +135,17 @@ class Px4(Autopilot):
                 Param("GF_ACTION", _GF_HOLD if hold else _GF_LAND, True),
             ]
         return out
+
+    def takeoff_params(self, altitude: float) -> list[Param]:
+        # PX4's navigator climbs to MIS_TAKEOFF_ALT (MAVSDK sends NAV_TAKEOFF without an
+        # altitude); it may use a stale value when the parameter changed in the last second,
+        # so it is written with the preflight parameters, well before the take-off.
+        return [Param("MIS_TAKEOFF_ALT", round(float(altitude), 2), False)]
+
+    def retry_refusal(self, reason: str, said: str | None) -> bool:
+        # PX4 answers TEMPORARILY_REJECTED while its checks settle after boot; MAVSDK reports
+        # it, like a hard refusal, as "command denied".
+        return reason == "command denied"
 
 
 PX4 = Px4()

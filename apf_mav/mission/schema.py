@@ -50,7 +50,6 @@ __all__ = [
 Policy = Literal["hold", "land", "return"]
 
 
-
 def _vector(n: int) -> Callable[[Any], Any]:
     """Before-validator: a list of exactly ``n`` items (element types are pydantic's job)."""
 
@@ -77,9 +76,9 @@ class Origin(BaseModel):
 
     model_config = _CONFIG
 
-    lat: float = Field(ge=-90, le=90)
-    lon: float = Field(ge=-180, le=180)
-    alt: float
+    lat: float = Field(ge=-90, le=90, description="latitude (°, WGS-84)")
+    lon: float = Field(ge=-180, le=180, description="longitude (°, WGS-84)")
+    alt: float = Field(description="altitude of the frame's origin (m AMSL): the ground's")
 
 
 class Obstacle(BaseModel):
@@ -92,10 +91,10 @@ class Obstacle(BaseModel):
 
     model_config = _CONFIG
 
-    type: Literal["cylinder", "cone"]
-    center: Vec2
-    radius: float = Field(gt=0)
-    height: float = Field(gt=0)
+    type: Literal["cylinder", "cone"] = Field(description="its shape")
+    center: Vec2 = Field(description="the axis's x, y (m)")
+    radius: float = Field(gt=0, description="radius (m); a cone's at its base, z = 0")
+    height: float = Field(gt=0, description="z of the top (m); a cone's apex")
 
 
 class Slot(BaseModel):
@@ -110,10 +109,14 @@ class Slot(BaseModel):
 
     # ``offset`` is also the property every slot has, whichever form it was written in:
     # the field keeps the name the file uses as its alias.
-    given_offset: Vec3 | None = Field(default=None, alias="offset")
-    distance: float | None = Field(default=None, gt=0)
-    azimuth_deg: float | None = None
-    elevation_deg: float | None = Field(default=None, ge=-90, le=90)
+    given_offset: Vec3 | None = Field(
+        default=None, alias="offset", description="X_g − X_0 (m): the slot as a vector"
+    )
+    distance: float | None = Field(default=None, gt=0, description="the paper's l (m)")
+    azimuth_deg: float | None = Field(default=None, description="the paper's α (°)")
+    elevation_deg: float | None = Field(
+        default=None, ge=-90, le=90, description="the paper's β (°)"
+    )
 
     @model_validator(mode="after")
     def _one_form(self) -> Self:
@@ -153,15 +156,23 @@ class Vehicle(BaseModel):
 
     model_config = _CONFIG
 
-    id: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_.\-]+$")
-    role: Literal["leader", "follower"]
-    start: Vec3
+    id: str = Field(
+        min_length=1,
+        pattern=r"^[A-Za-z0-9_.\-]+$",
+        description="its name in messages and logs: letters, digits, _ . -",
+    )
+    role: Literal["leader", "follower"] = Field(description="exactly one leader")
+    start: Vec3 = Field(description="where the mission begins (m); outside every obstacle")
     home: Vec2 | None = Field(
         default=None, description="ground point it stands on before take-off (default: below start)"
     )
-    slot: Slot | None = None
-    system_id: int = Field(ge=1, le=255)
-    connection: str = Field(default="mock", min_length=1)
+    slot: Slot | None = Field(default=None, description="a follower's place; none for the leader")
+    system_id: int = Field(ge=1, le=255, description="its MAVLink system id, unique")
+    connection: str = Field(
+        default="mock",
+        min_length=1,
+        description="'mock', or a MAVSDK URL such as 'udpin://127.0.0.1:14541'",
+    )
 
     @model_validator(mode="after")
     def _slot_for_followers(self) -> Self:
@@ -197,8 +208,8 @@ class Geofence(BaseModel):
 
     model_config = _CONFIG
 
-    min: Vec3
-    max: Vec3
+    min: Vec3 = Field(description="the box's lowest x, y, z (m)")
+    max: Vec3 = Field(description="the box's highest x, y, z (m)")
 
     @model_validator(mode="after")
     def _ordered(self) -> Self:
@@ -225,14 +236,27 @@ class FlightConfig(BaseModel):
     min_separation: float = Field(default=1.5, gt=0, description="hold the fleet below this (m)")
     arrival_hold_s: float = Field(default=2.0, ge=0, description="s in tolerance to count arrival")
     link_timeout_s: float = Field(default=1.0, gt=0, description="s without telemetry = link lost")
-    yaw: Literal["fixed", "along_track"] = "fixed"
-    on_arrival: Policy = "land"
-    on_abort: Policy = "land"
+    ready_timeout_s: float = Field(
+        default=90.0,
+        gt=0,
+        description="s each vehicle may take to be ready to arm (ArduCopter: ~45 s from boot)",
+    )
+    yaw: Literal["fixed", "along_track"] = Field(
+        default="fixed", description="heading: north, or along the horizontal velocity"
+    )
+    on_arrival: Policy = Field(
+        default="land", description="after arrival: hover, land in place, or fly home and land"
+    )
+    on_abort: Policy = Field(
+        default="land", description="after a failsafe: the same choices (return lands in place)"
+    )
     geofence: Geofence | None = Field(
         default_factory=lambda: Geofence(min=(-20.0, -20.0, 0.0), max=(120.0, 120.0, 80.0)),
         description="null: no fence",
     )
-    controller_system_id: int = Field(default=245, ge=1, le=255)
+    controller_system_id: int = Field(
+        default=245, ge=1, le=255, description="the controller's own MAVLink system id"
+    )
 
     @model_validator(mode="after")
     def _speeds(self) -> Self:
@@ -257,15 +281,21 @@ class Mission(BaseModel):
 
     model_config = _CONFIG
 
-    version: Literal[1]
-    name: str = Field(min_length=1)
-    origin: Origin | None = None
+    version: Literal[1] = Field(description="the file format")
+    name: str = Field(min_length=1, description="names the flight's log")
+    origin: Origin | None = Field(
+        default=None, description="where the world frame is on the Earth (needed to fly)"
+    )
     ground: float | None = Field(default=0.0, description="z of the ground; null: no ground")
-    goal: Vec3
-    vehicles: tuple[Vehicle, ...] = Field(min_length=1)
-    obstacles: tuple[Obstacle, ...] = ()
-    planner: PlannerConfig = Field(default_factory=_default_planner)
-    flight: FlightConfig = Field(default_factory=_default_flight)
+    goal: Vec3 = Field(description="the leader's target (m)")
+    vehicles: tuple[Vehicle, ...] = Field(min_length=1, description="the formation")
+    obstacles: tuple[Obstacle, ...] = Field(default=(), description="cylinders and cones")
+    planner: PlannerConfig = Field(
+        default_factory=_default_planner, description="the planner (the paper's Table 1)"
+    )
+    flight: FlightConfig = Field(
+        default_factory=_default_flight, description="what only flying needs"
+    )
 
     _source: Path | None = PrivateAttr(None)
 
@@ -491,4 +521,3 @@ def obstacle_clearance(obstacle: Obstacle, point: Sequence[float] | np.ndarray) 
     if along <= 0:
         return math.hypot(rho, z - h)  # the apex is nearest
     return (rho * h - r * (h - z)) / length  # distance to the slanted side
-

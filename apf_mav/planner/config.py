@@ -21,7 +21,10 @@ class PlannerConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    method: Method = "robust"
+    method: Method = Field(
+        default="robust",
+        description="classic APF, the paper as written, or the paper with the fixes below",
+    )
     k_att: float = Field(default=1.0, gt=0, description="K_att, attractive gain")
     k_obs: float = Field(default=10.0, ge=0, description="K_obs, obstacle repulsive gain")
     k_rep: float = Field(default=5.0, ge=0, description="K_rep, inter-drone repulsive gain")

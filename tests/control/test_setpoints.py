@@ -6,7 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from apf_mav.control.barrier import BARRIER_TIME_S, safety_barrier
+from apf_mav.control.barrier import (
+    LATE_TICK_S,
+    TICK_LATENESS_S,
+    Lag,
+    Motion,
+    approach_bound,
+    safety_barrier,
+)
 from apf_mav.control.setpoints import ACCEL_LIMIT, enforce_limits, velocity_commands, yaw_degrees
 from apf_mav.core.geometry import Obstacles
 from apf_mav.mission import FlightConfig
@@ -58,16 +65,133 @@ def test_min_altitude_and_geofence_on_every_command() -> None:
 
 
 @pytest.mark.timeout(10)
-def test_barrier_keeps_off_obstacles_and_neighbours() -> None:
+def test_barrier_backs_off_inside_the_keep_out_and_lets_the_rest_be() -> None:
+    """At rest: 0.4 m from the cylinder (keep 0.5) the setpoint turns outward at
+    0.1 m / τ; two vehicles 1.5 m apart (keep 1.8) each back off by half of that gap; a
+    vehicle far from everything keeps its setpoint."""
     obs = Obstacles.from_specs([_Cyl()])
-    pos = np.array([[-1.4, 0.0, 5.0], [-1.4, 5.0, 5.0], [-1.4, 6.5, 5.0]])
-    v = np.array([[3.0, 0, 0], [0, 3.0, 0], [0, -3.0, 0]])
-    out = safety_barrier(v, pos, obs, 0.2, 1.5)
-    # 0.4 m from the cylinder, keep 0.5: pushed out at 0.1 m / BARRIER_TIME_S
-    assert out[0, 0] == pytest.approx(-0.1 / BARRIER_TIME_S)
-    # 1.5 m apart, keep 1.8: each backs off at half of 0.3 m / BARRIER_TIME_S
-    half = 0.5 * 0.3 / BARRIER_TIME_S
+    pos = np.array([[-1.4, 0.0, 5.0], [-1.4, 5.0, 5.0], [-1.4, 6.5, 5.0], [30.0, 30.0, 5.0]])
+    v = np.array([[3.0, 0, 0], [0, 3.0, 0], [0, -3.0, 0], [1.0, 2.0, 0.5]])
+    lag = Lag(0.0, 0.5, 3.0)
+    out = safety_barrier(v, pos, obs, 0.2, 1.5, Motion.start([lag] * 4, 0.05))
+    assert out[0, 0] == pytest.approx(-0.1 / lag.tau)
+    half = 0.5 * 0.3 / lag.tau
     assert out[1, 1] == pytest.approx(-half) and out[2, 1] == pytest.approx(half)
+    assert out[3] == pytest.approx(v[3])
+
+
+@pytest.mark.timeout(10)
+def test_approach_bound_stops_in_the_gap_and_backs_off_past_it() -> None:
+    tau, accel = np.array([0.45]), np.array([2.5])
+    # at rest, the bound is the gap's own pace: h / τ
+    assert approach_bound(np.array([1.0]), np.array([0.0]), tau, accel) == pytest.approx(1 / 0.45)
+    # approaching exactly as fast as still stops in the gap (h = 0): the bound is the
+    # command under which h stays 0, ḣ = −v − S'(v)·(c − v)/τ with S'(v) = τ + v/a
+    v = 2.0
+    gap = v * 0.45 + v * v / 5.0
+    c = approach_bound(np.array([gap]), np.array([v]), tau, accel)[0]
+    assert -v - (0.45 + v / 2.5) * (c - v) / 0.45 == pytest.approx(0.0, abs=1e-12)
+    assert 0 < c < v  # decelerating, not stopping dead
+    # faster than that: brake harder; inside the keep-out distance at rest: back off
+    faster = approach_bound(np.array([gap]), np.array([v + 0.5]), tau, accel)[0]
+    assert faster < c
+    assert approach_bound(np.array([-0.3]), np.array([0.0]), tau, accel)[0] == pytest.approx(
+        -0.3 / 0.45
+    )
+
+
+@pytest.mark.timeout(10)
+def test_the_motion_model_follows_the_lag_and_its_dead_time() -> None:
+    m = Motion.start([Lag(0.1, 0.5, 100.0)], 0.05)  # dead time: 2 ticks
+    for _ in range(2):
+        m = m.sent(np.array([[1.0, 0.0, 0.0]]))
+    assert m.velocity[0, 0] == pytest.approx(0.0)  # still dead time
+    m = m.sent(np.array([[1.0, 0.0, 0.0]]))
+    assert m.velocity[0, 0] == pytest.approx(0.1)  # one tick of the lag: dt / τ
+    moved, ahead = m.ahead()
+    assert ahead[0, 0] > m.velocity[0, 0] and moved[0, 0] > 0
+
+
+def _fly(
+    truth: Lag,
+    model: Lag,
+    start: float = 10.0,
+    speed: float = 5.0,
+    late_every: int = 0,
+    late_s: float = 0.0,
+) -> float:
+    """A vehicle with the ``truth`` response (dead time, first-order lag, acceleration limit,
+    simulated at 100 Hz) flies straight at a cylinder at ``speed`` from ``start`` m, the
+    barrier planning with ``model`` at 20 Hz; its least clearance. Every ``late_every``-th
+    tick comes ``late_s`` late (a busy machine), the model run on for it as the flight
+    does."""
+    obs = Obstacles.from_specs([_Cyl()])
+    period, dt = 0.05, 0.01
+    x = np.array([[-1.0 - start, 0.0, 5.0]])
+    v = np.zeros((1, 3))
+    queue: list[np.ndarray] = []
+    motion = Motion.start([model], period)
+    cmd = np.zeros((1, 3))
+    least = float("inf")
+    tick, next_at, sent_at = 0, 0, None
+    for k in range(round(15.0 / dt)):
+        if k >= next_at:
+            if sent_at is not None and (k - sent_at) * dt - period > LATE_TICK_S:
+                motion = motion.later((k - sent_at) * dt - period)
+            cmd = safety_barrier(np.array([[speed, 0.0, 0.0]]), x, obs, 0.2, 1.5, motion)
+            motion = motion.sent(cmd)
+            sent_at, tick = k, tick + 1
+            wait = period + (late_s if late_every and tick % late_every == 0 else 0.0)
+            next_at = k + round(wait / dt)
+        queue.append(cmd)
+        target = queue.pop(0) if len(queue) > round(truth.dead_time / dt) else np.zeros((1, 3))
+        v = v + np.clip((target - v) / truth.tau, -truth.accel, truth.accel) * dt
+        x = x + v * dt
+        least = min(least, float(-x[0, 0] - 1.0))
+    return least
+
+
+PX4 = Lag(0.1, 0.75, 2.5)
+COPTER = Lag(0.33, 0.45, 2.5)
+MOCK = Lag(0.0, 0.35, 3.0)
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("lag", [PX4, COPTER, MOCK], ids=["px4", "arducopter", "mock"])
+def test_a_lagging_airframe_stops_at_the_keep_out_distance(lag: Lag) -> None:
+    """Closed loop, the barrier knowing the airframe: straight at a cylinder at 5 m/s from
+    10 m, it stops at keep = vehicle_radius + OBSTACLE_MARGIN (0.5 m), within centimetres."""
+    least = _fly(lag, lag)
+    assert 0.5 - 0.03 < least < 0.5 + 0.1
+
+
+@pytest.mark.timeout(30)
+def test_an_airframe_slower_than_planned_still_keeps_off() -> None:
+    """A slower airframe than the model (more dead time, more lag, less deceleration) eats
+    into the margin but not into the vehicle; one faster than planned stops early."""
+    slower = Lag(0.2, 1.0, 2.0)
+    assert _fly(slower, PX4) > 0.2
+    assert _fly(MOCK, PX4) > 0.5 - 0.03
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("lag", [PX4, COPTER], ids=["px4", "arducopter"])
+def test_late_ticks_do_not_eat_the_keep_out_distance(lag: Lag) -> None:
+    """A busy machine: every third tick comes late by almost the watchdog's grace (the
+    setpoint before it flown that much longer). The barrier plans for that travel and runs
+    its model on through the wait: the vehicle still stops at the keep-out distance."""
+    late = TICK_LATENESS_S - 0.02
+    least = _fly(lag, lag, late_every=3, late_s=late)
+    assert 0.5 - 0.03 < least < 0.5 + 0.3
+    # later than the budget (the watchdog's case: it zeroes the setpoints) goes deeper
+    assert _fly(lag, lag, late_every=3, late_s=4 * TICK_LATENESS_S) < 0.5 - 0.05
+
+
+@pytest.mark.timeout(30)
+def test_planning_with_the_wrong_lag_goes_deeper() -> None:
+    """What the per-autopilot response buys: planned with the mock's quick response,
+    ArduCopter's lag takes the vehicle well inside the keep-out distance."""
+    assert _fly(COPTER, Lag(0.0, 0.1, 6.0)) < 0.5 - 0.2
 
 
 class _Cyl:

@@ -31,6 +31,7 @@ class TlogFlight:
     setpoints: dict[int, list[tuple[float, float, float, float]]] = field(default_factory=dict)
     heartbeats: dict[int, list[tuple[float, int, int]]] = field(default_factory=dict)
     landed: dict[int, list[tuple[float, int]]] = field(default_factory=dict)
+    vehicle_texts: list[tuple[float, str]] = field(default_factory=list)  # the autopilots'
 
     def event_time(self, prefix: str) -> float:
         for t, text in self.events:
@@ -61,6 +62,8 @@ def read_flight(path: Path, mission: Mission, controller: int = 245) -> TlogFlig
             raw.setdefault(sid, []).append((t, msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3))
         elif kind == "STATUSTEXT" and sid == controller:
             text_parts.append((t, msg.text))
+        elif kind == "STATUSTEXT":
+            out.vehicle_texts.append((t, str(msg.text)))
         elif kind == "SET_POSITION_TARGET_LOCAL_NED" and sid == controller:
             out.setpoints.setdefault(msg.target_system, []).append((t, msg.vx, msg.vy, msg.vz))
         elif kind == "HEARTBEAT" and sid != controller:

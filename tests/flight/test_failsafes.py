@@ -107,7 +107,12 @@ async def test_link_timeout_rest_land_lost_one_fails_safe_itself(
     # f1 heard nothing more: its own failsafe, set by preflight (COM_OBL_RC_ACT 4 = land)
     assert fleet.state(2).params["COM_OBL_RC_ACT"] == 4
     assert fleet.state(2).params["COM_OF_LOSS_T"] == pytest.approx(1.0)
-    fleet.wait_for(lambda f: f.state(2).mode is Mode.LAND, 5.0, "f1 lands by itself")
+    # PX4 says only "Failsafe activated", lands, disarms, and goes back to OFFBOARD
+    fleet.wait_for(
+        lambda f: "Failsafe activated\t" in f.state(2).statustexts and not f.state(2).in_air,
+        10.0,
+        "f1 lands by itself",
+    )
     assert_safe(fleet)
 
 
@@ -173,7 +178,8 @@ async def test_gps_loss_aborts_and_lands(
     result = await run(fleet, path, tmp_path, at_mission=lose_gps)
     assert result.outcome == "aborted"
     assert "f1" in result.detail
-    assert "GPS" in result.detail or "global position" in result.detail, result.detail
+    # the flight's own GPS check, or PX4's failsafe (it names no cause outside its events)
+    assert "GPS lost" in result.detail or "Failsafe activated" in result.detail, result.detail
     assert_landed(fleet, (1, 3))
     fleet.wait_for(lambda f: not f.state(2).in_air, 10.0, "f1 descends without GPS")
     assert_safe(fleet)
@@ -389,11 +395,12 @@ async def test_not_ready_names_what_is_missing(
 
 
 @pytest.mark.timeout(60)
-async def test_abort_landing_in_place_never_lands_onto_a_vehicle_below(
+async def test_abort_landing_in_place_lands_a_column_bottom_first(
     short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
 ) -> None:
-    """The leader flies stacked 3 m over f1: on an abort with on_abort land, f1 and f2 land,
-    the leader holds above (landing in place would bring it down onto f1)."""
+    """The leader flies stacked 3 m over f1: on an abort with on_abort land, f1 and f2 land
+    first while the leader holds above (landing in place at once would bring it down onto
+    f1), then the leader lands too: nobody is left in the air."""
     vehicles = [
         {"id": "leader", "role": "leader", "start": [0, 0, 7], "home": [0, 0],
          "system_id": 1, "connection": "mock"},
@@ -410,6 +417,9 @@ async def test_abort_landing_in_place_never_lands_onto_a_vehicle_below(
 
     result = await run(fleet, path, tmp_path, started=install)
     assert result.outcome == "aborted"
-    assert_landed(fleet, (2, 3))
-    leader = fleet.state(1)
-    assert leader.in_air and leader.mode is Mode.HOLD, (leader.mode, leader.in_air)
+    assert_landed(fleet, (1, 2, 3))
+    events = [e.partition(" s  ")[2] for e in result.events]
+    waited = next(k for k, e in enumerate(events) if e.startswith("holding until"))
+    assert "leader" in events[waited] and "f1" not in events[waited], events
+    landed = [k for k, e in enumerate(events) if e == "landed and disarmed"]
+    assert len(landed) == 2 and landed[0] > waited, events  # f1 and f2 first, then the leader

@@ -52,7 +52,9 @@ def test_signal_holds_then_on_abort_and_exits(
             proc.communicate()
     assert proc.returncode == code, out + err
     name = "SIGINT" if code == 130 else "SIGTERM"
-    assert f"interrupted by {name}" in err
+    said = [line for line in (out + err).splitlines() if "interrupted" in line]
+    assert len(said) == 1, said  # one line, not the same words twice
+    assert said[0].startswith(f"interrupted by {name}: landed "), said
     tlog = next(logs.glob("*.tlog"))
     flight = read_flight(tlog, Mission.from_yaml(path))
     texts = [text for _, text in flight.events]

@@ -67,7 +67,10 @@ def test_fly_formation_end_to_end(formation_flight: BackgroundFlight) -> None:
         assert last[2] < 0.3
         _, base_mode, custom = flight.heartbeats[v.system_id][-1]
         assert not base_mode & 128, f"{v.id} still armed"
-        assert mode_of(custom) == "LAND"
+        # it landed in LAND; once disarmed PX4 goes back to the mode before it (OFFBOARD)
+        after = [mode_of(c) for t, _, c in flight.heartbeats[v.system_id] if t > t_arr]
+        assert "LAND" in after, (v.id, sorted(set(after)))
+        assert mode_of(custom) == "OFFBOARD", (v.id, mode_of(custom))
         assert flight.landed[v.system_id][-1][1] == 1  # MAV_LANDED_STATE_ON_GROUND
     # and the flight kept its own distances
     for t in np.linspace(flight.event_time("mission"), t_arr, 200):

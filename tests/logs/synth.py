@@ -217,6 +217,7 @@ def planned_log(
     X = np.array(mission.starts, dtype=float)
     V = np.zeros((n, 3))
     law = SetpointLaw.for_mission(mission)
+    motion = law.start_motion(dt)
     b = TlogBuilder()
     b.statustext(0.0, "forming up on the starts")
     t = 0.0
@@ -226,6 +227,8 @@ def planned_log(
             b.position(t - 0.02, s, X[i], V[i])
             b.setpoint(t, s, (0.0, 0.0, 0.3))  # nothing the planner would command
     previous = np.tile(np.array([0.0, 0.0, 0.3], dtype=np.float32).astype(float), (n, 1))
+    for _ in range(form_up):  # the barrier's model saw the form-up setpoints too
+        motion = motion.sent(previous)
     t_mission = t + dt
     b.statustext(t_mission - 0.5 * dt, "mission: to the goal")
     planner = Planner.from_mission(mission)
@@ -236,7 +239,7 @@ def planned_log(
             b.position(t - 0.02, s, X[i], V[i])
         seen = np.array([decoded(x) for x in X])
         cmds, state = planner.step(FleetState(seen), state)
-        v = law.mission(cmds, seen, previous, dt, np.ones(n, dtype=bool))
+        v = law.mission(cmds, seen, previous, dt, np.ones(n, dtype=bool), motion)
         if race:
             for i, s in enumerate(sids):
                 b.position(t - 0.001, s, X[i] + 0.019 * V[i] + (0.05, 0.0, 0.0), V[i])
@@ -246,6 +249,7 @@ def planned_log(
                 b.debug_vect(t, f"apf{s}", (cmds.goal_distance[i], cmds.escape[i], 0.0))
         v32 = v.astype(np.float32).astype(float)  # what the log holds
         previous = v32
+        motion = motion.sent(v32)
         V = v32
         X = X + v32 * dt
     b.statustext(t + dt, "arrived: made up for the test")

@@ -1,0 +1,78 @@
+"""The barriers hold their margins on a busy machine with a slow airframe.
+
+A loaded laptop makes control ticks late (the setpoint before flown longer) and a real
+airframe follows its setpoints with a lag: the flight must still keep ``min_separation``
+between vehicles and ``vehicle_radius`` off obstacles, and arrive. Both are injected
+deterministically: the airframe through the mock (PX4's lag model at the slow end of what
+was measured: 0.1 s dead time, τ 0.75 s, 2.5 m/s²), the late ticks by blocking the flight's
+event loop on a fixed schedule, as a CPU hog does.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from apf_mav.control.barrier import TICK_LATENESS_S
+from apf_mav.flight import Flight, fly
+from apf_mav.mission import Mission
+from sitl_mock.dynamics import AirframeParams
+from sitl_mock.vehicle import VehicleConfig
+from tests.flight.helpers import FleetFactory, MissionFactory
+
+#: PX4's response as the barrier models it (apf_mav.mavlink.px4.PX4_LAG), on the mock.
+SLOW_AIRFRAME = AirframeParams(
+    tau=0.75, tau_z=0.2, dead_time=0.1, max_accel=2.5, max_climb=6.0, max_descent=6.0
+)
+#: Every LATE_EVERY-th tick of the mission blocks the loop this long (s).
+LATE_EVERY = 4
+LATE_S = TICK_LATENESS_S - 0.05
+
+#: The followers start on each other's side of the leader: to reach their slots they cross
+#: (the separation barrier), while the leader passes a cylinder close to its line (the
+#: obstacle barrier).
+CROSSING = [
+    {"id": "leader", "role": "leader", "start": [0, 0, 4], "home": [0, 0],
+     "system_id": 1, "connection": "mock"},
+    {"id": "f1", "role": "follower", "start": [-3, 2.5, 4], "home": [-3, 2.5],
+     "slot": {"offset": [-3, -2.5, 0]}, "system_id": 2, "connection": "mock"},
+    {"id": "f2", "role": "follower", "start": [-3, -2.5, 4], "home": [-3, -2.5],
+     "slot": {"offset": [-3, 2.5, 0]}, "system_id": 3, "connection": "mock"},
+]  # fmt: skip
+
+
+@pytest.mark.timeout(120)
+async def test_late_ticks_and_a_slow_airframe_keep_the_margins(
+    short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
+) -> None:
+    path = short_mission(
+        "margins",
+        vehicles=CROSSING,
+        goal=[16.0, 0.0, 5.0],
+        obstacles=[{"type": "cylinder", "center": [8.0, 0.6], "radius": 1.0, "height": 20.0}],
+    )
+    mission = Mission.from_yaml(path)
+    fleet = fast_fleet(path, config=replace(VehicleConfig.fast(), airframe=SLOW_AIRFRAME))
+    ticks = {"mission": 0, "late": 0}
+
+    def busy(flight: Flight) -> None:
+        if flight.phase != "mission":
+            return
+        ticks["mission"] += 1
+        if ticks["mission"] % LATE_EVERY == 0:
+            ticks["late"] += 1
+            time.sleep(LATE_S)  # the event loop blocked, as under a CPU hog
+
+    urls = [fleet.url(v.system_id) for v in mission.vehicles]
+    result = await fly(mission, urls, log_dir=tmp_path / "logs", on_tick=busy)
+    assert result.outcome == "arrived", result.detail
+    assert ticks["late"] > 50, ticks  # the schedule really ran
+    print(f"least separation {result.min_separation:.2f} m, clearance {result.min_clearance:.2f} m")
+    # the flight's own measurements (telemetry) ...
+    assert result.min_separation >= mission.flight.min_separation, result.min_separation
+    assert result.min_clearance >= mission.planner.vehicle_radius, result.min_clearance
+    # ... and the mock's truth: nobody touched an obstacle, nobody came too close
+    assert fleet.contacts == []

@@ -1,0 +1,204 @@
+"""What the SITL suites share: the CLI flight as a subprocess, a watch on its .tlog, passive
+observers of the autopilots' own streams, raw parameter access, the instances' pids.
+
+Everything here talks to 127.0.0.1 only, inside the network namespace the launcher made.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pymavlink import mavutil
+
+from tests.support.paths import ROOT
+from tests.support.tlog import tlog_messages
+
+#: MAV_MODE_FLAG_SAFETY_ARMED.
+ARMED = 128
+#: MAV_LANDED_STATE_ON_GROUND.
+ON_GROUND = 1
+#: The controller's system id in the shipped missions.
+CONTROLLER = 245
+#: Flights are cut short this long into the mission phase (s).
+CUT_AFTER_S = 1.0
+
+
+class CliFlight:
+    """``python -m apf_mav fly MISSION`` as a subprocess, its log in ``logs``."""
+
+    def __init__(self, mission: Path, logs: Path, *extra: str) -> None:
+        self.logs = logs
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "apf_mav", "fly", str(mission), "--log", str(logs),
+             "--no-live", *extra],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        )  # fmt: skip
+        self.out = ""
+        self.err = ""
+
+    def tlog(self) -> Path | None:
+        found = sorted(self.logs.glob("*.tlog"))
+        return found[-1] if found else None
+
+    def events(self) -> list[str]:
+        """The controller's STATUSTEXTs written so far (the .tlog is flushed every tick)."""
+        path = self.tlog()
+        if path is None:
+            return []
+        return [
+            str(m.text)
+            for _, m in tlog_messages(path)
+            if m.get_type() == "STATUSTEXT" and m.get_srcSystem() == CONTROLLER
+        ]
+
+    def wait_event(self, prefix: str, within: float) -> None:
+        """Wait until the controller logged an event starting with ``prefix``."""
+        end = time.monotonic() + within
+        while time.monotonic() < end:
+            if self.proc.poll() is not None:
+                self.finish(30)
+                raise AssertionError(f"the flight ended before {prefix!r}: {self.err[-2000:]}")
+            if any(e.startswith(prefix) for e in self.events()):
+                return
+            time.sleep(1.0)
+        raise AssertionError(f"no event {prefix!r} within {within:g} s: {self.events()[-5:]}")
+
+    def into_mission(self, after: float = CUT_AFTER_S) -> None:
+        """Wait for the mission phase, then ``after`` s more: the formation is still well
+        short of the first obstacle, so a flight cut short there lands in the open."""
+        self.wait_event("mission", within=300)
+        time.sleep(after)
+
+    def cut_short(self, sig: signal.Signals) -> float:
+        """:meth:`into_mission`, then send ``sig`` to the controller; returns when."""
+        self.into_mission()
+        return self.signal(sig)
+
+    def signal(self, sig: signal.Signals) -> float:
+        """Send ``sig``; returns when (monotonic s)."""
+        self.proc.send_signal(sig)
+        return time.monotonic()
+
+    def finish(self, timeout: float) -> int:
+        """Wait for the exit (kill it after ``timeout`` s); the exit code."""
+        try:
+            self.out, self.err = self.proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.out, self.err = self.proc.communicate()
+            raise AssertionError(f"the flight did not end within {timeout:g} s") from None
+        return self.proc.returncode
+
+
+@dataclass
+class Seen:
+    """What an observer saw of one vehicle: (monotonic s, base_mode, custom_mode)."""
+
+    heartbeats: list[tuple[float, int, int]] = field(default_factory=list)
+    landed: list[tuple[float, int]] = field(default_factory=list)
+
+    def armed(self) -> bool:
+        return bool(self.heartbeats and self.heartbeats[-1][1] & ARMED)
+
+    def first_mode_change_after(self, t0: float) -> float | None:
+        """When the custom_mode first differed from the one in force at ``t0``."""
+        before = [h for h in self.heartbeats if h[0] <= t0]
+        if not before:
+            return None
+        mode = before[-1][2]
+        for t, _, custom in self.heartbeats:
+            if t > t0 and custom != mode:
+                return t
+        return None
+
+
+class Observer:
+    """A purely passive listener of the autopilots' own streams: it never sends a byte.
+
+    PX4 SITL sends its GCS stream to UDP 14550 from boot; ArduPilot SITL streams heartbeats
+    on its TCP ports (5763 + 10 i).
+    """
+
+    def __init__(self, urls: Sequence[str]) -> None:
+        self.seen: dict[int, Seen] = {}
+        self._stop = threading.Event()
+        self._links = [mavutil.mavlink_connection(url, source_system=254) for url in urls]
+        self._threads = [
+            threading.Thread(target=self._run, args=(link,), daemon=True) for link in self._links
+        ]
+        for t in self._threads:
+            t.start()
+
+    def _run(self, link: Any) -> None:
+        while not self._stop.is_set():
+            msg = link.recv_match(blocking=True, timeout=0.2)
+            if msg is None:
+                continue
+            kind = msg.get_type()
+            sid = msg.get_srcSystem()
+            now = time.monotonic()
+            if kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type not in (6, 18):
+                self.seen.setdefault(sid, Seen()).heartbeats.append(
+                    (now, int(msg.base_mode), int(msg.custom_mode))
+                )
+            elif kind == "EXTENDED_SYS_STATE":
+                self.seen.setdefault(sid, Seen()).landed.append((now, int(msg.landed_state)))
+
+    def wait(self, done: Callable[[], bool], within: float) -> bool:
+        end = time.monotonic() + within
+        while time.monotonic() < end:
+            if done():
+                return True
+            time.sleep(0.2)
+        return done()
+
+    def close(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(2.0)
+        for link in self._links:
+            link.close()
+
+
+def set_int_param(url: str, system_id: int, name: str, value: int) -> None:
+    """Set one INT32 parameter of a PX4 vehicle with pymavlink on ``url`` (when no one else
+    holds the port) and wait for its echo. PX4 encodes integers bytewise in the float."""
+    link = mavutil.mavlink_connection(url, source_system=CONTROLLER, source_component=190)
+    encoded = struct.unpack("<f", struct.pack("<i", value))[0]
+    try:
+        if link.wait_heartbeat(timeout=20) is None:
+            raise AssertionError(f"no heartbeat on {url}")
+        for _ in range(10):
+            link.mav.param_set_send(
+                system_id, 1, name.encode(), encoded, mavutil.mavlink.MAV_PARAM_TYPE_INT32
+            )
+            msg = link.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
+            if msg is not None and msg.param_id == name:
+                got = struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
+                if got == value:
+                    return
+        raise AssertionError(f"{name} = {value} not confirmed on {url}")
+    finally:
+        link.close()
+
+
+def pid_of(root: Path, pattern: str) -> int:
+    """The pid in the launcher's ``run/<pattern>`` pid file."""
+    return int((root / "run" / pattern).read_text().split()[0])
+
+
+def resume(pid: int) -> None:
+    """SIGCONT, if the process is still there."""
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(pid, signal.SIGCONT)
