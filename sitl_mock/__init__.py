@@ -1,4 +1,5 @@
-"""sitl_mock: a pure-Python, PX4-flavoured MAVLink vehicle fleet that MAVSDK 4 flies.
+"""sitl_mock: a pure-Python MAVLink vehicle fleet that MAVSDK 4 flies, with PX4's or
+ArduCopter's rules per vehicle.
 
 ``python -m sitl_mock --count N --base-port P`` runs N vehicles; the one with system id s
 sends to ``127.0.0.1:P+s-1`` (listen with ``udpin://127.0.0.1:P+s-1``). From Python:
@@ -7,8 +8,9 @@ sends to ``127.0.0.1:P+s-1`` (listen with ``udpin://127.0.0.1:P+s-1``). From Pyt
 Imports nothing from apf_mav.
 
 The vehicle: :mod:`~sitl_mock.vehicle` (state and a pure ``step``) composes
-:mod:`~sitl_mock.px4` (PX4's rules: commands, arming, modes, failsafes, parameters; the
-:class:`~sitl_mock.autopilot.Autopilot` seam a second firmware would implement) with
+:mod:`~sitl_mock.px4` (PX4's rules: commands, arming, modes, failsafes, parameters) or
+:mod:`~sitl_mock.ardupilot` (ArduCopter's), both behind the
+:class:`~sitl_mock.autopilot.Autopilot` seam, with
 :mod:`~sitl_mock.guidance` (what each mode flies) on :mod:`~sitl_mock.dynamics` (point mass).
 On the wire: :mod:`~sitl_mock.framing` (frames, packing, the packet recorder),
 :mod:`~sitl_mock.telemetry` (what is sent and when), :mod:`~sitl_mock.link` (the UDP socket
@@ -17,6 +19,7 @@ and the dispatch of what arrives). Around them: :mod:`~sitl_mock.fleet` (the rea
 :mod:`~sitl_mock.geo`, :mod:`~sitl_mock.ports`.
 """
 
+from sitl_mock.ardupilot import ArduCopter
 from sitl_mock.autopilot import Autopilot, LandedState, Mode, Result
 from sitl_mock.dynamics import AirframeParams
 from sitl_mock.faults import FaultSpecError, VehicleFaults
@@ -24,11 +27,13 @@ from sitl_mock.fleet import Fleet
 from sitl_mock.mission import MissionError, MockMission, MockVehicleSpec, load_mission
 from sitl_mock.px4 import PX4
 from sitl_mock.referee import Contact, Obstacle, Referee
-from sitl_mock.vehicle import Vehicle, VehicleConfig, VehicleSnapshot
+from sitl_mock.vehicle import AUTOPILOTS, Vehicle, VehicleConfig, VehicleSnapshot, autopilot_named
 
 __all__ = [
+    "AUTOPILOTS",
     "PX4",
     "AirframeParams",
+    "ArduCopter",
     "Autopilot",
     "Contact",
     "FaultSpecError",
@@ -45,5 +50,6 @@ __all__ = [
     "VehicleConfig",
     "VehicleFaults",
     "VehicleSnapshot",
+    "autopilot_named",
     "load_mission",
 ]

@@ -118,6 +118,7 @@ class Fleet:
             self.close()
             raise
         self._by_id = {link.vehicle.system_id: link for link in self.links}
+        self._rates_changed()  # the flavours' default streams may want a faster tick
 
     # ------------------------------------------------------------------ access
     def time(self) -> float:
@@ -136,7 +137,7 @@ class Fleet:
 
     # ------------------------------------------------------------------ loop
     def _rates_changed(self) -> None:
-        top = max(link.telemetry.max_rate() for link in self.links)
+        top = max((link.telemetry.max_rate() for link in self.links), default=0.0)
         hz = min(max(self.physics_hz, 2.0 * top), MAX_TICK_HZ)
         self._tick_interval = 1.0 / hz
 
@@ -229,7 +230,9 @@ class Fleet:
 
     # ------------------------------------------------------------------ results
     def summary(self) -> dict[str, Any]:
-        """Per-vehicle flight time, distance, collisions and packet counts."""
+        """Per vehicle: its autopilot and final mode (firmware-neutral ``final_mode``, the
+        firmware's own ``autopilot_mode``), armed and landed state, flight time, distance,
+        battery, referee contacts and packet counts; the run's duration and errors."""
         with self.lock:
             out: list[dict[str, Any]] = []
             for link in self.links:
@@ -238,6 +241,7 @@ class Fleet:
                 out.append(
                     {
                         "system_id": v.system_id,
+                        "autopilot": v.autopilot.name,
                         "flight_time_s": round(v.flight_time, 3),
                         "distance_m": round(v.distance, 3),
                         "collisions": len(mine),
@@ -245,9 +249,11 @@ class Fleet:
                         "dropped_packets": link.stats.dropped,
                         "link": link.stats.as_dict(),
                         "final_mode": v.mode.name,
+                        "autopilot_mode": v.autopilot.mode_name(),
                         "armed": v.armed,
                         "landed_state": v.landed_state.name,
                         "position_enu": [round(c, 3) for c in v.world_enu()],
+                        "battery": round(v.battery, 3),
                     }
                 )
             return {

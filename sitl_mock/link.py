@@ -5,11 +5,13 @@ sends to ``127.0.0.1:base_port + s - 1`` from an ephemeral port and answers whoe
 it there, exactly like PX4 SITL's offboard link.
 
 Incoming datagrams are split and decoded by :mod:`sitl_mock.framing` (what cannot be decoded
-is counted and dropped, never raised), filtered by target, and dispatched: commands and modes
-to the vehicle's autopilot flavour (the message-protocol commands, like SET_MESSAGE_INTERVAL,
-to :mod:`sitl_mock.telemetry`), setpoints to the vehicle, parameters through the flavour's
-encoding. A handler that raises on a well-formed message is a bug of the mock: it is reported
-through ``on_error`` (the fleet's error list), not counted as a bad packet.
+is counted and dropped, never raised), filtered by target, and dispatched: heartbeats to the
+vehicle's flavour (and a ground station's one opens the link to STATUSTEXT, where the flavour
+wants that), commands and modes to the flavour (the message-protocol commands, like
+SET_MESSAGE_INTERVAL, to :mod:`sitl_mock.telemetry`), setpoints to the vehicle, parameters
+through the flavour's encoding and its rule for a PARAM_SET of the wrong type. A handler that
+raises on a well-formed message is a bug of the mock: it is reported through ``on_error``
+(the fleet's error list), not counted as a bad packet.
 """
 
 from __future__ import annotations
@@ -267,8 +269,13 @@ class VehicleLink:
 
     # ------------------------------------------------------------------ handlers
     def _on_heartbeat(self, msg: Message) -> None:
-        if msg.get_srcSystem() != self.vehicle.system_id:
-            self.vehicle.note_heartbeat_from_other()
+        src = msg.get_srcSystem()
+        if src == self.vehicle.system_id:
+            return
+        mav_type = int(msg.type)
+        if mav_type == M.MAV_TYPE_GCS:
+            self.telemetry.gcs_heard = True
+        self.vehicle.note_heartbeat(src, mav_type)
 
     def _ack(self, msg: Message, command: int, result: int) -> None:
         self.send(
@@ -299,13 +306,15 @@ class VehicleLink:
             self.send(self.mav.message_interval_encode(msgid, tel.message_interval_us(msgid)))
             return Result.ACCEPTED
         if command == _CMD_REQUEST_MESSAGE:
+            ap = self.vehicle.autopilot
             if msgid == M.MAVLINK_MSG_ID_PARAM_VALUE:
                 return Result.UNSUPPORTED
             out = tel.build(msgid)
-            if out is None:
-                return Result.UNSUPPORTED
-            self.send(out)
-            return Result.ACCEPTED
+            if out is not None:
+                self.send(out)
+                return Result.ACCEPTED
+            # one it sends, but has nothing for yet (HOME_POSITION before home): ACCEPTED
+            return Result.ACCEPTED if msgid in ap.streams else ap.request_unavailable
         self.send(tel.build(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
         return Result.ACCEPTED
 
@@ -383,10 +392,12 @@ class VehicleLink:
         name = _param_name(msg.param_id)
         v = self.vehicle
         if name not in v.param_types:
-            return  # PX4 stays silent for unknown parameters
+            return  # both firmwares stay silent for unknown parameters
+        if not v.autopilot.param_set_accepted(name, msg.param_type):
+            return  # PX4: a PARAM_SET of the wrong type is ignored, unanswered
         value = v.autopilot.decode_param(msg.param_value, msg.param_type)
         if math.isfinite(value):
-            v.set_param(name, value)
+            v.set_param(name, value, remote=True)
         self.send(self._param_value(name))
 
     def _on_set_mode(self, msg: Message) -> None:

@@ -6,8 +6,8 @@ in every test; without the registration, import them into a test module or conft
 
 - ``mock_fleet(count=None, **kw)``: :meth:`sitl_mock.testing.MockFleet.start` with its
   arguments (``mission=``, ``config=``, ``faults=``, ``tlog=``, ``log=``...).
-- ``fast_fleet(mission=None, **kw)``: the same with sped-up vehicles
-  (``config=VehicleConfig.fast()`` unless given), mission first.
+- ``fast_fleet(mission=None, **kw)``: the same with sped-up vehicles (of ``autopilot=``'s
+  firmware, PX4 by default; a ``config=`` given wins), mission first.
 
 Every fleet a test started is stopped at teardown, and an internal error of any of them (an
 exception in the fleet's loop or in a message handler) fails the test.
@@ -76,7 +76,10 @@ def fast_fleet() -> Iterator[FleetFactory]:
     fleets = _Fleets()
 
     def start(mission: str | Path | MockMission | None = None, **kw: Any) -> MockFleet:
-        kw.setdefault("config", VehicleConfig.fast())
+        if kw.get("autopilot") is None:
+            kw.setdefault("config", VehicleConfig.fast())
+        else:
+            kw.setdefault("fast", True)
         return fleets.start(mission=mission, **kw)
 
     yield start

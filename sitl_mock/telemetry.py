@@ -1,16 +1,21 @@
 """What one vehicle tells the world, and when: the telemetry messages and their schedule.
 
-:class:`Telemetry` builds each message from the vehicle's state (HEARTBEAT with the flavour's
-autopilot id and mode number, SYS_STATUS health bits, positions, battery, home...), keeps the
-per-message stream intervals (SET_MESSAGE_INTERVAL changes them) and says which messages are
-due at a given fleet time, plus the ones a state change sends at once. It neither sends nor
-reads the clock: :class:`sitl_mock.link.VehicleLink` does both.
+:class:`Telemetry` builds each message from the vehicle's state and its flavour (HEARTBEAT
+with the flavour's autopilot id, type, base_mode, mode number and system_status; SYS_STATUS
+with its sensor bits; positions, battery, home...), keeps the per-message stream intervals
+(the flavour's defaults; SET_MESSAGE_INTERVAL changes them) and says which messages are due
+at a given fleet time, plus the ones a state change sends at once. STATUSTEXT is split into
+MAVLink 2 chunks of 50 bytes (``id`` and ``chunk_seq``, an empty chunk closing a text of a
+multiple of 50), and goes out only where the flavour lets it (PX4: once a ground station's
+HEARTBEAT was heard; :attr:`Telemetry.gcs_heard`). It neither sends nor reads the clock:
+:class:`sitl_mock.link.VehicleLink` does both.
 """
 
 from __future__ import annotations
 
 import math
 
+from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.autopilot import BatteryState, Result
@@ -19,46 +24,16 @@ from sitl_mock.faults import VehicleFaults
 from sitl_mock.framing import Message
 from sitl_mock.vehicle import Vehicle
 
-__all__ = ["DEFAULT_RATES_HZ", "MAX_RATE_HZ", "Telemetry"]
+__all__ = ["MAX_RATE_HZ", "STATUSTEXT_LEN", "Telemetry", "statustext_chunks"]
 
 M = mavlink
-#: Default stream rates (Hz). PX4's "normal" link rates, with positions at ~10 Hz and
-#: EXTENDED_SYS_STATE at the onboard link's 5 Hz: it is MAVSDK's only source of the landed
-#: state (what MAVSDK needs from a vehicle is listed in docs/design.md §5).
-#: SET_MESSAGE_INTERVAL changes them.
-DEFAULT_RATES_HZ: dict[int, float] = {
-    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
-    M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
-    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
-    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
-    M.MAVLINK_MSG_ID_ATTITUDE: 10.0,
-    M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
-    M.MAVLINK_MSG_ID_ALTITUDE: 1.0,
-}
 #: The fastest any stream may be set to (Hz).
 MAX_RATE_HZ = 200.0
-#: STATUSTEXT's text field holds this many characters.
+#: STATUSTEXT's text field holds this many bytes.
 STATUSTEXT_LEN = 50
+#: STATUSTEXT chunk ids run 1..this, then wrap (0 means "a text of one chunk").
+MAX_CHUNK_ID = 0xFFFF
 
-_SENSORS = (
-    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
-    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | M.MAV_SYS_STATUS_SENSOR_3D_MAG
-    | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-    | M.MAV_SYS_STATUS_AHRS
-)
-_GPS = M.MAV_SYS_STATUS_SENSOR_GPS
-_BATTERY = M.MAV_SYS_STATUS_SENSOR_BATTERY
-_PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
-_PRESENT = _SENSORS | _GPS | _BATTERY | _PREARM
-_BASE_MODE = (
-    M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-    | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-    | M.MAV_MODE_FLAG_GUIDED_ENABLED
-    | M.MAV_MODE_FLAG_AUTO_ENABLED
-)
 _CHARGE_STATES = {
     BatteryState.OK: M.MAV_BATTERY_CHARGE_STATE_OK,
     BatteryState.LOW: M.MAV_BATTERY_CHARGE_STATE_LOW,
@@ -67,6 +42,18 @@ _CHARGE_STATES = {
 #: Current draw (cA) armed and disarmed, as SYS_STATUS and BATTERY_STATUS report it.
 _CURRENT_ARMED = 1500
 _CURRENT_IDLE = 50
+
+
+def statustext_chunks(text: str) -> list[bytes]:
+    """``text`` (ASCII) as STATUSTEXT's 50-byte chunks: one if it fits, else as many as it
+    takes, plus an empty one when the last is full (so the reader knows the text ended)."""
+    raw = text.encode("ascii", "replace")
+    if len(raw) <= STATUSTEXT_LEN:
+        return [raw]
+    out = [raw[i : i + STATUSTEXT_LEN] for i in range(0, len(raw), STATUSTEXT_LEN)]
+    if len(out[-1]) == STATUSTEXT_LEN:
+        out.append(b"")
+    return out
 
 
 def _cm(v: float) -> int:
@@ -88,44 +75,36 @@ class Telemetry:
         self.vehicle = vehicle
         self.mav = mav
         self.faults = faults
-        self.intervals: dict[int, float] = {k: 1.0 / v for k, v in DEFAULT_RATES_HZ.items()}
+        ap = vehicle.autopilot
+        self.default_rates = dict(ap.default_rates)
+        """The flavour's streams sent without being asked for (Hz)."""
+        self.intervals: dict[int, float] = {k: 1.0 / v for k, v in self.default_rates.items()}
         """Stream interval (s) per message id; a stopped stream has none."""
         self._due: dict[int, float] = dict.fromkeys(self.intervals, 0.0)
         self._next_due = 0.0
         self._sent_state: tuple[bool, int] | None = None
         self._sent_landed: int | None = None
+        self._sent_home: int | None = None
+        self._chunk_id = 0
+        self.gcs_heard = False
+        """Whether a HEARTBEAT of MAV_TYPE_GCS came over this link (PX4 sends STATUSTEXT only
+        then)."""
 
     # ------------------------------------------------------------------ messages
     def heartbeat(self) -> Message:
         v = self.vehicle
-        base = _BASE_MODE
-        if v.armed:
-            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        if not v.healthy:
-            status = M.MAV_STATE_UNINIT
-        elif v.battery_critical():
-            status = M.MAV_STATE_CRITICAL
-        else:
-            status = M.MAV_STATE_ACTIVE if v.armed else M.MAV_STATE_STANDBY
+        ap = v.autopilot
         return self.mav.heartbeat_encode(
-            M.MAV_TYPE_QUADROTOR, v.autopilot.mav_autopilot, base, v.custom_mode, status
+            ap.mav_type, ap.mav_autopilot, ap.base_mode(), ap.custom_mode(), ap.system_status()
         )
 
     def sys_status(self) -> Message:
         v = self.vehicle
-        health = 0
-        if v.healthy:
-            health |= _SENSORS | _BATTERY
-            if v.gps_ok:
-                health |= _GPS
-        if v.armable():  # deny_arming refuses the command, not the checks
-            health |= _PREARM
-        if v.battery_critical():
-            health &= ~_BATTERY
+        present, enabled, health = v.autopilot.sensor_bits()
         level = v.battery
         return self.mav.sys_status_encode(
-            _PRESENT,
-            _PRESENT,
+            present,
+            enabled,
             health,
             200,
             int((14.0 + 2.8 * level) * 1000),
@@ -139,10 +118,20 @@ class Telemetry:
             0,
         )
 
-    def statustext(self, severity: int, text: str) -> Message:
-        return self.mav.statustext_encode(
-            severity, text.encode("ascii", "replace")[:STATUSTEXT_LEN]
-        )
+    def statustext(self, severity: int, text: str) -> list[Message]:
+        """``text`` as STATUSTEXT messages (:func:`statustext_chunks`; a text of several
+        chunks gets the next chunk id)."""
+        chunks = statustext_chunks(text)
+        if len(chunks) == 1:
+            return [self.mav.statustext_encode(severity, chunks[0])]
+        self._chunk_id = self._chunk_id % MAX_CHUNK_ID + 1
+        return [
+            self.mav.statustext_encode(severity, c, self._chunk_id, i) for i, c in enumerate(chunks)
+        ]
+
+    def statustext_allowed(self) -> bool:
+        """Whether this link may hear STATUSTEXT now (the flavour's rule)."""
+        return self.gcs_heard or not self.vehicle.autopilot.statustext_needs_gcs
 
     def build(self, msgid: int) -> Message | None:
         """The message ``msgid`` as of now, or None where there is nothing to say."""
@@ -150,25 +139,26 @@ class Telemetry:
         mav = self.mav
         s = v.state
         boot_ms = int(v.t * 1000) & 0xFFFFFFFF
+        ap = v.autopilot
         if msgid == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
             if not v.gps_ok:
                 return None
             ned = v.reported_position()
-            lat, lon, alt = v.geodetic(ned)
+            lat, lon, alt = v.geodetic(ned) if ap.global_position_known() else (0.0, 0.0, 0.0)
             hdg = int(math.degrees(s.yaw) * 100) % 36000
             return mav.global_position_int_encode(
                 boot_ms,
                 round(lat * 1e7),
                 round(lon * 1e7),
                 round(alt * 1000),
-                round(-ned[2] * 1000),
+                round(v.relative_alt(ned) * 1000),
                 _cm(s.vel[0]),
                 _cm(s.vel[1]),
                 _cm(s.vel[2]),
                 hdg,
             )
         if msgid == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            if not v.gps_ok:
+            if not ap.local_position_known():
                 return None
             ned = v.reported_position()
             return mav.local_position_ned_encode(
@@ -184,14 +174,17 @@ class Telemetry:
         if msgid == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
             return mav.extended_sys_state_encode(0, int(v.landed_state))
         if msgid == M.MAVLINK_MSG_ID_HOME_POSITION:
+            if not ap.home_known():
+                return None
             lat, lon, alt = v.home
+            hn, he, hd = v.home_ned
             return mav.home_position_encode(
                 round(lat * 1e7),
                 round(lon * 1e7),
                 round(alt * 1000),
-                0.0,
-                0.0,
-                0.0,
+                hn,
+                he,
+                hd + v.home_offset_down,
                 [1.0, 0.0, 0.0, 0.0],
                 0.0,
                 0.0,
@@ -215,10 +208,16 @@ class Telemetry:
                 _CHARGE_STATES[v.autopilot.battery_state()],
             )
         if msgid == M.MAVLINK_MSG_ID_ALTITUDE:
-            h = -s.pos[2]
+            amsl = v.origin[2] - s.pos[2]
+            rel = v.relative_alt((s.pos[0], s.pos[1], s.pos[2]))
             return mav.altitude_encode(
-                int(v.t * 1e6), v.home[2] + h, v.home[2] + h, h, h, math.nan, s.height()
+                int(v.t * 1e6), amsl, amsl, -s.pos[2], rel, math.nan, s.height()
             )
+        if msgid == ardupilotmega.MAVLINK_MSG_ID_EKF_STATUS_REPORT:
+            flags = ap.ekf_flags()
+            if flags is None:
+                return None
+            return ardupilotmega.MAVLink_ekf_status_report_message(flags, 0.0, 0.0, 0.0, 0.0, 0.0)
         if msgid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             ap = v.autopilot
             return mav.autopilot_version_encode(
@@ -260,34 +259,46 @@ class Telemetry:
         return out
 
     def changes(self) -> list[Message]:
-        """What a change sends at once: a HEARTBEAT on every arm/mode change,
-        EXTENDED_SYS_STATE on every landed change, and the vehicle's queued statustexts."""
+        """What a change sends at once: a HEARTBEAT on every mode change (and armed change,
+        where the flavour does), EXTENDED_SYS_STATE on every landed change (while it streams),
+        HOME_POSITION when home is set or moves, and the vehicle's queued statustexts (dropped
+        where this link may not hear them)."""
         v = self.vehicle
+        ap = v.autopilot
         out: list[Message] = []
-        state = (v.armed, v.custom_mode)
-        if state != self._sent_state:
-            self._sent_state = state
+        mode = ap.custom_mode()
+        sent = self._sent_state
+        if sent is None or sent[1] != mode or (sent[0] != v.armed and ap.heartbeat_on_arming):
+            self._sent_state = (v.armed, mode)
             out.append(self.heartbeat())
         landed = int(v.landed_state)
         if landed != self._sent_landed:
             self._sent_landed = landed
-            out.append(self.mav.extended_sys_state_encode(0, landed))
+            if M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE in self.intervals:
+                out.append(self.mav.extended_sys_state_encode(0, landed))
+        if v.home_version != self._sent_home and ap.home_known():
+            self._sent_home = v.home_version
+            home = self.build(M.MAVLINK_MSG_ID_HOME_POSITION)
+            if home is not None:
+                out.append(home)
         if v.statustexts:
-            out += [self.statustext(severity, text) for severity, text in v.statustexts]
+            if self.statustext_allowed():
+                for severity, text in v.statustexts:
+                    out += self.statustext(severity, text)
             v.statustexts.clear()
         return out
 
     def set_message_interval(self, msgid: int, interval_us: float, now: float) -> Result:
         """SET_MESSAGE_INTERVAL at fleet time ``now``: -1 stops a stream, 0 restores its
-        default rate; only the default streams can be set."""
-        if msgid not in DEFAULT_RATES_HZ or not math.isfinite(interval_us):
+        default (which may be off); only the flavour's streams can be set."""
+        if msgid not in self.vehicle.autopilot.streams or not math.isfinite(interval_us):
             return Result.DENIED
-        if interval_us < 0:
+        if interval_us < 0 or (interval_us == 0 and msgid not in self.default_rates):
             self.intervals.pop(msgid, None)
             self._due.pop(msgid, None)
             return Result.ACCEPTED
         if interval_us == 0:
-            interval = 1.0 / DEFAULT_RATES_HZ[msgid]
+            interval = 1.0 / self.default_rates[msgid]
         else:
             interval = max(interval_us * 1e-6, 1.0 / MAX_RATE_HZ)
         self.intervals[msgid] = interval

@@ -19,10 +19,12 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from sitl_mock.autopilot import Autopilot
 from sitl_mock.faults import VehicleFaults
 from sitl_mock.fleet import Fleet
 from sitl_mock.link import LinkStats
@@ -30,15 +32,51 @@ from sitl_mock.mission import MockMission, fleet_layout
 from sitl_mock.ports import MockFleetError, free_base_port
 from sitl_mock.process import MockFleetProcess
 from sitl_mock.referee import Contact
-from sitl_mock.vehicle import VehicleConfig, VehicleSnapshot
+from sitl_mock.vehicle import VehicleConfig, VehicleSnapshot, autopilot_named
 
 __all__ = [
+    "AutopilotChoice",
     "MockFleet",
     "MockFleetError",
     "MockFleetProcess",
     "VehicleHandle",
     "free_base_port",
 ]
+
+
+#: A flavour, by class or by name ("px4", "ardupilot").
+AutopilotName = str | type[Autopilot]
+#: One flavour for every vehicle, or one per system id (the others PX4).
+AutopilotChoice = AutopilotName | Mapping[int, AutopilotName]
+
+
+def _flavour(name: AutopilotName) -> type[Autopilot]:
+    return autopilot_named(name) if isinstance(name, str) else name
+
+
+def fleet_configs(
+    system_ids: list[int],
+    config: VehicleConfig | Mapping[int, VehicleConfig] | None,
+    autopilot: AutopilotChoice | None,
+    fast: bool,
+) -> VehicleConfig | dict[int, VehicleConfig] | None:
+    """Each vehicle's config from :meth:`MockFleet.start`'s arguments: ``config`` as given,
+    its flavour replaced by ``autopilot``'s (its parameters kept: those the flavour does not
+    know are ignored); without a config, the flavour's own (sped up with ``fast``)."""
+    if autopilot is None and not fast:
+        return config if not isinstance(config, Mapping) else dict(config)
+    out: dict[int, VehicleConfig] = {}
+    for sid in system_ids:
+        base = config.get(sid) if isinstance(config, Mapping) else config
+        name = autopilot.get(sid) if isinstance(autopilot, Mapping) else autopilot
+        flavour = _flavour(name) if name is not None else (base.autopilot if base else None)
+        if base is None:
+            flavour = flavour or VehicleConfig().autopilot
+            base = VehicleConfig.fast_for(flavour) if fast else VehicleConfig(autopilot=flavour)
+        elif flavour is not None and flavour is not base.autopilot:
+            base = replace(base, autopilot=flavour)
+        out[sid] = base
+    return out
 
 
 class VehicleHandle:
@@ -93,9 +131,17 @@ class MockFleet:
         tlog: str | Path | None = None,
         physics_hz: float = 50.0,
         log: Callable[[str], None] | None = None,
+        autopilot: AutopilotChoice | None = None,
+        fast: bool = False,
     ) -> MockFleet:
-        """Start ``count`` vehicles (or the mission's) on free ports unless ``base_port``."""
+        """Start ``count`` vehicles (or the mission's) on free ports unless ``base_port``.
+
+        ``autopilot``: the firmware of every vehicle ("px4", "ardupilot", or a flavour class),
+        or one per system id; ``fast``: sped-up vehicles of that firmware where no ``config``
+        says otherwise (:meth:`~sitl_mock.vehicle.VehicleConfig.fast_for`).
+        """
         m = fleet_layout(count, mission)
+        config = fleet_configs([v.system_id for v in m.vehicles], config, autopilot, fast)
         base = (
             base_port
             if base_port is not None
@@ -216,7 +262,8 @@ class MockFleet:
                     raise ValueError(f"battery must be ok, low or critical, got {battery!r}")
 
     def set_param(self, system_id: int, name: str, value: float) -> None:
-        """Set a PX4 parameter directly (as if loaded from the airframe file)."""
+        """Set an autopilot parameter directly (as if loaded from the airframe file: no
+        PARAM_SET, so no parameter race)."""
         with self.fleet.lock:
             if not self.fleet.link(system_id).vehicle.set_param(name, value):
                 raise KeyError(f"unknown parameter {name!r}")

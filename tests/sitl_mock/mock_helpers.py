@@ -13,6 +13,7 @@ from contextlib import asynccontextmanager
 from typing import Any, Protocol, TypeVar
 
 from mavsdk.asyncio import Configuration, Mavsdk, System
+from mavsdk.component_type import ComponentType
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.testing import MockFleet
@@ -93,18 +94,25 @@ class RawClient:
                     return m
         raise AssertionError(f"no {mtype} matching within {timeout} s")
 
-    def connect(self, timeout: float = 5.0) -> None:
+    def connect(self, timeout: float = 5.0, *, gcs: bool = True) -> None:
+        """Wait for the vehicle's HEARTBEAT; ``gcs``: then send a ground station's HEARTBEAT
+        (as the controller does; PX4 sends STATUSTEXT only to one)."""
         self.wait_for("HEARTBEAT", timeout=timeout)
+        if gcs:
+            self.heartbeat()
+
+    def texts(self, since: int = 0) -> list[str]:
+        """The STATUSTEXT texts received (from index ``since`` of :attr:`received`), each
+        chunk as it came."""
+        return [m.text for m in self.received[since:] if m.get_type() == "STATUSTEXT"]
 
     def send(self, msg: Any) -> None:
         assert self.peer is not None, "no peer yet: call connect() first"
         self.sock.sendto(msg.pack(self.mav), self.peer)
         self.mav.seq = (self.mav.seq + 1) & 0xFF
 
-    def heartbeat(self) -> None:
-        self.send(
-            self.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        )
+    def heartbeat(self, mav_type: int = mavlink.MAV_TYPE_GCS) -> None:
+        self.send(self.mav.heartbeat_encode(mav_type, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
 
     def command(
         self, target: int, cmd: int, *params: float, timeout: float = 2.0, expect_ack: bool = True
@@ -150,10 +158,18 @@ class AnyFleet(Protocol):
 
 @asynccontextmanager
 async def mavsdk_fleet(
-    fleet: AnyFleet, within: float = 15.0
+    fleet: AnyFleet, within: float = 15.0, *, gcs: bool = True
 ) -> AsyncIterator[tuple[Mavsdk, dict[int, System]]]:
-    """One Mavsdk with a connection per vehicle; yields it and the systems by system id."""
-    m = Mavsdk(Configuration.create_manual(GCS_ID, GCS_COMP, True))
+    """One Mavsdk with a connection per vehicle; yields it and the systems by system id.
+
+    ``gcs``: MAVSDK as a ground station (system 245, component 190, HEARTBEAT type
+    MAV_TYPE_GCS), as the controller connects; else its manual identity 245/190 (type 0).
+    """
+    if gcs:
+        config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    else:
+        config = Configuration.create_manual(GCS_ID, GCS_COMP, True)
+    m = Mavsdk(config)
     try:
         for url in fleet.urls:
             await m.add_any_connection(url)
@@ -220,11 +236,16 @@ planner: {vehicle_radius: 0.25}
 """
 
 
-def raw_takeoff(client: RawClient, fleet: MockFleet, sid: int = 1) -> None:
-    """Connect, wait armable, arm, take off, wait for HOLD at altitude."""
+def raw_takeoff(client: RawClient, fleet: MockFleet, sid: int = 1, *, settle: bool = True) -> None:
+    """Connect as a ground station, wait armable, arm, take off (PX4), wait for AUTO.LOITER
+    and (``settle``) then for the take-off height (PX4 switches NAV_MC_ALT_RAD below it)."""
     client.connect()
     fleet.wait_ready()
     assert client.command(sid, 400, 1.0) == 0
     assert client.command(sid, 22, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == 0
     client.wait_for("HEARTBEAT", lambda m: m.custom_mode == HOLD_MODE, 10)
     assert fleet.state(sid).in_air
+    if not settle:
+        return
+    alt = fleet.state(sid).params["MIS_TAKEOFF_ALT"]
+    fleet.wait_for(lambda f: -f.state(sid).position_ned[2] > alt - 0.05, 3.0, "take-off height")

@@ -83,7 +83,7 @@ async def test_deny_arming_reject_offboard_never_healthy() -> None:
             await off.start()
         assert fleet.state(2).mode is Mode.HOLD
 
-        await asyncio.sleep(1.0)  # long past ready_delay
+        await asyncio.sleep(0.3)  # long past ready_delay (0.2 s)
         health = await until(tel[3].subscribe_health(), lambda h: True, 3, "health")
         assert not health.is_armable and not health.is_gyrometer_calibration_ok
         assert not await tel[3].health_all_ok()
@@ -95,19 +95,20 @@ async def test_deny_arming_reject_offboard_never_healthy() -> None:
 def test_gps_loss_descends_and_recovers(mock_fleet: FleetFactory, raw_client: Client) -> None:
     fleet = mock_fleet(1, config=VehicleConfig.fast(MPC_LAND_SPEED=1.0))
     c = raw_client(fleet.base_port)
-    raw_takeoff(c, fleet)
+    raw_takeoff(c, fleet, settle=False)
     t = fleet.time
-    fleet.inject(1, gps_loss=(t, t + 3.5))
+    fleet.inject(1, gps_loss=(t, t + 2.2))
     mark = len(c.received)
     c.wait_for("HEARTBEAT", lambda m: m.custom_mode == LAND_MODE, 1.0, since=mark)
     c.stream(1, (0.0, 0.0, 0.0), rate=10, seconds=0.4)
-    assert c.set_mode(1, 6) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED, "no offboard blind"
+    assert c.set_mode(1, 6) == mavlink.MAV_RESULT_ACCEPTED
+    assert fleet.state(1).mode is Mode.LAND, "no offboard blind: acknowledged, not entered"
     st = c.wait_for("SYS_STATUS", lambda m: True, 1.5)
     assert st.onboard_control_sensors_present & GPS and not st.onboard_control_sensors_health & GPS
-    got = Counter(m.get_type() for m in c.poll(0.8))
+    got = Counter(m.get_type() for m in c.poll(0.5))
     assert got["GLOBAL_POSITION_INT"] == 0 and got["LOCAL_POSITION_NED"] == 0
     assert got["ATTITUDE"] > 0, "the rest still streams"
-    assert any("no global position" in s for s in fleet.state(1).statustexts)
+    assert "Failsafe activated\t" in fleet.state(1).statustexts
     fleet.wait_for(lambda f: f.state(1).gps_ok, 3.0, "GPS back")
     c.wait_for("GLOBAL_POSITION_INT", timeout=1.0)
 
@@ -115,15 +116,20 @@ def test_gps_loss_descends_and_recovers(mock_fleet: FleetFactory, raw_client: Cl
 def test_battery_low_warns_and_critical_lands(mock_fleet: FleetFactory, raw_client: Client) -> None:
     fleet = mock_fleet(1, config=VehicleConfig.fast(COM_LOW_BAT_ACT=2))
     c = raw_client(fleet.base_port)
-    raw_takeoff(c, fleet)
+    raw_takeoff(c, fleet, settle=False)
     mark = len(c.received)
     fleet.inject(1, battery="low")
-    c.wait_for("STATUSTEXT", lambda m: "Low battery" in m.text, 1.0, since=mark)
-    bs = c.wait_for("BATTERY_STATUS", lambda m: m.battery_remaining == 12, 3.0)
+    c.wait_for("STATUSTEXT", lambda m: m.text == "Low battery level\t", 1.0, since=mark)
+    mark = len(c.received)
+    assert c.command(1, 512, mavlink.MAVLINK_MSG_ID_BATTERY_STATUS) == 0  # REQUEST_MESSAGE
+    bs = c.wait_for("BATTERY_STATUS", lambda m: m.battery_remaining == 12, 1.0, since=mark)
     assert bs.charge_state == mavlink.MAV_BATTERY_CHARGE_STATE_LOW
     assert fleet.state(1).mode is Mode.HOLD, "low is a warning only"
     mark = len(c.received)
     fleet.inject(1, battery="critical")
     c.wait_for("HEARTBEAT", lambda m: m.custom_mode == LAND_MODE, 1.0, since=mark)
     fleet.wait_for(lambda f: not f.state(1).armed, 5.0, "landed and disarmed")
+    mark = len(c.received)
     assert c.command(1, 400, 1.0) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    c.poll(0.1)
+    assert "Preflight Fail: Low battery" in c.texts(mark)

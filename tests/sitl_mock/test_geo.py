@@ -35,7 +35,8 @@ def test_global_position_maps_to_the_mission_frame(
     tmp_path: Path, mock_fleet: FleetFactory, raw_client: Client
 ) -> None:
     """What a controller computes from GLOBAL_POSITION_INT (pymap3d, mission origin) is the
-    referee's truth, for every vehicle with its own home and its own local frame."""
+    referee's truth, for every vehicle with its own home and its own local frame; local NED
+    plus HOME_POSITION (home's geodetic and local position) gives it too."""
     path = tmp_path / "m.yaml"
     path.write_text(TWO_AND_OBSTACLES)
     fleet = mock_fleet(mission=path, config=VehicleConfig.fast())
@@ -47,13 +48,20 @@ def test_global_position_maps_to_the_mission_frame(
     for sid, c in ((1, c1), (2, c2)):
         gpi = c.wait_for("GLOBAL_POSITION_INT", timeout=2.0)
         lpn = c.wait_for("LOCAL_POSITION_NED", timeout=2.0)
+        mark = len(c.received)
+        assert c.command(sid, 512, 242) == 0  # REQUEST_MESSAGE HOME_POSITION
+        hp = c.wait_for("HOME_POSITION", timeout=1.0, since=mark)
         truth = fleet.state(sid)
         e, n, u = pymap3d.geodetic2enu(gpi.lat * 1e-7, gpi.lon * 1e-7, gpi.alt * 1e-3, *origin)
         # 1e-7° of latitude is 1.1 cm; altitude is in mm
         assert (float(e), float(n), float(u)) == pytest.approx(truth.world_enu, abs=0.03)
-        home = truth.home
-        he, hn, hu = pymap3d.geodetic2enu(*home, *origin)
-        assert (float(he) + lpn.y, float(hn) + lpn.x, float(hu) - lpn.z) == pytest.approx(
-            truth.world_enu, abs=0.03
-        ), "local NED is relative to the vehicle's own home"
+        he, hn, hu = pymap3d.geodetic2enu(
+            hp.latitude * 1e-7, hp.longitude * 1e-7, hp.altitude * 1e-3, *origin
+        )
+        local = (float(he) - hp.y + lpn.y, float(hn) - hp.x + lpn.x, float(hu) + hp.z - lpn.z)
+        assert local == pytest.approx(truth.world_enu, abs=0.03), (
+            "local NED is relative to the vehicle's own origin, home known in it"
+        )
+        below = 0.0 if truth.armed else 0.45
+        assert float(hu) == pytest.approx(-below, abs=0.01), "PX4's home: below until armed"
     assert fleet.state(2).world_enu == pytest.approx((-4.0, 0.0, 0.0))

@@ -47,12 +47,17 @@ def test_parameter_protocol(mock_fleet: FleetFactory, raw_client: Client) -> Non
     names = {m.param_id for m in c.received if m.get_type() == "PARAM_VALUE"}
     assert {"COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT", "GF_ACTION"} <= names
     assert len(names) == pv.param_count
-    # an int32 parameter set out of its range, and typed as a float: saturated, and answered
+    # an int32 parameter typed as a float: PX4 ignores it, unanswered; bytewise it is set
     c.send(c.mav.param_set_encode(1, 1, b"NAV_DLL_ACT", 1e12, mavlink.MAV_PARAM_TYPE_REAL32))
-    pv = c.wait_for("PARAM_VALUE", lambda m: m.param_id == "NAV_DLL_ACT")
-    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 2**31 - 1
     c.send(c.mav.param_set_encode(1, 1, b"NO_SUCH_PARAM", 1.0, mavlink.MAV_PARAM_TYPE_REAL32))
     assert not [m for m in c.poll(0.2) if m.get_type() == "PARAM_VALUE"], "silence, as PX4"
+    assert fleet.state(1).params["NAV_DLL_ACT"] == 0
+    three = struct.unpack("<f", struct.pack("<i", 3))[0]
+    c.send(c.mav.param_set_encode(1, 1, b"NAV_DLL_ACT", three, mavlink.MAV_PARAM_TYPE_INT32))
+    pv = c.wait_for("PARAM_VALUE", lambda m: m.param_id == "NAV_DLL_ACT")
+    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 3
+    fleet.set_param(1, "NAV_DLL_ACT", 1e12)
+    assert fleet.state(1).params["NAV_DLL_ACT"] == 2**31 - 1, "integers saturate to their type"
 
 
 def test_command_int_reposition_and_global_setpoints(
@@ -60,7 +65,7 @@ def test_command_int_reposition_and_global_setpoints(
 ) -> None:
     fleet = mock_fleet(1, config=VehicleConfig.fast())
     c = raw_client(fleet.base_port)
-    raw_takeoff(c, fleet)
+    raw_takeoff(c, fleet, settle=False)
     home = fleet.state(1).home
     # DO_REPOSITION 6 m north of home at 8 m above it, as MAVSDK's goto_location sends it
     lat = home[0] + 6.0 / 111_200.0
@@ -97,13 +102,13 @@ def test_handler_exception_is_a_mock_error_not_a_malformed_packet(
     """A handler that raises on a well-formed message is a bug of the mock: it lands in the
     fleet's errors (which the fixtures assert empty), and the link keeps answering."""
 
-    def broken() -> None:
+    def broken(*args: object) -> None:
         raise RuntimeError("a bug in a handler")
 
     with MockFleet.start(1, config=VehicleConfig.fast()) as fleet:
         c = raw_client(fleet.base_port)
-        c.connect()
-        monkeypatch.setattr(fleet.fleet.link(1).vehicle, "note_heartbeat_from_other", broken)
+        c.connect(gcs=False)
+        monkeypatch.setattr(fleet.fleet.link(1).vehicle, "note_heartbeat", broken)
         c.heartbeat()
         fleet.wait_for(lambda f: bool(f.fleet.errors), 2.0, "the handler's error")
         assert c.command(1, 400, 0.0) == mavlink.MAV_RESULT_ACCEPTED, "still answering"

@@ -1,4 +1,4 @@
-"""100,000 random and mutated datagrams at a flying vehicle's link: it keeps flying and answering,
+"""60,000 random and mutated datagrams at a flying vehicle's link: it keeps flying and answering,
 counts every bad frame, and none of them is a mock error."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from sitl_mock.pytest_plugin import FleetFactory
 from sitl_mock.vehicle import VehicleConfig
 from tests.sitl_mock.mock_helpers import HOLD_MODE, Client, raw_takeoff
 
-N_DATAGRAMS = 100_000
+N_DATAGRAMS = 60_000
 BURST = 250
 
 

@@ -3,7 +3,6 @@ faults from flags, the ready line, a clean stop and its summary, MAVSDK flying i
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pytest
@@ -36,8 +35,9 @@ def test_subprocess_fleet_with_fault_flags(tmp_path: Path, raw_client: Client) -
         assert c1.command(1, 400, 1.0) == 0
         assert c2.command(2, 400, 1.0) == 1, "--deny-arming 2: TEMPORARILY_REJECTED"
         summary = proc.stop()
-    assert proc.proc.returncode == 0
-    assert json.loads("\n".join(proc.stdout_lines[1:])) == summary, "printed = written"
+    assert proc.proc.returncode == 130, "stopped by SIGINT"
+    assert proc.stdout_lines[1].startswith("sitl_mock stopped (SIGINT)"), "the table, not JSON"
+    assert [line.split()[0] for line in proc.stdout_lines[3:]] == ["1", "2"]
     assert [v["system_id"] for v in summary["vehicles"]] == [1, 2]
     assert summary["vehicles"][0]["armed"] is True and summary["vehicles"][1]["armed"] is False
     for key in ("flight_time_s", "distance_m", "collisions", "dropped_packets"):
@@ -47,6 +47,17 @@ def test_subprocess_fleet_with_fault_flags(tmp_path: Path, raw_client: Client) -
         assert log.recv_match(type="HEARTBEAT") is not None
     finally:
         log.close()
+
+
+def test_subprocess_fleet_of_both_autopilots(raw_client: Client) -> None:
+    with MockFleetProcess.start(2, fast=True, autopilot={2: "ardupilot"}) as proc:
+        assert proc.ready_line.endswith("autopilot ardupilot/px4")
+        c1, c2 = raw_client(proc.base_port), raw_client(proc.base_port + 1)
+        assert c1.wait_for("HEARTBEAT").autopilot == 12, "PX4"
+        assert c2.wait_for("HEARTBEAT").autopilot == 3, "ARDUPILOTMEGA"
+        proc.stop()
+    with MockFleetProcess.start(1, fast=True, autopilot="ardupilot") as one:
+        assert one.ready_line.endswith("autopilot ardupilot")
 
 
 def test_subprocess_start_failure_raises_with_the_reason() -> None:

@@ -23,16 +23,20 @@ def test_fast_fleet_is_fast(fast_fleet):
     fleet.wait_ready(5.0)
     assert fleet.system_ids == [1, 2]
     assert fleet.state(1).params["MPC_TKO_SPEED"] == 5.0
+    copters = fast_fleet(count=2, autopilot={2: "ardupilot"})
+    copters.wait_ready(5.0)
+    assert [copters.state(s).autopilot for s in (1, 2)] == ["px4", "ardupilot"]
+    assert copters.state(2).params["WPNAV_SPEED_UP"] == 500.0, "sped up, as its own flavour"
 
 
 def test_a_handler_that_raises_fails_the_test(mock_fleet, monkeypatch):
     assert STARTED[0].summary is not None, "the last test's fleet was stopped"
     fleet = mock_fleet(1)
 
-    def broken():
+    def broken(*args):
         raise RuntimeError("a bug in a handler")
 
-    monkeypatch.setattr(fleet.fleet.link(1).vehicle, "note_heartbeat_from_other", broken)
+    monkeypatch.setattr(fleet.fleet.link(1).vehicle, "note_heartbeat", broken)
     mav = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.sendto(mav.heartbeat_encode(6, 8, 0, 0, 0).pack(mav), fleet.vehicle(1).address)

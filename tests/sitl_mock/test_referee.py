@@ -76,7 +76,7 @@ def test_referee_catches_vehicle_flown_into_obstacle(
     fleet = mock_fleet(mission=path, config=VehicleConfig.fast(), log=logs.append)
     assert fleet.state(2).world_enu == pytest.approx((-4.0, 0.0, 0.0))
     c = raw_client(fleet.base_port)
-    raw_takeoff(c, fleet)
+    raw_takeoff(c, fleet, settle=False)
     c.stream(1, (0.0, 0.0, 0.0), rate=20, seconds=0.4)
     assert c.set_mode(1, 6) == 0
     mark = len(c.received)

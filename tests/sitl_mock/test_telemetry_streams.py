@@ -1,5 +1,6 @@
-"""What a vehicle sends and when (:mod:`sitl_mock.telemetry`): the schedule in simulated time,
-then the streams, SET_MESSAGE_INTERVAL and REQUEST_MESSAGE as a ground station sees them."""
+"""What a vehicle sends and when (:mod:`sitl_mock.telemetry`): the schedule in simulated time
+(each flavour's default streams), STATUSTEXT's chunks and who hears them, then the streams,
+SET_MESSAGE_INTERVAL and REQUEST_MESSAGE as a ground station sees them."""
 
 from __future__ import annotations
 
@@ -8,14 +9,16 @@ from collections import Counter
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl_mock import px4
+from sitl_mock.ardupilot import ArduCopter
 from sitl_mock.autopilot import Result
 from sitl_mock.faults import VehicleFaults
 from sitl_mock.framing import Packer
 from sitl_mock.pytest_plugin import FleetFactory
-from sitl_mock.telemetry import DEFAULT_RATES_HZ, Telemetry
+from sitl_mock.telemetry import Telemetry, statustext_chunks
 from sitl_mock.vehicle import Vehicle, VehicleConfig
 from tests.sitl_mock.mock_helpers import Client
-from tests.sitl_mock.vehicle_helpers import DT, HOME, arm
+from tests.sitl_mock.vehicle_helpers import DT, HOME, arm, copter, run, set_mode
 
 M = mavlink
 
@@ -38,10 +41,27 @@ def test_schedule_sends_each_stream_at_its_rate() -> None:
     v = Vehicle(1, HOME, config=VehicleConfig.fast())
     tel = telemetry(v)
     got = count(tel, v, 0.0, 10.0)
-    for msgid, hz in DEFAULT_RATES_HZ.items():
+    rates = px4.DEFAULT_RATES_HZ
+    assert rates[M.MAVLINK_MSG_ID_SYS_STATUS] == 5.0 == rates[M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE]
+    assert rates[M.MAVLINK_MSG_ID_ALTITUDE] == 10.0 and rates[M.MAVLINK_MSG_ID_HOME_POSITION] == 0.5
+    for msgid, hz in rates.items():
         name = M.mavlink_map[msgid].msgname
         assert got[name] == pytest.approx(10.0 * hz, abs=1), name
     assert tel.due(9.99) == [], "nothing due twice"
+
+
+def test_arducopter_streams_no_landed_state_and_no_home_unasked() -> None:
+    v = copter()
+    tel = telemetry(v)
+    got = count(tel, v, 0.0, 5.0)
+    assert got["GLOBAL_POSITION_INT"] == pytest.approx(50, abs=1)
+    assert got["SYS_STATUS"] == pytest.approx(10, abs=1), "2 Hz"
+    assert got["EXTENDED_SYS_STATE"] == 0 and got["HOME_POSITION"] == 0
+    ess = M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+    assert tel.set_message_interval(ess, 200_000, 5.0) is Result.ACCEPTED
+    assert count(tel, v, 5.0, 2.0)["EXTENDED_SYS_STATE"] == pytest.approx(10, abs=1)
+    assert tel.set_message_interval(ess, 0, 7.0) is Result.ACCEPTED
+    assert tel.message_interval_us(ess) == -1, "its default: not streamed"
 
 
 def test_set_message_interval_stops_changes_and_restores() -> None:
@@ -65,16 +85,51 @@ def test_set_message_interval_stops_changes_and_restores() -> None:
 def test_changes_are_sent_at_once_and_once() -> None:
     v = Vehicle(1, HOME, config=VehicleConfig.fast())
     tel = telemetry(v)
+    tel.gcs_heard = True
     assert [m.get_type() for m in tel.changes()] == ["HEARTBEAT", "EXTENDED_SYS_STATE"]
     assert tel.changes() == []
-    for _ in range(20):
-        v.step(DT)
+    run(v, 0.4)
+    assert [m.get_type() for m in tel.changes()] == ["HOME_POSITION"], "home is known"
     assert arm(v) is Result.ACCEPTED
-    (hb, text) = tel.changes()
+    (hb, home, text) = tel.changes()
     assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     assert hb.autopilot == M.MAV_AUTOPILOT_PX4 and hb.custom_mode == v.custom_mode
-    assert text.get_type() == "STATUSTEXT" and text.text == "Armed by external command"
+    assert home.get_type() == "HOME_POSITION", "home moved to where it armed"
+    assert text.get_type() == "STATUSTEXT" and text.text == "Armed by external command\t"
     assert tel.changes() == [] and v.statustexts == []
+
+
+def test_px4_statustext_needs_a_ground_station_arducopter_does_not() -> None:
+    v = Vehicle(1, HOME, config=VehicleConfig.fast())
+    tel = telemetry(v)
+    tel.changes()
+    v.say(6, "to nobody")
+    assert tel.changes() == [] and v.statustexts == [], "dropped, not kept for later"
+    assert v.history[-1] == "to nobody"
+    c = copter()
+    ctel = telemetry(c)
+    ctel.changes()
+    assert set_mode(c, 4) is Result.ACCEPTED
+    (hb,) = ctel.changes()
+    assert hb.custom_mode == 4, "a mode change: a HEARTBEAT at once"
+    assert arm(c) is Result.ACCEPTED
+    out = ctel.changes()
+    assert [m.get_type() for m in out] == ["HOME_POSITION", "STATUSTEXT"], (
+        "the arming shows only with the next 1 Hz heartbeat; its text goes to anyone"
+    )
+
+
+def test_statustext_chunks() -> None:
+    assert statustext_chunks("short") == [b"short"]
+    assert statustext_chunks("x" * 50) == [b"x" * 50]
+    assert statustext_chunks("x" * 51) == [b"x" * 50, b"x"]
+    assert statustext_chunks("x" * 100) == [b"x" * 50, b"x" * 50, b""], "closed by an empty one"
+    tel = telemetry(Vehicle(1, HOME))
+    one = tel.statustext(2, "y" * 60)
+    two = tel.statustext(2, "y" * 60)
+    assert [m.chunk_seq for m in one] == [0, 1] and one[0].id == one[1].id != two[0].id
+    assert tel.statustext(2, "fits")[0].id == 0
+    assert isinstance(ArduCopter.statustext_needs_gcs, bool)
 
 
 @pytest.mark.timeout(30)
@@ -85,13 +140,14 @@ def test_stream_rates_intervals_requests_and_state_change_heartbeat(
     c = raw_client(fleet.base_port)
     c.connect()
     c.received.clear()
-    c.poll(3.0)
+    c.poll(2.0)
     rates = Counter(m.get_type() for m in c.received)
-    assert 2 <= rates["HEARTBEAT"] <= 4
-    assert 26 <= rates["GLOBAL_POSITION_INT"] <= 34, rates
-    assert 26 <= rates["LOCAL_POSITION_NED"] <= 34, rates
-    assert rates["SYS_STATUS"] >= 2 and rates["EXTENDED_SYS_STATE"] >= 12
-    for name in ("ATTITUDE", "ALTITUDE", "HOME_POSITION", "BATTERY_STATUS"):
+    assert 1 <= rates["HEARTBEAT"] <= 3
+    assert 17 <= rates["GLOBAL_POSITION_INT"] <= 23, rates
+    assert 17 <= rates["LOCAL_POSITION_NED"] <= 23, rates
+    assert 17 <= rates["ALTITUDE"] <= 23, rates
+    assert 8 <= rates["SYS_STATUS"] <= 12 and rates["EXTENDED_SYS_STATE"] >= 8
+    for name in ("ATTITUDE", "HOME_POSITION", "BATTERY_STATUS"):
         assert rates[name] >= 1, name
 
     gpi = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
@@ -100,10 +156,10 @@ def test_stream_rates_intervals_requests_and_state_change_heartbeat(
     assert c.command(1, 511, lpn, 20_000) == 0
     assert c.command(1, 511, mavlink.MAVLINK_MSG_ID_ATTITUDE, -1) == 0  # off
     c.received.clear()
-    c.poll(2.0)
+    c.poll(1.0)
     rates = Counter(m.get_type() for m in c.received)
-    assert rates["GLOBAL_POSITION_INT"] >= 96, rates  # 50 Hz for 2 s, minus edges
-    assert rates["LOCAL_POSITION_NED"] >= 96, rates
+    assert rates["GLOBAL_POSITION_INT"] >= 47, rates  # 50 Hz for 1 s, minus edges
+    assert rates["LOCAL_POSITION_NED"] >= 47, rates
     assert rates["ATTITUDE"] == 0
     assert c.command(1, 511, mavlink.MAVLINK_MSG_ID_ATTITUDE, 0) == 0  # back to default
     assert c.command(1, 511, 99999, 1000) == mavlink.MAV_RESULT_DENIED
@@ -111,6 +167,7 @@ def test_stream_rates_intervals_requests_and_state_change_heartbeat(
     assert c.command(1, 512, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
     (av,) = [m for m in c.received if m.get_type() == "AUTOPILOT_VERSION"]
     assert av.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert av.flight_sw_version == (1 << 24) | (16 << 16) | 255, "PX4 v1.16.0"
     c.received.clear()
     assert c.command(1, 512, mavlink.MAVLINK_MSG_ID_HOME_POSITION) == 0
     assert any(m.get_type() == "HOME_POSITION" for m in c.received)
