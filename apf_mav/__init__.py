@@ -21,9 +21,10 @@ The floors and what each may import are in ``docs/architecture.md``.
 from __future__ import annotations
 
 import importlib
+from importlib.metadata import version
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+__version__ = version("apf_mav")  # pyproject.toml's, the one place it is written
 
 #: Public name -> the module that defines it.
 _EXPORTS: dict[str, str] = {

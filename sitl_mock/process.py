@@ -7,7 +7,8 @@ signals::
     with MockFleetProcess.start(mission="m.yaml", args=["--fast"]) as fleet:
         urls = fleet.urls                  # ["udpin://127.0.0.1:P", ...] for MAVSDK
         ...
-        summary = fleet.stop()             # SIGINT, then the exit summary the fleet wrote
+        summary = fleet.stop()             # SIGINT, then the exit summary (JSON) the fleet
+                                           # wrote to the --summary file the launcher passes
 
 Or in two steps, to do something between launch and ready::
 
@@ -31,7 +32,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any, Literal, overload
@@ -59,8 +60,9 @@ class MockFleetProcess:
     count : number of vehicles.
     ready_line : the fleet's ready line, once it came ("" before).
     stdout_lines, stderr_lines : everything it printed so far (stdout: the ready line, then the
-        exit summary; stderr: its log of referee contacts and errors).
-    summary : the exit summary, once :meth:`stop` read it.
+        exit summary as a table; stderr: its log of referee contacts and errors).
+    summary : the full exit summary, once :meth:`stop` read it from the fleet's
+        ``--summary`` file.
     """
 
     def __init__(
@@ -114,6 +116,7 @@ class MockFleetProcess:
         tlog: str | Path | None = None,
         fast: bool = False,
         new_session: bool = False,
+        autopilot: str | Mapping[int, str] | None = None,
     ) -> MockFleetProcess:
         """Start the fleet and return at once (see :meth:`wait_ready`).
 
@@ -126,6 +129,8 @@ class MockFleetProcess:
         args : more ``python -m sitl_mock`` flags (``--fast``, faults, ``--param``...).
         tlog : record every packet to this .tlog.
         fast : sped-up vehicles (``--fast``).
+        autopilot : every vehicle's firmware ("px4", "ardupilot"), or one per system id
+            (``--autopilot``).
         new_session : run the fleet in its own session, so that the terminal's Ctrl-C does
             not reach it: the caller stops it after landing its vehicles.
 
@@ -151,6 +156,11 @@ class MockFleetProcess:
             cmd += ["--tlog", str(tlog)]
         if fast:
             cmd.append("--fast")
+        if isinstance(autopilot, str):
+            cmd += ["--autopilot", autopilot]
+        elif autopilot is not None:
+            for sid, name in autopilot.items():
+                cmd += ["--autopilot", f"{sid}={name}"]
         cmd += list(args)
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         try:
@@ -179,6 +189,7 @@ class MockFleetProcess:
         fast: bool = False,
         new_session: bool = False,
         timeout: float = 20.0,
+        autopilot: str | Mapping[int, str] | None = None,
     ) -> MockFleetProcess:
         """:meth:`launch`, then :meth:`wait_ready`; the process is killed if it is not ready."""
         self = cls.launch(
@@ -189,6 +200,7 @@ class MockFleetProcess:
             tlog=tlog,
             fast=fast,
             new_session=new_session,
+            autopilot=autopilot,
         )
         try:
             self.wait_ready(timeout)
@@ -240,6 +252,8 @@ class MockFleetProcess:
 
     def stop(self, timeout: float = 10.0, *, missing_ok: bool = False) -> dict[str, Any] | None:
         """SIGINT, wait up to ``timeout`` s (then kill), read the exit summary. Idempotent.
+
+        The fleet exits 130 on the SIGINT, having written its summary file first.
 
         Raises
         ------

@@ -8,21 +8,27 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from apf_mav.cli.common import escape, vec
+from apf_mav.cli.common import MISSION_HELP, escape, vec
 from apf_mav.errors import ApfMavError
 from apf_mav.mission import Mission, check_flyable
+from apf_mav.mission.shipped import resolve
 
 __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("check", help="validate a mission file and print a summary")
-    p.add_argument("mission", metavar="MISSION")
+    p = sub.add_parser(
+        "check",
+        help="validate a mission file and print a summary",
+        description="Load and validate a mission (every problem is one line naming the file, "
+        "the line and the field), summarise it, and say whether it can be flown as it is.",
+    )
+    p.add_argument("mission", metavar="MISSION", help=MISSION_HELP)
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace, out: Console) -> int:
-    mission = Mission.from_yaml(args.mission)
+    mission = Mission.from_yaml(resolve(args.mission))
     leader = mission.leader
     out.print(
         f"[bold]{escape(mission.name)}[/]  ({escape(args.mission)}, version {mission.version})"

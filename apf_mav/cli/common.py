@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -13,10 +14,21 @@ from rich.markup import escape
 from apf_mav.errors import UsageError
 
 __all__ = [
+    "EXIT_ERROR",
+    "EXIT_INTERRUPTED",
+    "EXIT_NOT_REACHED",
+    "EXIT_OK",
+    "EXIT_TERMINATED",
+    "EXIT_USAGE",
+    "IMAGE_SUFFIXES",
+    "MISSION_HELP",
     "Handler",
+    "check_directory",
+    "check_image",
     "check_writable",
     "console",
     "escape",
+    "float_in",
     "int_at_least",
     "positive_int",
     "seed",
@@ -27,6 +39,13 @@ __all__ = [
 #: A verb's handler: parsed arguments and the output console in, exit code out.
 Handler = Callable[[argparse.Namespace, Console], int]
 
+#: The help of every MISSION argument.
+MISSION_HELP = "a mission file, or the name of a shipped one (apf-mav missions lists them)"
+
+#: The exit codes every verb uses (apf_mav.cli.main.EXIT_CODES says what each means).
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_NOT_REACHED = 0, 1, 2, 3
+EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
+
 
 def console(stderr: bool = False) -> Console:
     """The console a verb prints on (no highlighting; long lines wrap)."""
@@ -34,15 +53,47 @@ def console(stderr: bool = False) -> Console:
 
 
 def vec(v: Sequence[float]) -> str:
-    """``(1, 2.5, -3)``."""
-    return "(" + ", ".join(f"{x:g}" for x in v) + ")"
+    """``(1, 2.5, -3)``; a negative zero shows as 0."""
+    return "(" + ", ".join(f"{x + 0.0:g}" for x in v) + ")"
 
 
-def check_writable(path: str, option: str) -> None:
-    """Refuse, before any work, an output path whose directory does not exist."""
-    parent = Path(path).resolve().parent
+#: The image types matplotlib's Agg backend writes, by suffix.
+IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp")
+
+
+def check_writable(path: str, option: str, suffixes: Sequence[str] | None = None) -> None:
+    """Refuse, before any work, an output file that cannot be written: a directory, one in a
+    directory that does not exist or is not writable, or (with ``suffixes``) one of another
+    type than those."""
+    target = Path(path)
+    if target.is_dir():
+        raise UsageError(f"{option} {path}: is a directory, not a file")
+    if suffixes is not None and target.suffix.lower() not in suffixes:
+        kinds = ", ".join(suffixes)
+        got = f"'{target.suffix}'" if target.suffix else "no suffix"
+        raise UsageError(f"{option} {path}: unknown file type ({got}; use one of {kinds})")
+    parent = target.resolve().parent
     if not parent.is_dir():
         raise UsageError(f"{option} {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"{option} {path}: directory {parent} is not writable")
+
+
+def check_image(path: str, option: str) -> None:
+    """:func:`check_writable` for a plot: one of :data:`IMAGE_SUFFIXES`."""
+    check_writable(path, option, IMAGE_SUFFIXES)
+
+
+def check_directory(path: str, option: str) -> None:
+    """Refuse, before any work, an output directory that is a file or cannot be made."""
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise UsageError(f"{option} {path}: is a file, not a directory")
+    existing = target.resolve()
+    while not existing.exists():
+        existing = existing.parent
+    if not os.access(existing, os.W_OK):
+        raise UsageError(f"{option} {path}: {existing} is not writable")
 
 
 @contextmanager
@@ -71,3 +122,20 @@ def int_at_least(minimum: int) -> Callable[[str], int]:
 
 positive_int = int_at_least(1)
 seed = int_at_least(0)
+
+
+def float_in(low: float, high: float, unit: str = "") -> Callable[[str], float]:
+    """An argparse type: a number in (``low``, ``high``]."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number (got {text!r})") from None
+        if not low < value <= high:
+            raise argparse.ArgumentTypeError(
+                f"must be in ({low:g}, {high:g}]{unit} (got {value:g})"
+            )
+        return value
+
+    return parse

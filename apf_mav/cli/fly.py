@@ -6,18 +6,18 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import json
 import sys
 from typing import Any
 
 from rich.console import Console
 
-from apf_mav.cli.common import console, escape
+from apf_mav.cli.common import MISSION_HELP, check_directory, console, escape, float_in
 from apf_mav.cli.live import LiveView, print_summary
 from apf_mav.errors import FlightError, UsageError
-from apf_mav.flight import EXIT_ERROR, EXIT_OK, fly
+from apf_mav.flight import EXIT_ERROR, EXIT_OK, FlightResult, fly
 from apf_mav.mission import Mission, check_flyable
+from apf_mav.mission.shipped import resolve
 from sitl_mock.ports import MockFleetError
 from sitl_mock.process import MockFleetProcess
 
@@ -31,8 +31,22 @@ GIL_SWITCH_INTERVAL_S = 0.001
 
 def add_parser(sub: Any) -> None:
     """``apf-mav fly MISSION [--mock] [--connect ID=URL ...] [--log DIR] [--rate HZ]``."""
-    p = sub.add_parser("fly", help="fly a mission: mock vehicles, PX4 SITL or airframes")
-    p.add_argument("mission", metavar="MISSION")
+    p = sub.add_parser(
+        "fly",
+        help="fly a mission: mock vehicles, PX4 or ArduPilot SITL, or airframes",
+        description="Fly a mission over MAVLink: preflight, arm, take off, form up, the "
+        "mission, then on_arrival. Vehicles whose connection is 'mock' (or all, with --mock) "
+        "are mock vehicles started for the flight. Every way out of the flight leaves each "
+        "vehicle landed or holding; Ctrl-C holds, then runs on_abort (a second one leaves "
+        "them holding at once).",
+    )
+    p.add_argument(
+        "mission",
+        metavar="MISSION",
+        nargs="?",
+        default="demo",
+        help=f"{MISSION_HELP}; without one, the shipped demo formation on mock vehicles",
+    )
     p.add_argument(
         "--mock", action="store_true", help="fly mock vehicles (python -m sitl_mock) whatever "
         "the mission's connections say",
@@ -45,8 +59,14 @@ def add_parser(sub: Any) -> None:
         help="override a vehicle's connection (its id or system id), e.g. leader=udpin://...",
     )  # fmt: skip
     p.add_argument("--log", metavar="DIR", default="logs", help="where the .tlog goes (logs/)")
-    p.add_argument("--rate", type=float, metavar="HZ", help="override flight.rate_hz")
-    p.add_argument("--no-live", action="store_true", help="no live view, only the summary")
+    p.add_argument(
+        "--rate", type=float_in(0.0, 100.0, " Hz"), metavar="HZ", help="override flight.rate_hz"
+    )
+    p.add_argument(
+        "--no-live",
+        action="store_true",
+        help="no live view: a progress line every few seconds, and the summary",
+    )
     p.set_defaults(handler=run)
 
 
@@ -66,32 +86,32 @@ def _connections(mission: Mission, args: argparse.Namespace) -> dict[int, str]:
 
 
 def run(args: argparse.Namespace, out: Console) -> int:
-    mission = Mission.from_yaml(args.mission)
+    path = resolve(args.mission)
+    mission = Mission.from_yaml(path)
     check_flyable(mission)
-    if args.rate is not None and not 0 < args.rate <= 100:
-        raise UsageError(f"--rate {args.rate:g}: must be in (0, 100] Hz")
+    check_directory(args.log, "--log")
     conns = _connections(mission, args)
     mock: MockFleetProcess | None = None
     if any(c == "mock" for c in conns.values()):
         try:
             # Its own session: a Ctrl-C meant for the flight does not stop the vehicles.
             mock = MockFleetProcess.start(
-                mission=args.mission, fast=args.mock_fast, new_session=True
+                mission=path, fast=args.mock_fast, new_session=True
             )
         except MockFleetError as exc:
             raise FlightError(f"mock fleet: {exc}") from None
         out.print(f"mock fleet: {len(conns)} vehicle(s) on udpin://127.0.0.1:{mock.base_port}..")
         conns = {s: (mock.url(s) if c == "mock" else c) for s, c in conns.items()}
     urls = [conns[v.system_id] for v in mission.vehicles]
-    live = None if args.no_live else LiveView(out)
+    live = LiveView(out, live=not args.no_live)
     switch = sys.getswitchinterval()
     sys.setswitchinterval(min(switch, GIL_SWITCH_INTERVAL_S))
     try:
-        with live if live is not None else contextlib.nullcontext():
+        with live:
             result = asyncio.run(
                 fly(
-                    mission, urls, rate_hz=args.rate, log_dir=args.log,
-                    view=live.update if live is not None else None, handle_signals=True,
+                    mission, urls, rate_hz=args.rate, log_dir=args.log, view=live.update,
+                    handle_signals=True,
                 )
             )  # fmt: skip
     finally:
@@ -101,7 +121,9 @@ def run(args: argparse.Namespace, out: Console) -> int:
         result.tlog.with_suffix(".mock.json").write_text(json.dumps(summary, indent=1))
     print_summary(out, result, summary)
     code = result.exit_code
-    if result.exit_code != EXIT_OK:
+    if result.outcome == "interrupted":
+        console(stderr=True).print(f"[yellow]{escape(interrupted_line(result))}[/]")
+    elif result.exit_code != EXIT_OK:
         console(stderr=True).print(f"[red]error:[/] {result.outcome}: {escape(result.detail)}")
     contacts = referee_contacts(summary)
     if contacts:
@@ -110,6 +132,27 @@ def run(args: argparse.Namespace, out: Console) -> int:
         console(stderr=True).print(f"[red]error:[/] mock referee: {escape(contacts)}")
         code = code if code != EXIT_OK else EXIT_ERROR
     return code
+
+
+def interrupted_line(result: FlightResult) -> str:
+    """One line for a flight cut short by a signal: which vehicles are down, which were left
+    holding and why, and what to do about those."""
+    down = [v for v, end in zip(result.ids, result.final_states, strict=True) if not end.in_air]
+    up = [
+        (v, end) for v, end in zip(result.ids, result.final_states, strict=True) if end.in_air
+    ]
+    parts: list[str] = []
+    if down:
+        parts.append(f"landed {', '.join(down)}")
+    if up:
+        held = "; ".join(
+            f"{v} {end.doing} ({result.held.get(v, 'a second signal')})" for v, end in up
+        )
+        parts.append(
+            f"left in the air: {held} — take them over from a ground station or RC, or fly "
+            "the mission again"
+        )
+    return f"{result.detail}: {'; '.join(parts) or 'nobody was in the air'}"
 
 
 def referee_contacts(summary: dict[str, Any] | None) -> str:

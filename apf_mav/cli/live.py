@@ -23,18 +23,26 @@ if TYPE_CHECKING:
 __all__ = ["LiveView", "print_summary"]
 
 
-class LiveView:
-    """``with LiveView(console) as view: ... view.update(flight)``."""
+#: Without a live view, a progress line this often (s).
+PROGRESS_PERIOD_S = 5.0
 
-    def __init__(self, console: Console) -> None:
+
+class LiveView:
+    """``with LiveView(console) as view: ... view.update(snapshot)``: a live table on a
+    terminal; otherwise (output to a file or a pipe, or ``live=False``) one progress line
+    every :data:`PROGRESS_PERIOD_S`."""
+
+    def __init__(self, console: Console, live: bool = True) -> None:
         self.console = console
+        self.live = live and console.is_terminal
         self._live = Live(console=console, auto_refresh=False, transient=False)
+        self._next_line = 0.0
         self._last_counts: np.ndarray | None = None
         self._last_time = time.monotonic()
         self._rates: np.ndarray | None = None
 
     def __enter__(self) -> LiveView:
-        if self.console.is_terminal:
+        if self.live:
             self._live.start()
         return self
 
@@ -44,11 +52,14 @@ class LiveView:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        if self.console.is_terminal:
+        if self.live:
             self._live.stop()
 
     def update(self, snap: FlightSnapshot) -> None:
-        if not self.console.is_terminal:
+        if not self.live:
+            if snap.elapsed >= self._next_line:
+                self._next_line = snap.elapsed + PROGRESS_PERIOD_S
+                self.console.print(progress_line(snap), highlight=False, soft_wrap=True)
             return
         now = time.monotonic()
         counts = np.array([float(v.setpoints_sent) for v in snap.vehicles])
@@ -60,9 +71,12 @@ class LiveView:
         self._live.update(self.render(snap), refresh=True)
 
     def render(self, snap: FlightSnapshot) -> Table:
+        said = [f"{v.id}: {v.said}" for v in snap.vehicles if v.said]
+        lines = [x for x in (snap.last_event, said[-1] if said else None) if x]
         table = Table(
             "vehicle", "sys", "mode", "armed", "x", "y", "z", "to target", "sp/s", "link age",
             title=f"{snap.mission} — {snap.phase} — {snap.elapsed:5.1f} s",
+            caption="\n".join(escape(x) for x in lines) or None,
         )  # fmt: skip
         for i, v in enumerate(snap.vehicles):
             pos = v.position
@@ -84,22 +98,40 @@ class LiveView:
         return table
 
 
+def progress_line(snap: FlightSnapshot) -> str:
+    """The flight in one line: time, phase, where each vehicle is and how far from its
+    target, the latest event."""
+    def one(v: Any) -> str:
+        z = v.position[2]
+        d = v.to_target
+        where = f"z {z:.1f}" if np.isfinite(z) else "no position"
+        to = f", {d:.1f} m to go" if np.isfinite(d) else ""
+        lost = " LOST" if v.lost else ""
+        return f"{v.id} {v.mode} {where}{to}{lost}"
+
+    vehicles = "; ".join(one(v) for v in snap.vehicles)
+    event = f" | {snap.last_event.strip()}" if snap.last_event else ""
+    return f"{snap.elapsed:6.1f} s {snap.phase}: {vehicles}{event}"
+
+
 def print_summary(out: Console, result: FlightResult, mock: dict[str, Any] | None) -> None:
     colour = {"arrived": "green", "aborted": "red", "interrupted": "yellow"}.get(
         result.outcome, "red"
     )
-    out.print(
-        f"[bold]{result.outcome}[/] ([{colour}]{escape(result.detail)}[/]) after "
-        f"{result.duration_s:.1f} s, {result.ticks} ticks"
+    # "interrupted by SIGINT" says it all; the other outcomes get their detail in brackets.
+    head = (
+        escape(result.detail)
+        if result.outcome == "interrupted"
+        else f"{result.outcome} ({escape(result.detail)})"
     )
-    table = Table("vehicle", "path (m)", "at arrival (m)", "final mode", "armed", "in air")
+    out.print(
+        f"[bold {colour}]{head}[/] after {result.duration_s:.1f} s, {result.ticks} ticks"
+    )
+    table = Table("vehicle", "path (m)", "at arrival (m)", "now")
     for i, name in enumerate(result.ids):
         err = "—" if result.arrival_errors is None else f"{result.arrival_errors[i]:.2f}"
-        mode, armed, in_air = result.final_states[i]
-        table.add_row(
-            escape(name), f"{result.path_lengths[i]:.1f}", err, mode,
-            "yes" if armed else "no", "yes" if in_air else "no",
-        )  # fmt: skip
+        end = result.final_states[i]
+        table.add_row(escape(name), f"{result.path_lengths[i]:.1f}", err, escape(end.doing))
     out.print(table)
     sep = "—" if not np.isfinite(result.min_separation) else f"{result.min_separation:.2f} m"
     clr = "—" if not np.isfinite(result.min_clearance) else f"{result.min_clearance:.2f} m"

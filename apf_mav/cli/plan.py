@@ -10,8 +10,17 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from apf_mav.cli.common import check_writable, escape, positive_int, writing
+from apf_mav.cli.common import (
+    EXIT_NOT_REACHED,
+    EXIT_OK,
+    MISSION_HELP,
+    check_image,
+    escape,
+    positive_int,
+    writing,
+)
 from apf_mav.mission import Mission
+from apf_mav.mission.shipped import resolve
 from apf_mav.planner import METHODS, Method
 from apf_mav.sim.simulate import simulate
 
@@ -19,21 +28,29 @@ __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("plan", help="simulate a mission offline and print the outcome")
-    p.add_argument("mission", metavar="MISSION")
+    p = sub.add_parser(
+        "plan",
+        help="simulate a mission offline and print the outcome",
+        description="Simulate a mission offline at the paper's fixed step d (ideal "
+        "kinematics): outcome, steps, per-vehicle path length and clearance. Exits 3 when the "
+        "formation does not reach the goal.",
+    )
+    p.add_argument("mission", metavar="MISSION", help=MISSION_HELP)
     p.add_argument("--method", choices=METHODS, help="override planner.method")
     p.add_argument(
         "--max-steps", type=positive_int, default=None, help="override planner.max_steps"
     )
-    p.add_argument("--plot", metavar="FILE.png", help="write 3-D paths and ρ_g curves")
+    p.add_argument(
+        "--plot", metavar="FILE.png", help="write the 3-D paths, a top view and ρ_g over steps"
+    )
     p.add_argument("--events", action="store_true", help="list trap detections and escapes")
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace, out: Console) -> int:
     if args.plot:
-        check_writable(args.plot, "--plot")
-    mission = Mission.from_yaml(args.mission)
+        check_image(args.plot, "--plot")
+    mission = Mission.from_yaml(resolve(args.mission))
     method: Method | None = args.method
     started = time.perf_counter()
     result = simulate(mission, method, args.max_steps)
@@ -69,4 +86,4 @@ def run(args: argparse.Namespace, out: Console) -> int:
         with writing(args.plot, "--plot"):
             plot_simulation(mission, result, args.plot)
         out.print(f"plot written to {escape(args.plot)}")
-    return 0 if result.outcome == "reached" else 2
+    return EXIT_OK if result.outcome == "reached" else EXIT_NOT_REACHED

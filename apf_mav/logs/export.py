@@ -16,7 +16,11 @@ from apf_mav.logs.replay import named_vehicles
 from apf_mav.logs.series import TelemetryLog, hold
 from apf_mav.mission import Mission
 
-__all__ = ["stream", "write_csv"]
+__all__ = ["STREAM_SCHEMES", "stream", "stream_url_problem", "write_csv"]
+
+#: The pymavlink connection schemes ``stream`` sends on (``mavutil.mavlink_connection``):
+#: UDP to a listener (QGroundControl's 14550), UDP to whoever sends first, TCP out and in.
+STREAM_SCHEMES = ("udpout:", "udpin:", "tcp:", "tcpin:")
 
 
 def _cell(x: float) -> str:
@@ -74,16 +78,35 @@ def write_csv(log: TelemetryLog, mission: Mission | None, directory: str | Path)
     return written
 
 
+def stream_url_problem(url: str) -> str | None:
+    """What is wrong with ``url`` as a place to stream to, or ``None``: one of
+    :data:`STREAM_SCHEMES`, then ``host:port`` with a port in 1–65535 (pymavlink would
+    otherwise try a serial device, or fail with a message about something else)."""
+    accepted = ", ".join(f"{s}HOST:PORT" for s in STREAM_SCHEMES)
+    scheme = next((s for s in STREAM_SCHEMES if url.startswith(s)), None)
+    if scheme is None:
+        return f"not a stream URL (use one of {accepted})"
+    host, sep, port = url[len(scheme) :].rpartition(":")
+    if not sep or not host:
+        return f"expected {scheme}HOST:PORT (e.g. {scheme}127.0.0.1:14550)"
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        return f"port {port!r} is not a number in 1-65535"
+    return None
+
+
 def stream(log: TelemetryLog, url: str, speed: float = 1.0) -> int:
-    """Re-send every valid record as live MAVLink to ``url`` (a pymavlink URL such as
-    ``udpout:127.0.0.1:14550``), at the recorded timing divided by ``speed``; returns the
-    number of packets sent."""
+    """Re-send every valid record as live MAVLink to ``url`` (see
+    :func:`stream_url_problem`, e.g. ``udpout:127.0.0.1:14550``), at the recorded timing
+    divided by ``speed``; returns the number of packets sent."""
     from pymavlink import mavutil
 
     if log.format != "tlog":
         raise TelemetryError("--stream re-sends .tlog records; this log is a ULog", file=log.path)
-    if not speed > 0:
-        raise TelemetryError(f"--speed must be > 0 (got {speed:g})")
+    if not (speed > 0 and math.isfinite(speed)):
+        raise TelemetryError(f"--speed must be > 0 and finite (got {speed:g})")
+    problem = stream_url_problem(url)
+    if problem is not None:
+        raise TelemetryError(f"--stream {url}: {problem}")
     try:
         conn = mavutil.mavlink_connection(url)
     except Exception as e:  # pymavlink raises whatever the transport raises

@@ -14,11 +14,24 @@ How a recorded flight is measured (docs/design.md §4.9, in flight terms):
   moment the formation is first formed up (every follower within ``flight.slot_tolerance``,
   all airborne) until it arrives (or, if it never does, until the last moment all are
   airborne): the climb to the start and the return home are not formation flight;
-* *outcome* — the first of: ``collided`` (a clearance below ``vehicle_radius`` or two
-  vehicles closer than twice it), ``reached`` (leader within ``flight.goal_tolerance`` of the
-  goal and every follower within ``flight.slot_tolerance`` of its slot at one instant),
-  ``trapped`` (airborne, away from its target, moved less than 0.5 m in the time the planner
-  takes for 400 steps at cruise speed); else ``timeout``.
+* *outcome* — a flight that says how it ended is taken at its word, in its words; the
+  measured rules judge only the time before that ending (what follows it — holding after an
+  abort, the return, the landing — is not the mission):
+
+  1. ``collided`` — a clearance below ``vehicle_radius`` or two vehicles closer than twice
+     it, while airborne, at any time in the log (also after the flight's ending);
+  2. the controller's first ending event (:func:`~apf_mav.logs.events.flight_ending`):
+     ``interrupted`` (a signal), ``aborted`` (with the reason it gave; a flight error too),
+     ``reached`` (it arrived);
+  3. otherwise, the first of ``reached`` (leader within ``flight.goal_tolerance`` of the
+     goal and every follower within ``flight.slot_tolerance`` of its slot at one instant)
+     and ``trapped`` (airborne, away from its target, moved less than 0.5 m in the time the
+     planner takes for 400 steps at cruise speed); else ``timeout``.
+
+  A trap seen before a flight's abort or signal is added to the detail.
+
+With a mission, the log's vehicles must be the mission's: :func:`match_mission` says
+which system ids one has and the other lacks.
 
 :mod:`~apf_mav.logs.replan` re-plans a log, :mod:`~apf_mav.logs.export` writes it out.
 """
@@ -33,17 +46,19 @@ import numpy as np
 
 from apf_mav.core import formation, geometry
 from apf_mav.core.geometry import FloatArray, Obstacles
-from apf_mav.logs.events import mission_window, reported_outcome
+from apf_mav.logs.events import Ending, flight_ending, mission_window, reported_outcome
 from apf_mav.logs.series import TelemetryLog, VehicleLog
 from apf_mav.mission import Mission
 from apf_mav.sim.simulate import TRAP_DISTANCE, TRAP_STEPS
 
 __all__ = [
     "FleetTrack",
+    "MissionMatch",
     "NamedVehicle",
     "ReplaySummary",
     "VehicleSummary",
     "fleet_track",
+    "match_mission",
     "named_vehicles",
     "obstacle_labels",
     "summarise",
@@ -80,6 +95,74 @@ def named_vehicles(log: TelemetryLog, mission: Mission | None) -> list[NamedVehi
         if sid not in taken:
             out.append(NamedVehicle(sid, f"sys{sid}", None, vl))
     return out
+
+
+def _ids(ids: Sequence[int]) -> str:
+    return ", ".join(map(str, ids))
+
+
+@dataclass(frozen=True)
+class MissionMatch:
+    """How a log's vehicles (system ids) agree with a mission's.
+
+    Attributes
+    ----------
+    log_ids : the log's vehicles' system ids
+    mission_ids : (id, system id) of the mission's vehicles, in mission order
+    missing : the mission's vehicles the log lacks
+    extra : the log's system ids the mission does not name
+    one_vehicle_format : the log holds one vehicle by its format (a PX4 ULog)
+    """
+
+    log_ids: tuple[int, ...]
+    mission_ids: tuple[tuple[str, int], ...]
+    missing: tuple[tuple[str, int], ...]
+    extra: tuple[int, ...]
+    one_vehicle_format: bool
+
+    @property
+    def agrees(self) -> bool:
+        return not self.missing and not self.extra
+
+    @property
+    def fatal(self) -> bool:
+        """The mission cannot be the one flown: the log has a vehicle the mission does not
+        name (it would measure it against the wrong obstacles, under the wrong name), or
+        lacks mission vehicles without being a one-vehicle format."""
+        if self.extra or len(self.missing) == len(self.mission_ids):
+            return True
+        return bool(self.missing) and not self.one_vehicle_format
+
+    def describe(self) -> str:
+        """One line: the counts and system ids of both, what each lacks."""
+        if self.agrees:
+            return f"the log's {len(self.log_ids)} vehicle(s) are the mission's"
+        named = ", ".join(f"{i} = {sid}" for i, sid in self.mission_ids)
+        parts = [
+            f"the log has {len(self.log_ids)} vehicle(s) (system id(s) {_ids(self.log_ids)}), "
+            f"the mission names {len(self.mission_ids)} ({named})"
+        ]
+        if self.extra:
+            parts.append(f"in the log, not in the mission: system id(s) {_ids(self.extra)}")
+        if self.missing:
+            lacks = ", ".join(f"{i} (system id {sid})" for i, sid in self.missing)
+            parts.append(f"in the mission, not in the log: {lacks}")
+        if not self.fatal:
+            parts.append("a ULog holds one vehicle: fleet figures need the flight's .tlog")
+        return "; ".join(parts)
+
+
+def match_mission(log: TelemetryLog, mission: Mission) -> MissionMatch:
+    """Compare the log's vehicles with the mission's, by system id."""
+    mission_ids = tuple((v.id, v.system_id) for v in mission.vehicles)
+    wanted = {sid for _, sid in mission_ids}
+    return MissionMatch(
+        log_ids=tuple(log.vehicles),
+        mission_ids=mission_ids,
+        missing=tuple((i, sid) for i, sid in mission_ids if sid not in log.vehicles),
+        extra=tuple(sid for sid in log.vehicles if sid not in wanted),
+        one_vehicle_format=log.format == "ulog",
+    )
 
 
 @dataclass(frozen=True)
@@ -138,7 +221,8 @@ class VehicleSummary:
 @dataclass
 class ReplaySummary:
     vehicles: list[VehicleSummary]
-    outcome: str | None  # reached | trapped | collided | timeout; None without a mission
+    # collided | interrupted | aborted | reached | trapped | timeout; None without a mission
+    outcome: str | None
     detail: str
     duration: float
     missing: list[str]  # mission vehicles absent from the log
@@ -148,7 +232,10 @@ class ReplaySummary:
     named: list[NamedVehicle]
     clearance_t: dict[str, FloatArray] = field(default_factory=dict)  # id -> (g,) min clearance
     separation_t: dict[str, FloatArray] = field(default_factory=dict)  # id -> (g,) nearest
-    formation_t: dict[str, FloatArray] = field(default_factory=dict)  # id -> (g,) error
+    # id -> (g,) error where it is measured (in the window, all airborne), nan elsewhere
+    formation_t: dict[str, FloatArray] = field(default_factory=dict)
+    ending: Ending | None = None  # the controller's first ending event, if the log has one
+    match: MissionMatch | None = None  # the log's vehicles against the mission's
 
 
 def obstacle_labels(mission: Mission) -> list[str]:
@@ -163,6 +250,7 @@ def _first_time(t: FloatArray, mask: np.ndarray) -> float | None:
 def summarise(log: TelemetryLog, mission: Mission | None = None) -> ReplaySummary:
     """Measure every vehicle and, with a mission, the fleet (see the module docs)."""
     named = named_vehicles(log, mission)
+    controller = mission.flight.controller_system_id if mission is not None else None
     track = fleet_track([nv.log for nv in named])
     obs = Obstacles.from_specs(mission.obstacles) if mission is not None else Obstacles.empty()
     labels = obstacle_labels(mission) if mission is not None else []
@@ -200,15 +288,17 @@ def summarise(log: TelemetryLog, mission: Mission | None = None) -> ReplaySummar
         detail="no mission: pass --mission for clearances, formation error and the outcome",
         duration=log.duration,
         missing=[],
-        reported=reported_outcome(log),
+        reported=reported_outcome(log, controller),
         window=None,
         track=track,
         named=named,
+        ending=flight_ending(log, controller),
     )
     _time_series(summary, obs)
     if mission is not None:
-        summary.missing = [v.id for v in mission.vehicles if v.system_id not in log.vehicles]
-        _fleet(summary, mission, obs, mission_window(log))
+        summary.match = match_mission(log, mission)
+        summary.missing = [i for i, _ in summary.match.missing]
+        _fleet(summary, mission, obs, mission_window(log, controller))
     return summary
 
 
@@ -258,6 +348,10 @@ def _fleet(
         return
     fc, pc = mission.flight, mission.planner
     t, P = track.t, track.positions
+    ending = summary.ending
+    # The measured rules judge the flight up to its own ending (all of it without one).
+    t_end = ending.t if ending is not None else math.inf
+    before_end = t <= t_end
     followers = [k for k in in_mission if k != leader]
     # The mission's vehicles in mission order (nan for one the log lacks), for the one
     # formation-error formula.
@@ -272,19 +366,112 @@ def _fleet(
         slots_ok = np.ones(len(t), dtype=bool)
         for k in followers:
             slots_ok &= err[k] <= fc.slot_tolerance
-        reached_mask = (goal_err <= fc.goal_tolerance) & slots_ok & all_air
+        reached_mask = (goal_err <= fc.goal_tolerance) & slots_ok & all_air & before_end
         t_reached = _first_time(t, reached_mask)
-        t_formed = _first_time(t, slots_ok & all_air)
+        t_formed = _first_time(t, slots_ok & all_air & before_end)
 
-    # Collisions: clearance on every sample of every vehicle, separation on the grid.
-    radius = pc.vehicle_radius
+    t_hit, hit_detail = _collision(summary, in_mission, obs, pc.vehicle_radius)
+
+    # Trapped: airborne, away from its target, < TRAP_DISTANCE in the window, after form-up,
+    # and all of that window before the flight's own ending.
+    window = TRAP_STEPS * pc.step / fc.cruise_speed
+    start = t_formed if t_formed is not None else _first_time(t, all_air & before_end)
+    t_trap: float | None = None
+    trap_detail = ""
+    if start is not None and len(t) > 1:
+        lag = round(float(window / (t[1] - t[0])))
+        if 0 < lag < len(t):
+            for k in [leader, *followers]:
+                target_err = goal_err if k == leader else err[k]
+                tol = fc.goal_tolerance if k == leader else fc.slot_tolerance
+                with np.errstate(invalid="ignore"):
+                    moved = np.linalg.norm(P[lag:, k] - P[:-lag, k], axis=1)
+                    stuck = (
+                        (moved < TRAP_DISTANCE)
+                        & (target_err[lag:] > tol)
+                        & track.airborne[lag:, k]
+                        & track.airborne[:-lag, k]
+                        & (t[:-lag] >= start)
+                        & before_end[lag:]
+                    )
+                when = _first_time(t[lag:], stuck)
+                if when is not None and (t_trap is None or when < t_trap):
+                    t_trap = when
+                    trap_detail = (
+                        f"{named[k].id} moved {float(np.nanmin(moved[stuck])):.2f} m in "
+                        f"{window:.1f} s, {float(target_err[lag:][stuck][0]):.2f} m from its "
+                        f"target at t = {when:.1f} s"
+                    )
+    reached_detail = f"formation at the goal at t = {t_reached or 0:.1f} s"
+    if t_hit is not None:
+        # A contact is the worst a flight can do: it wins whenever it happened.
+        summary.outcome, summary.detail = "collided", hit_detail
+    elif ending is not None:
+        summary.outcome, summary.detail = _flight_word(
+            ending, t, goal_err, t_reached, reached_detail, trap_detail
+        )
+    else:
+        events = [
+            (tt, name, why)
+            for tt, name, why in (
+                (t_reached, "reached", reached_detail),
+                (t_trap, "trapped", trap_detail),
+            )
+            if tt is not None
+        ]
+        if events:
+            # The earliest event ends the flight, as in the simulator.
+            _, summary.outcome, summary.detail = min(events, key=lambda e: e[0])
+        else:
+            summary.outcome = "timeout"
+            summary.detail = "the log ends before the formation reached the goal"
+
+    # Formation error: the flight's mission phase where its events mark it; else from formed
+    # up to arrival (or the last moment all are airborne), never past the flight's ending.
+    begin: float | None
+    end: float | None
+    if phase is not None:
+        begin, end = phase
+    else:
+        end = t_reached
+        if end is None:
+            airborne_t = t[all_air & before_end]
+            end = float(airborne_t[-1]) if len(airborne_t) else None
+        begin = t_formed if t_formed is not None else start
+    if end is not None:
+        end = min(end, t_end)
+    if begin is not None and end is not None and begin <= end:
+        summary.window = (begin, end)
+    for k in followers:
+        sel = np.isfinite(err[k]) & all_air
+        if summary.window is None:
+            sel[:] = False
+        else:
+            sel &= (t >= summary.window[0]) & (t <= summary.window[1])
+        summary.formation_t[named[k].id] = np.where(sel, err[k], np.nan)
+        if sel.any():
+            e = err[k][sel]
+            summary.vehicles[k].formation_error = (
+                float(e.mean()),
+                float(np.percentile(e, 95)),
+                float(e.max()),
+            )
+
+
+def _collision(
+    summary: ReplaySummary, in_mission: list[int], obs: Obstacles, radius: float
+) -> tuple[float | None, str]:
+    """The first contact (time, detail): clearance on every airborne sample of every
+    vehicle, separation on the grid while either is airborne."""
+    track, named = summary.track, summary.named
+    t, P = track.t, track.positions
     t_hit: float | None = None
     hit_detail = ""
     for k in in_mission:
         v = named[k].log
         if len(obs) and len(v.t):
             c = geometry.clearances(v.position, obs)
-            bad = np.flatnonzero((c < radius).any(axis=1))
+            bad = np.flatnonzero((c < radius).any(axis=1) & v.airborne_at(v.t))
             if len(bad) and (t_hit is None or v.t[bad[0]] < t_hit):
                 j = int(np.argmin(c[bad[0]]))
                 t_hit = float(v.t[bad[0]])
@@ -302,78 +489,36 @@ def _fleet(
                 t_hit = when
                 hit_detail = (
                     f"{named[a].id} and {named[b].id} collided at t = {when:.1f} s "
-                    f"(separation {np.nanmin(d):.3f} m)"
+                    f"(separation {np.nanmin(np.where(up, d, np.nan)):.3f} m)"
                 )
+    return t_hit, hit_detail
 
-    # Trapped: airborne, away from its target, < TRAP_DISTANCE in the window, after form-up.
-    window = TRAP_STEPS * pc.step / fc.cruise_speed
-    start = t_formed if t_formed is not None else _first_time(t, all_air)
-    t_trap: float | None = None
-    trap_detail = ""
-    if start is not None and len(t) > 1:
-        lag = round(float(window / (t[1] - t[0])))
-        if 0 < lag < len(t):
-            for k in [leader, *followers]:
-                target_err = goal_err if k == leader else err[k]
-                tol = fc.goal_tolerance if k == leader else fc.slot_tolerance
-                with np.errstate(invalid="ignore"):
-                    moved = np.linalg.norm(P[lag:, k] - P[:-lag, k], axis=1)
-                    stuck = (
-                        (moved < TRAP_DISTANCE)
-                        & (target_err[lag:] > tol)
-                        & track.airborne[lag:, k]
-                        & track.airborne[:-lag, k]
-                        & (t[:-lag] >= start)
-                    )
-                when = _first_time(t[lag:], stuck)
-                if when is not None and (t_trap is None or when < t_trap):
-                    t_trap = when
-                    trap_detail = (
-                        f"{named[k].id} moved {float(np.nanmin(moved[stuck])):.2f} m in "
-                        f"{window:.1f} s, {float(target_err[lag:][stuck][0]):.2f} m from its "
-                        f"target at t = {when:.1f} s"
-                    )
-    events = [
-        (tt, name, why)
-        for tt, name, why in (
-            (t_hit, "collided", hit_detail),
-            (t_reached, "reached", f"formation at the goal at t = {t_reached or 0:.1f} s"),
-            (t_trap, "trapped", trap_detail),
+
+def _flight_word(
+    ending: Ending,
+    t: FloatArray,
+    goal_err: FloatArray,
+    t_reached: float | None,
+    reached_detail: str,
+    trap_detail: str,
+) -> tuple[str, str]:
+    """(outcome, detail) of a flight that said how it ended."""
+    at = np.flatnonzero((t <= ending.t) & np.isfinite(goal_err))
+    where = f"; leader {float(goal_err[at[-1]]):.2f} m from the goal" if len(at) else ""
+    if ending.kind == "arrived":
+        if t_reached is not None:
+            return "reached", reached_detail
+        return "reached", (
+            f"the flight reported arrival at t = {ending.t:.1f} s, but the log never shows "
+            f"the formation within the mission's tolerances{where}"
         )
-        if tt is not None
-    ]
-    if events:
-        # The earliest event ends the flight, as in the simulator; a collision wins a tie.
-        _, summary.outcome, summary.detail = min(events, key=lambda e: e[0])
+    if ending.kind == "interrupted":
+        detail = f"{ending.reason} received at t = {ending.t:.1f} s{where}"
+        outcome = "interrupted"
     else:
-        summary.outcome = "timeout"
-        summary.detail = "the log ends before the formation reached the goal"
-
-    # Formation error: the flight's mission phase where its events mark it; else from formed
-    # up to arrival (or the last moment all are airborne).
-    begin: float | None
-    end: float | None
-    if phase is not None:
-        begin, end = phase
-    else:
-        end = t_reached
-        if end is None:
-            airborne_t = t[all_air]
-            end = float(airborne_t[-1]) if len(airborne_t) else None
-        begin = t_formed if t_formed is not None else start
-    if begin is not None and end is not None:
-        summary.window = (begin, end)
-    for k in followers:
-        summary.formation_t[named[k].id] = err[k]
-        if begin is None or end is None:
-            continue
-        sel = (t >= begin) & (t <= end) & np.isfinite(err[k]) & all_air
-        if sel.any():
-            e = err[k][sel]
-            summary.vehicles[k].formation_error = (
-                float(e.mean()),
-                float(np.percentile(e, 95)),
-                float(e.max()),
-            )
-
-
+        said = ending.reason if ending.kind == "aborted" else ending.text
+        detail = f"{said} (at t = {ending.t:.1f} s){where}"
+        outcome = "aborted"
+    if trap_detail:
+        detail += f"; before it, {trap_detail}"
+    return outcome, detail

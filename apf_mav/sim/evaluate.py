@@ -37,10 +37,19 @@ depends only on (seed, row, trial).
 
 from __future__ import annotations
 
+import ctypes
 import math
-from collections.abc import Callable, Iterable
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from multiprocessing.connection import wait as wait_for
+from multiprocessing.process import BaseProcess
 from typing import Any
 
 import numpy as np
@@ -345,6 +354,153 @@ def chunks(n: int, size: int) -> Iterable[list[int]]:
         yield list(range(start, min(n, start + size)))
 
 
+#: A job: one chunk of one row with one method, the arguments of :func:`run_chunk`.
+Job = tuple[str, int, list[int], str]
+
+#: The row whose chunks take longest (six drones, six obstacles): about five times a
+#: single-drone chunk.
+LONG_ROW = "formation"
+
+
+def schedule(jobs: Iterable[Job]) -> list[Job]:
+    """The order the jobs are queued in: a short one, a long one, a short one, … then the
+    rest, so that the long ones start early (the workers finish together) and a short one
+    finishes within the first second (the progress bar moves from the start)."""
+    jobs = list(jobs)  # walked twice
+    long = [j for j in jobs if j[0] == LONG_ROW]
+    short = [j for j in jobs if j[0] != LONG_ROW]
+    paired = [j for pair in zip(short, long, strict=False) for j in pair]
+    k = min(len(short), len(long))
+    return paired + short[k:] + long[k:]
+
+
+class EvaluationInterrupted(KeyboardInterrupt):
+    """An evaluation stopped by Ctrl-C (or whatever the caller turned into a
+    ``KeyboardInterrupt``): the runs that finished, as :func:`evaluate` would return them.
+
+    A ``KeyboardInterrupt``, so a caller that does not look at the partial results stops as
+    before.
+
+    Attributes
+    ----------
+    cells : the table cells of the runs that finished
+    trials : those runs
+    done, total : how many runs finished, of how many asked for
+    """
+
+    def __init__(
+        self, cells: dict[tuple[str, str], Cell], trials: list[Trial], done: int, total: int
+    ) -> None:
+        super().__init__(f"interrupted: {done} of {total} runs done")
+        self.cells = cells
+        self.trials = trials
+        self.done = done
+        self.total = total
+
+
+#: The signals that stop an evaluation; a worker leaves them to its parent.
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+#: prctl(2) option: the signal a process gets when its parent dies (Linux).
+_PR_SET_PDEATHSIG = 1
+
+
+def _worker_signals(parent: int) -> None:
+    """A worker's initializer. Ctrl-C at a terminal reaches the whole process group: a
+    worker ignores it (its parent stops the evaluation and terminates the workers, without a
+    traceback from each); SIGTERM kills it at once, whatever handler it inherited; and on
+    Linux it gets SIGTERM when its parent dies, however that happens (even SIGKILL)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # Only a worker the evaluation forked itself (not one of a fork server's children).
+    if sys.platform == "linux" and os.getppid() == parent:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent:  # the parent died in between: go with it
+            os._exit(0)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
+
+
+@contextmanager
+def _stop_signals_blocked() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM back from this thread while it starts workers: a child
+    inherits the mask, so neither arrives in a worker before its initializer has set them
+    (each is delivered here once unblocked)."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+#: How long stopped workers get to exit on SIGTERM before they are killed.
+STOP_GRACE = 1.0
+
+
+def _running(workers: list[BaseProcess], timeout: float) -> list[BaseProcess]:
+    """The ``workers`` still running after waiting up to ``timeout`` seconds for them to
+    exit. A worker's sentinel is ready once it has exited, whoever reaps it (the pool's
+    own thread does too, so ``join`` and ``is_alive`` here would race with it)."""
+    deadline = time.monotonic() + timeout
+    left = list(workers)
+    while left:
+        ready = wait_for([p.sentinel for p in left], timeout=max(0.0, deadline - time.monotonic()))
+        left = [p for p in left if p.sentinel not in ready]
+        if time.monotonic() >= deadline:
+            break
+    return left
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Stop ``pool`` now: terminate the workers (not wait for their jobs), drop the queued
+    jobs; a worker not gone within :data:`STOP_GRACE` is killed."""
+    # The pool's workers and its manager thread are private (there since Python 3.2 and
+    # 3.9); shutdown() forgets both, so take them first.
+    workers: list[BaseProcess] = list((pool._processes or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
+    left = workers
+    try:
+        for p in workers:
+            p.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        left = _running(workers, STOP_GRACE)
+    finally:  # also when a second Ctrl-C cuts the wait short
+        for p in _running(left, 0.0):
+            p.kill()
+    # The manager thread reaps the workers and fails the dropped jobs' futures: once it is
+    # done, nothing of the pool is left (bounded: the workers are gone).
+    if isinstance(manager, threading.Thread):
+        manager.join(STOP_GRACE)
+
+
+def _in_workers(jobs: list[Job], workers: int, collect: Callable[[list[Trial]], None]) -> None:
+    """Run ``jobs`` in ``workers`` processes, collecting each chunk as it finishes; on any
+    exception (Ctrl-C included) the pool is stopped at once and the exception goes on."""
+    pool = ProcessPoolExecutor(
+        max_workers=workers, initializer=_worker_signals, initargs=(os.getpid(),)
+    )
+    try:
+        with _stop_signals_blocked():  # the workers start with the first submit
+            futures = [pool.submit(run_chunk, *job) for job in jobs]
+        for fut in as_completed(futures):
+            collect(fut.result())
+    except BaseException:
+        _stop(pool)
+        raise
+    pool.shutdown()
+
+
+def _tabulate(trials: list[Trial]) -> dict[tuple[str, str], Cell]:
+    cells: dict[tuple[str, str], Cell] = {}
+    for t in trials:
+        cells.setdefault((t.row, t.method), Cell()).add(t)
+    return cells
+
+
 def evaluate(
     trials: int = 200,
     seed: int = 0,
@@ -357,43 +513,49 @@ def evaluate(
     """Run every (row, method) on the same layouts; returns the table cells and all trials.
 
     ``methods`` may also hold ablations (:data:`ABLATIONS`): ``robust-<fix>`` is robust with
-    that fix off, which shows what each fix buys.
+    that fix off, which shows what each fix buys. ``progress(done, total)`` is called as
+    each chunk of runs finishes.
+
+    Raises
+    ------
+    EvaluationInterrupted
+        on a ``KeyboardInterrupt`` (Ctrl-C) while running: queued chunks are dropped,
+        workers terminated, and the runs that finished come with the exception.
     """
-    rows, methods = list(rows), list(methods)  # both are walked more than once
+    rows, methods = list(dict.fromkeys(rows)), list(dict.fromkeys(methods))
     for row in rows:
         if row not in GENERATORS:
             raise ValueError(f"unknown row {row!r}")
     for m in methods:
         variant(m)  # fail early on a bad label
-    jobs = [
+    jobs = schedule(
         (row, seed, part, method)
         for row in rows
         for method in methods
         for part in chunks(trials, chunk)
-    ]
-    # Formation chunks are the longest: start them first so the workers finish together.
-    jobs.sort(key=lambda j: j[0] != "formation")
-    cells: dict[tuple[str, str], Cell] = {}
-    all_trials: list[Trial] = []
+    )
+    done: list[Trial] = []
     total = sum(len(j[2]) for j in jobs)
-    done = 0
+    workers = min(workers, len(jobs))  # a worker without a job would only start and stop
 
     def collect(result: list[Trial]) -> None:
-        nonlocal done
-        for t in result:
-            cells.setdefault((t.row, t.method), Cell()).add(t)
-            all_trials.append(t)
-        done += len(result)
+        done.extend(result)
         if progress is not None:
-            progress(done, total)
+            progress(len(done), total)
 
-    if workers <= 1:
-        for job in jobs:
-            collect(run_chunk(*job))
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(run_chunk, *job) for job in jobs]
-            for fut in as_completed(futures):
-                collect(fut.result())
-    all_trials.sort(key=lambda t: (ROWS.index(t.row), t.trial, methods.index(t.method)))
-    return cells, all_trials
+    def ordered() -> list[Trial]:
+        return sorted(done, key=lambda t: (ROWS.index(t.row), t.trial, methods.index(t.method)))
+
+    try:
+        if workers <= 1:
+            for job in jobs:
+                collect(run_chunk(*job))
+        else:
+            _in_workers(jobs, workers, collect)
+    except KeyboardInterrupt as exc:
+        runs = ordered()
+        raise EvaluationInterrupted(_tabulate(runs), runs, len(runs), total) from exc
+    # Cells from the runs in a fixed order, not in the order chunks finished: a mean path
+    # length is then the same to the last bit from one evaluation to the next.
+    runs = ordered()
+    return _tabulate(runs), runs

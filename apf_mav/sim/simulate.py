@@ -116,6 +116,7 @@ def simulate_batch(
     cfg = planner.config
     sizes = np.array([len(m.vehicles) for m in missions])
     base = np.concatenate(([0], np.cumsum(sizes)))
+    obs_base = np.concatenate(([0], np.cumsum([len(m.obstacles) for m in missions])))
     group = np.repeat(np.arange(len(missions)), sizes)
     groups = planner.drone_group  # None for a single mission
     limits = np.array(
@@ -168,8 +169,8 @@ def simulate_batch(
                     g,
                     at,
                     "trapped",
-                    f"drone {i - base[g]} moved {moved[k, i]:.2f} m in {TRAP_STEPS} steps, "
-                    f"{goal_distance[at, i]:.2f} m from its target",
+                    f"{missions[g].ids[i - base[g]]} moved {moved[k, i]:.2f} m in "
+                    f"{TRAP_STEPS} steps, {goal_distance[at, i]:.2f} m from its target",
                 )
 
     while True:
@@ -197,7 +198,7 @@ def simulate_batch(
             for g in map(int, np.flatnonzero(running & ending)):
                 hit = hits.get(g)
                 if hit:
-                    end(g, step, "collided", _local(hit, int(base[g])))
+                    end(g, step, "collided", _local(hit, missions[g], int(base[g]), obs_base[g]))
                 elif arrived[g]:
                     end(g, step, "reached", f"formation at goal after {step} steps")
             check_traps(step)
@@ -243,12 +244,16 @@ def simulate_batch(
     return results
 
 
-def _local(hit: tuple[str, int, int | None, float], base: int) -> str:
+def _local(
+    hit: tuple[str, int, int | None, float], mission: Mission, base: int, obs_base: int
+) -> str:
+    """A batch collision in the mission's own terms: vehicle ids, its obstacle numbers."""
     kind, a, b, value = hit
-    if kind == "obstacle":
-        return f"drone {a - base} hit obstacle {b} (clearance {value:.3f} m)"
+    ids = mission.ids
     assert b is not None
-    return f"drones {a - base} and {b - base} collided (separation {value:.3f} m)"
+    if kind == "obstacle":
+        return f"{ids[a - base]} hit obstacle {b - obs_base} (clearance {value:.3f} m)"
+    return f"{ids[a - base]} and {ids[b - base]} collided (separation {value:.3f} m)"
 
 
 #: How far beyond the collision radius an exact check looks; it sets how many steps may

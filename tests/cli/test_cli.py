@@ -77,11 +77,12 @@ def test_plan_reports_outcome_and_writes_a_plot(
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_plan_exit_code_2_when_the_method_fails(capsys: pytest.CaptureFixture[str]) -> None:
+def test_plan_exit_code_3_when_the_goal_is_not_reached(capsys: pytest.CaptureFixture[str]) -> None:
+    """3, not 2: 2 is what every verb returns for a usage error."""
     code, out, _ = run(
         capsys, "plan", str(MISSIONS / "paper_type1.yaml"), "--method", "traditional", "--events"
     )
-    assert code == 2
+    assert code == 3
     assert "trapped" in out
 
 
@@ -114,7 +115,7 @@ def test_evaluate_small_run_writes_json(capsys: pytest.CaptureFixture[str], tmp_
 
 def test_evaluate_rejects_an_unknown_row(capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = run(capsys, "evaluate", "--trials", "1", "--rows", "nope")
-    assert code == 1
+    assert code == 2
     assert "unknown row 'nope'" in err
 
 
@@ -173,12 +174,11 @@ def test_evaluate_ablation_shows_what_a_fix_buys(capsys: pytest.CaptureFixture[s
 def test_bad_numbers_are_refused_by_the_parser(
     capsys: pytest.CaptureFixture[str], argv: list[str]
 ) -> None:
-    with pytest.raises(SystemExit) as stop:
-        main(argv)
-    assert stop.value.code == 2
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    assert err.strip().splitlines()[-1].startswith("apf-mav ")
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: apf-mav "), err
+    assert argv[-2] in lines[0]  # names the option
 
 
 @pytest.mark.parametrize(
@@ -192,7 +192,7 @@ def test_unwritable_outputs_fail_before_any_work(
     capsys: pytest.CaptureFixture[str], argv: list[str]
 ) -> None:
     code, out, err = run(capsys, *argv)
-    assert code == 1
+    assert code == 2
     assert out == ""
     assert err.strip() == f"error: {argv[-2]} {argv[-1]}: directory /nonexistent-dir does not exist"
 
@@ -210,3 +210,90 @@ def test_mission_text_is_printed_as_text_not_markup(
     assert out.startswith("x[/]")
     code, out, _ = run(capsys, "plan", str(path))
     assert code == 0 and "x[/] with robust: reached" in out
+
+
+def test_version_and_the_package_runs_as_a_module() -> None:
+    from apf_mav import __version__
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "apf_mav", "--version"], capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 0 and proc.stdout.strip() == f"apf-mav {__version__}"
+
+
+def test_every_verb_and_argument_says_what_it_is_and_help_lists_the_exit_codes() -> None:
+    from apf_mav.cli.main import EXIT_CODES, build_parser
+
+    parser = build_parser()
+    verbs = next(a for a in parser._actions if a.dest == "command").choices
+    assert isinstance(verbs, dict)
+    assert verbs is not None and {"check", "plan", "evaluate", "fly", "replay", "missions"} <= set(
+        verbs
+    )
+    for name, verb in verbs.items():
+        assert verb.description, f"{name} has no description"
+        for action in verb._actions:
+            if action.dest != "help":
+                assert action.help, f"{name} {action.option_strings or action.dest}: no help"
+        text = verb.format_help()
+        assert all(f"{code:3d}" in text for code in EXIT_CODES), name
+    assert "130" in parser.format_help() and "usage: a bad command-line argument" in (
+        parser.format_help()
+    )
+
+
+def test_a_plot_of_an_unknown_type_is_refused_before_work(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    for target in (tmp_path / "x.foo", tmp_path / "noext", tmp_path):
+        code, out, err = run(
+            capsys, "plan", str(MISSIONS / "paper_type1.yaml"), "--plot", str(target)
+        )
+        assert code == 2 and out == "", (target, out)
+        assert err.startswith(f"error: --plot {target}: ") and len(err.strip().splitlines()) == 1
+
+
+def test_check_never_prints_a_negative_zero(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, "check", str(MISSIONS / "paper_formation.yaml"))
+    assert code == 0 and "-0," not in out and "-0)" not in out
+
+
+def test_shipped_missions_by_name(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, "missions")
+    assert code == 0 and "formation (demo)" in out and "paper_type1" in out
+    code, out, _ = run(capsys, "check", "demo")
+    assert code == 0 and out.startswith("formation ")
+    code, _, err = run(capsys, "check", "paper_typ1")
+    assert code == 1 and "did you mean 'paper_type1'?" in err
+
+
+def test_an_interrupted_flight_says_in_one_line_who_landed_who_holds_and_what_to_do() -> None:
+    """Ctrl-C with the leader stacked over f1, which did not come down: one line (not the
+    old "interrupted (interrupted by SIGINT) … error: interrupted: …"), naming who landed,
+    who is left in the air and why, and what to do."""
+    import numpy as np
+
+    from apf_mav.cli.fly import interrupted_line
+    from apf_mav.flight.result import FlightResult, VehicleEnd
+
+    ends = [
+        VehicleEnd("HOLD", True, True, "holding"),
+        VehicleEnd("HOLD", True, True, "holding"),
+        VehicleEnd("OFFBOARD", False, False, "landed, disarmed"),
+    ]
+    result = FlightResult(
+        "interrupted", "interrupted by SIGINT", 130, 20.0, ("leader", "f1", "f2"),
+        np.zeros(3), 1.0, 2.0, 0.5, None, None, ends,
+        held={"leader": "above a vehicle that did not land", "f1": "a second signal"},
+    )  # fmt: skip
+    line = interrupted_line(result)
+    assert "\n" not in line and line.count("interrupted") == 1, line
+    assert line.startswith("interrupted by SIGINT: landed f2; left in the air: "), line
+    assert "leader holding (above a vehicle that did not land)" in line
+    assert "f1 holding (a second signal)" in line
+    assert "take them over from a ground station or RC" in line
+    everyone = FlightResult(
+        "interrupted", "interrupted by SIGTERM", 143, 20.0, ("leader",), np.zeros(1), 1.0,
+        2.0, 0.5, None, None, [ends[2]],
+    )  # fmt: skip
+    assert interrupted_line(everyone) == "interrupted by SIGTERM: landed leader"

@@ -13,6 +13,14 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
+
+from apf_mav.errors import TelemetryError
+from apf_mav.logs.reader import TelemetryLog, read_log
+from apf_mav.mavlink import decode_mode
+from apf_mav.mavlink.ardupilot import COPTER_MODES as ARDUCOPTER_MODES
+from apf_mav.mavlink.px4 import mode_name as px4_mode_name
+from sitl_mock.testing import MockFleet
+from sitl_mock.vehicle import VehicleConfig
 from tests.logs.synth import (
     HOLD,
     LINE_DURATION,
@@ -26,14 +34,6 @@ from tests.logs.synth import (
     decoded,
     line_log,
 )
-
-from apf_mav.errors import TelemetryError
-from apf_mav.logs.reader import TelemetryLog, read_log
-from apf_mav.mavlink import decode_mode
-from apf_mav.mavlink.ardupilot import COPTER_MODES as ARDUCOPTER_MODES
-from apf_mav.mavlink.px4 import mode_name as px4_mode_name
-from sitl_mock.testing import MockFleet
-from sitl_mock.vehicle import VehicleConfig
 
 #: GLOBAL_POSITION_INT quantisation: 1e-7° is 1.1 cm north, 0.75 cm east here; 1 mm up.
 QUANTUM = 0.012

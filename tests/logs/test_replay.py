@@ -13,6 +13,16 @@ from typing import Any
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
+
+from apf_mav.cli import main
+from apf_mav.cli.common import EXIT_USAGE
+from apf_mav.errors import TelemetryError
+from apf_mav.logs.export import stream, write_csv
+from apf_mav.logs.reader import TelemetryLog, read_log
+from apf_mav.logs.replan import replan
+from apf_mav.logs.replay import ReplaySummary, summarise
+from apf_mav.mission import Mission
+from apf_mav.sim.simulate import TRAP_STEPS
 from tests.logs.synth import (
     HOLD,
     LINE_MISSION,
@@ -23,15 +33,6 @@ from tests.logs.synth import (
     line_log,
     planned_log,
 )
-
-from apf_mav.cli import main
-from apf_mav.errors import TelemetryError
-from apf_mav.mission import Mission
-from apf_mav.logs.export import stream, write_csv
-from apf_mav.logs.replan import replan
-from apf_mav.logs.replay import ReplaySummary, summarise
-from apf_mav.sim.simulate import TRAP_STEPS
-from apf_mav.logs.reader import TelemetryLog, read_log
 
 QUANTUM = 0.012  # GLOBAL_POSITION_INT's resolution here (m)
 
@@ -177,7 +178,9 @@ def test_replan_reproduces_the_planners_own_setpoints(
     assert r.window is not None
     for name in ("lead", "wing"):
         assert r.compared[name] == 140
-        assert r.max_diff[name] < 1e-5  # float32 setpoints
+        # float32 setpoints; at a tick or two a sample's millimetre altitude quantum moves
+        # the barrier's stateful bound by ~2e-5 m/s
+        assert r.max_diff[name] < 1e-4
         assert r.rms_diff[name] < 1e-5
     # The leader really did pass the obstacle: it was pushed sideways (y < 0).
     assert r.recorded["lead"][:, 1].min() < -0.1
@@ -296,6 +299,10 @@ def test_stream_refuses_bad_arguments(tmp_path: Path) -> None:
     log = read_log(line_log().save(tmp_path / "line.tlog"), origin=ORIGIN)
     with pytest.raises(TelemetryError, match="--speed must be > 0"):
         stream(log, "udpout:127.0.0.1:9", speed=0.0)
+    with pytest.raises(TelemetryError, match="--speed must be > 0 and finite"):
+        stream(log, "udpout:127.0.0.1:9", speed=float("nan"))
+    with pytest.raises(TelemetryError, match=r"not a stream URL .*udpout:HOST:PORT"):
+        stream(log, "bogus", speed=1.0)  # before: "No module named 'serial'"
 
 
 # --- the command line ----------------------------------------------------------------------
@@ -377,15 +384,18 @@ def test_cli_errors_are_one_red_line(
     assert main(["replay", str(text)]) == 1
     _one_red_line(capsys, "not a MAVLink .tlog: no valid record in 1000 bytes")
     log = line_log().save(tmp_path / "line.tlog")
-    assert main(["replay", str(log), "--set", "planner.k_obs=20"]) == 1
+    # Usage errors: exit 2.
+    assert main(["replay", str(log), "--set", "planner.k_obs=20"]) == EXIT_USAGE
     _one_red_line(capsys, "--set only changes what --replan computes")
-    assert main(["replay", str(log), "--replan"]) == 1
+    assert main(["replay", str(log), "--replan"]) == EXIT_USAGE
     _one_red_line(capsys, "--replan needs --mission")
     mission = _write_mission(tmp_path, LINE_MISSION)
-    assert main(["replay", str(log), "--mission", str(mission), "--replan", "--set", "x"]) == 1
+    argv = ["replay", str(log), "--mission", str(mission), "--replan", "--set", "x"]
+    assert main(argv) == EXIT_USAGE
     _one_red_line(capsys, "bad override 'x'")
-    assert main(["replay", str(log), "--stream", "udpout:127.0.0.1:9", "--speed", "-1"]) == 1
-    _one_red_line(capsys, "--speed must be > 0")
+    argv = ["replay", str(log), "--stream", "udpout:127.0.0.1:9", "--speed", "-1"]
+    assert main(argv) == EXIT_USAGE
+    _one_red_line(capsys, "--speed -1: must be > 0")
 
 
 def test_cli_damaged_log_gives_a_partial_result(

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import asyncio
 import importlib.util
-import os
 from pathlib import Path
 from typing import Any
 
@@ -24,10 +23,10 @@ import numpy as np
 import pytest
 import yaml
 
-from apf_mav.mission import Mission
+from apf_mav.logs.reader import read_log
 from apf_mav.logs.replan import replan
 from apf_mav.logs.replay import summarise
-from apf_mav.logs.reader import read_log
+from apf_mav.mission import Mission
 from sitl_mock.testing import MockFleetProcess
 from tests.support.paths import MISSIONS
 

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pymap3d
 import pytest
-from tests.logs.ulog_writer import ULogWriter
 
 from apf_mav.errors import TelemetryError
-from apf_mav.logs.replay import summarise
 from apf_mav.logs.reader import read_log
+from apf_mav.logs.replay import summarise
+from tests.logs.ulog_writer import ULogWriter
 
 ORIGIN = (47.397742, 8.545594, 488.0)
 START = 1_000_000  # µs since boot at the log's start

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import multiprocessing
+import time
 
 import numpy as np
 import pytest
@@ -68,3 +70,78 @@ def test_every_method_flies_the_same_layouts() -> None:
     }
     assert cells[("type2", "robust")].rate == 1.0
     assert cells[("type2", "robust")].collided == 0
+
+
+def test_short_and_long_chunks_are_queued_in_turn() -> None:
+    jobs: list[ev.Job] = [
+        (row, 0, part, m)
+        for row in ev.ROWS
+        for m in ("paper", "robust")
+        for part in ev.chunks(100, 50)
+    ]
+    order = ev.schedule(jobs)
+    assert sorted(order) == sorted(jobs)
+    rows = [j[0] for j in order]
+    # A short chunk first (the bar moves within a second), then long and short in turn,
+    # every long one queued before the second half (the workers finish together).
+    assert rows[:4] == ["near", "formation", "near", "formation"]
+    assert "formation" not in rows[2 * rows.count("formation") :]
+
+
+def test_an_interrupt_keeps_the_runs_that_finished() -> None:
+    def interrupt(done: int, total: int) -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(ev.EvaluationInterrupted) as stopped:
+        ev.evaluate(trials=4, rows=["type2", "near"], workers=1, chunk=2, progress=interrupt)
+    assert (stopped.value.done, stopped.value.total) == (2, 24)
+    assert str(stopped.value) == "interrupted: 2 of 24 runs done"
+    assert [(t.row, t.trial, t.method) for t in stopped.value.trials] == [
+        ("type2", 0, "traditional"),
+        ("type2", 1, "traditional"),
+    ]
+    assert list(stopped.value.cells) == [("type2", "traditional")]
+    assert isinstance(stopped.value, KeyboardInterrupt)  # callers that do not look stop as ever
+
+
+def test_an_interrupt_stops_the_workers_at_once() -> None:
+    """Ctrl-C while workers run: no waiting for the queued chunks (seconds of them), the
+    workers terminated, what finished kept."""
+    at: list[float] = []
+
+    def interrupt(done: int, total: int) -> None:
+        at.append(time.monotonic())
+        raise KeyboardInterrupt
+
+    with pytest.raises(ev.EvaluationInterrupted) as stopped:
+        ev.evaluate(trials=50, rows=["near", "formation"], workers=2, progress=interrupt)
+    assert time.monotonic() - at[0] < 2.0
+    assert stopped.value.done == 50 and stopped.value.total == 300
+    assert multiprocessing.active_children() == []
+
+
+def test_progress_moves_before_the_first_long_chunk_is_done() -> None:
+    ticks: list[tuple[float, int]] = []
+    started = time.monotonic()
+    ev.evaluate(
+        trials=20,
+        rows=["near", "formation"],
+        workers=2,
+        progress=lambda done, total: ticks.append((time.monotonic() - started, done)),
+    )
+    took = time.monotonic() - started
+    # A near chunk takes a tenth of a formation one: the first tick comes long before the
+    # first formation chunk is done (once both workers began with one, at half the run).
+    assert ticks[0][0] < 0.3 * took, (ticks, took)
+    assert [done for _, done in ticks] == list(range(20, 121, 20))
+
+
+def test_cells_do_not_depend_on_the_order_chunks_finish_in() -> None:
+    one = ev.evaluate(trials=4, rows=["type1"], workers=1, chunk=1)
+    two = ev.evaluate(trials=4, rows=["type1"], workers=2, chunk=1)
+    assert one == two  # trials in order, and every cell's path lengths in trial order
+
+
+def test_repeated_rows_and_methods_run_once() -> None:
+    cells, trials = ev.evaluate(trials=2, rows=["type2", "type2"], methods=["robust"] * 2)
+    assert len(trials) == 2 and cells[("type2", "robust")].trials == 2

@@ -139,6 +139,7 @@ def test_trapped_after_400_steps_of_no_progress() -> None:
     mission = load("paper_type1")
     r = simulate(mission, "traditional")
     assert r.outcome == "trapped"
+    assert r.detail.startswith(f"{mission.ids[0]} moved "), r.detail  # its id, not "drone 0"
     moved = np.linalg.norm(r.positions[-1] - r.positions[-1 - TRAP_STEPS], axis=1)
     assert moved.max() < 0.5
 
@@ -205,7 +206,7 @@ def test_drone_drone_collision_without_repulsion_or_guard() -> None:
     mission = head_on(k_rep=0.0, collision_guard=False)
     r = simulate(mission, "robust")
     assert r.outcome == "collided", r.detail
-    assert "drones 0 and 1" in r.detail
+    assert r.detail.startswith("a and b collided"), r.detail  # ids, not indices
     assert r.min_separation < 2 * mission.planner.vehicle_radius
 
 
