@@ -118,9 +118,10 @@ def print_summary(out: Console, result: FlightResult, mock: dict[str, Any] | Non
     colour = {"arrived": "green", "aborted": "red", "interrupted": "yellow"}.get(
         result.outcome, "red"
     )
-    # "interrupted by SIGINT" says it all; the other outcomes get their detail in brackets.
+    # An interrupted flight gets its own line on stderr ("interrupted by SIGINT: landed …"),
+    # so the summary does not say the same words twice; the others get their detail here.
     head = (
-        escape(result.detail)
+        "stopped"
         if result.outcome == "interrupted"
         else f"{result.outcome} ({escape(result.detail)})"
     )

@@ -50,7 +50,7 @@ from apf_mav.flight.result import (
 )
 from apf_mav.flight.watchdog import Watchdog
 from apf_mav.logs import events as log_events
-from apf_mav.logs.tlog import TlogWriter
+from apf_mav.logs.tlog import LATE_TICK_DIAGNOSTIC, TlogWriter
 from apf_mav.mavlink import enu_to_ned, geodetic_to_enu
 from apf_mav.mission import Mission, Policy
 from apf_mav.planner import Commands, FleetState, Planner, PlannerState
@@ -148,6 +148,7 @@ class Flight:
         self.law = SetpointLaw.for_mission(mission)
         self.motion = self.law.start_motion(self.period)
         self._sent_at: float | None = None  # when the last tick's setpoints went out
+        self._late = 0.0  # how late (s) this tick was, as the barrier's model was told
         self.obstacles: Obstacles = self.law.obstacles
         self.leader = mission.leader_index
         self.is_follower = self.law.is_follower
@@ -577,10 +578,12 @@ class Flight:
             self.event(f"{log_events.PLANNER} {self.ids[ev.drone]} {ev.kind} {ev.detail}")
         self.targets = cmds.targets
         self.target_distance = cmds.goal_distance
+        self._late = 0.0
         if self._sent_at is not None:  # a late tick: the vehicles flew on meanwhile
             late = now - self._sent_at - self.period
             if late > LATE_TICK_S:
-                self.motion = self.motion.later(late)
+                self._late = float(np.float32(late))  # as the log records it (float32)
+                self.motion = self.motion.later(self._late)
         if targets is None:
             v = self.law.mission(
                 cmds, pos, self.setpoint, self.period, self.commanded, self.motion
@@ -620,6 +623,8 @@ class Flight:
     def _log_tick(self, v: FloatArray, cmds: Commands) -> None:
         tlog = self.tlog
         assert tlog is not None
+        # before the setpoints, every tick (0 when on time): replan reads it as this tick's
+        tlog.named_value(LATE_TICK_DIAGNOSTIC, self._late)
         for i in np.flatnonzero(self.commanded):
             link = self.links[i]
             tlog.setpoint(link.system_id, enu_to_ned(v[i]), math.radians(self.yaw[i]))

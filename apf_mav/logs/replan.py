@@ -16,6 +16,7 @@ from apf_mav.core.geometry import FloatArray
 from apf_mav.errors import TelemetryError
 from apf_mav.logs.events import mission_window
 from apf_mav.logs.series import TelemetryLog, VehicleLog
+from apf_mav.logs.tlog import LATE_TICK_DIAGNOSTIC
 from apf_mav.mavlink import autopilot_for
 from apf_mav.mission import Mission
 from apf_mav.planner import FleetState, Planner
@@ -83,7 +84,9 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
     where the flight recorded its goal distances (DEBUG_VECT ``apf<system id>``) the sample
     within :data:`RACE_WINDOW` s of the tick that matches them is taken: record times and
     what the planner read can disagree by a thread switch. The acceleration limit
-    starts from each vehicle's previous recorded setpoint. Ticks before every vehicle has
+    starts from each vehicle's previous recorded setpoint. A late tick runs the barrier's
+    model on by the lateness the flight recorded (NAMED_VALUE_FLOAT ``late``, every tick;
+    in an older log without it, by the lateness the record times show). Ticks before every vehicle has
     been seen are skipped.
     """
     missing = [v.id for v in mission.vehicles if v.system_id not in log.vehicles]
@@ -132,11 +135,16 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
     when: list[list[float]] = [[] for _ in range(n)]
     ticks = 0
     sent_at: float | None = None
+    late = log.diagnostics.get(LATE_TICK_DIAGNOSTIC)
     for i, j in ranges:
         t0 = float(st[i])
         members = [int(d) for d in sv[i:j]]
-        if sent_at is not None and t0 - sent_at - dt > LATE_TICK_S:  # as the flight does
-            motion = motion.later(t0 - sent_at - dt)
+        if late is not None:  # the flight recorded each tick's lateness before its setpoints
+            k = np.searchsorted(late.t, t0, side="right") - 1
+            if k >= 0 and late.values[k] > 0 and (sent_at is None or late.t[k] > sent_at):
+                motion = motion.later(float(late.values[k]))
+        elif sent_at is not None and t0 - sent_at - dt > LATE_TICK_S:
+            motion = motion.later(t0 - sent_at - dt)  # an older log: guessed from the times
         sent_at = float(st[j - 1])
         if window is not None and not window[0] <= t0 <= window[1]:
             for p in range(i, j):

@@ -7,7 +7,8 @@ QGroundControl write, so ``mavlogdump.py`` and MAVExplorer read it. What goes in
   fields are re-encoded with pymavlink under the vehicle's own system id (component 1);
 - every velocity setpoint the controller handed to MAVSDK (SET_POSITION_TARGET_LOCAL_NED,
   frame LOCAL_NED, type_mask 0x9C7, as MAVSDK sends it);
-- planner diagnostics (DEBUG_VECT per vehicle, NAMED_VALUE_FLOAT for the fleet) and events
+- planner diagnostics (DEBUG_VECT per vehicle, NAMED_VALUE_FLOAT for the fleet: the least
+  separation, the formation error and how late the tick was) and events
   (STATUSTEXT), under the controller's own system id.
 
 One pymavlink encoder per source system id keeps each source's sequence numbers its own.
@@ -27,11 +28,15 @@ from pymavlink.dialects.v20 import common as mavlink
 from apf_mav.errors import TelemetryError
 from apf_mav.mavlink.protocol import CONTROLLER_COMPONENT, MAV_TYPE_GCS
 
-__all__ = ["CONTROLLER_COMPONENT", "VELOCITY_TYPE_MASK", "TlogWriter"]
+__all__ = ["CONTROLLER_COMPONENT", "LATE_TICK_DIAGNOSTIC", "VELOCITY_TYPE_MASK", "TlogWriter"]
 
 #: SET_POSITION_TARGET_LOCAL_NED type mask of a velocity + yaw setpoint (MAVSDK's).
 VELOCITY_TYPE_MASK = 0x9C7
 _STAMP = struct.Struct(">Q")
+#: NAMED_VALUE_FLOAT written just before each tick's setpoints: the seconds the barrier's
+#: model of the vehicles was run on for (``Motion.later``; 0 for a tick on time), so a
+#: replan applies the same.
+LATE_TICK_DIAGNOSTIC = "late"
 
 
 def _usec() -> int:

@@ -5,7 +5,8 @@ The flight measures at its 20 Hz ticks, the replay on every recorded sample (the
 position reports) and, for fleet quantities, on an interpolated grid; hence the tolerances:
 clearance 0.05 m, separation and formation error 0.1 m, path length 0.05 m + 0.1 % (and
 never shorter than the flight's, which cuts corners between ticks). The re-planner must
-reproduce the mission phase's setpoints to float32 precision (1e-3 m/s).
+reproduce the mission phase's setpoints to float32 precision (1e-3 m/s), except within
+2 cm of a vehicle's target, where the sample it saw is ambiguous (1e-2 m/s).
 
 The shipped 6-vehicle ``missions/formation.yaml`` takes minutes to fly: it is marked
 ``slow`` (run with ``pytest --slow``); a 2-vehicle, 20 m mission past one obstacle (≈ 18 s)
@@ -24,11 +25,11 @@ import pytest
 import yaml
 
 from apf_mav.logs.reader import read_log
-from apf_mav.logs.replan import replan
 from apf_mav.logs.replay import summarise
 from apf_mav.mission import Mission
 from sitl_mock.testing import MockFleetProcess
 from tests.support.paths import MISSIONS
+from tests.support.replan import assert_replanned
 
 pytestmark = pytest.mark.skipif(
     importlib.util.find_spec("apf_mav.flight") is None,
@@ -97,11 +98,8 @@ def _check(mission_path: Path, tmp_path: Path) -> None:
     paths = np.array([v.path_length for v in s.vehicles])
     assert (paths >= result.path_lengths - 0.05).all(), (paths, result.path_lengths)
     np.testing.assert_allclose(paths, result.path_lengths, rtol=1e-3, atol=0.05)
-    r = replan(log, mission)
-    assert r.window is not None
-    for v in mission.vehicles:
-        assert r.compared[v.id] > 50
-        assert r.max_diff[v.id] < 1e-3, (v.id, r.max_diff)
+    assert_replanned(log, mission, far=1e-3, near=1e-2, ticks=50)
+
 
 
 def test_fly_pair_then_replay(tmp_path: Path) -> None:

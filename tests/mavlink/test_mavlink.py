@@ -70,6 +70,10 @@ def test_what_a_vehicle_is_doing() -> None:
     assert PX4.doing(VehicleView("HOLD", True, 2, 4), in_air=True) == "holding"
     assert ARDUPILOT.doing(VehicleView("BRAKE", True, 2, 4), in_air=True) == "holding"
     assert PX4.doing(VehicleView("LAND", True, 4, 4), in_air=True) == "landing"
-    assert ARDUPILOT.not_ready(VehicleView("STABILIZE", False, 1, 3)) == ["GUIDED mode"]
-    assert ARDUPILOT.not_ready(VehicleView("GUIDED", False, 1, 3)) == []
+    # GUIDED is not "missing" here: the link switches to arm_in_mode itself, once booted
+    # (a mode set before STANDBY is overwritten by INITIAL_MODE)
+    assert ARDUPILOT.arm_in_mode is not None
+    assert ARDUPILOT.mode_name(ARDUPILOT.arm_in_mode) == ARDUPILOT.commanded_mode == "GUIDED"
+    assert ARDUPILOT.not_ready(VehicleView("STABILIZE", False, 1, 3)) == []
     assert ARDUPILOT.not_ready(VehicleView("GUIDED", False, 1, 1)) == ["standby (booting)"]
+    assert PX4.not_ready(VehicleView("HOLD", False, 1, 1)) == []
