@@ -5,14 +5,17 @@ SIGINT / SIGTERM during the mission hold the fleet, run on_abort, flush the log,
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
 import time
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
 
+from apf_mav.cli.live import PROGRESS_PERIOD_S
 from apf_mav.mission import Mission
 from tests.flight.helpers import MissionFactory, read_flight
 from tests.support.paths import ROOT
@@ -55,6 +58,12 @@ def test_signal_holds_then_on_abort_and_exits(
     said = [line for line in (out + err).splitlines() if "interrupted" in line]
     assert len(said) == 1, said  # one line, not the same words twice
     assert said[0].startswith(f"interrupted by {name}: landed "), said
+    # stdout is a pipe: no live table, one progress line every PROGRESS_PERIOD_S instead
+    progress = [line for line in out.splitlines() if re.match(r"\s*\d+\.\d s [a-z-]+: ", line)]
+    assert len(progress) >= 2, out
+    times = [float(line.split()[0]) for line in progress]
+    assert all(b - a >= PROGRESS_PERIOD_S - 0.5 for a, b in pairwise(times)), times
+    assert all("leader " in line and "f2 " in line for line in progress), progress
     tlog = next(logs.glob("*.tlog"))
     flight = read_flight(tlog, Mission.from_yaml(path))
     texts = [text for _, text in flight.events]
