@@ -86,8 +86,8 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
     what the planner read can disagree by a thread switch. The acceleration limit
     starts from each vehicle's previous recorded setpoint. A late tick runs the barrier's
     model on by the lateness the flight recorded (NAMED_VALUE_FLOAT ``late``, every tick;
-    in an older log without it, by the lateness the record times show). Ticks before every vehicle has
-    been seen are skipped.
+    in an older log without it, by the lateness the record times show). Ticks before every
+    vehicle has been seen are skipped.
     """
     missing = [v.id for v in mission.vehicles if v.system_id not in log.vehicles]
     if missing:
