@@ -559,9 +559,15 @@ class PX4:
     # ---------------------------------------------------------------- inputs
     def heartbeat_from(self, system_id: int, mav_type: int) -> None:
         """Only a ground station is the data link (a companion computer, or MAVSDK's default
-        identity, is not)."""
+        identity, is not). A ground station that connects (or comes back) hears the checks
+        failing now, once: PX4 v1.16 SITL said "Preflight Fail: Vehicle is in safety
+        configuration" when the controller connected, and not again while it waited."""
         if mav_type == M.MAV_TYPE_GCS:
+            connecting = not self.gcs_connected()
             self.gcs_heard_t = self.v.t
+            if connecting and not self.v.armed:
+                for line in self._arm_failures()[1]:
+                    self.v.say(CRITICAL, line)
 
     def gcs_connected(self) -> bool:
         heard = self.gcs_heard_t

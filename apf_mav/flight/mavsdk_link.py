@@ -82,6 +82,9 @@ PARAM_TOLERANCE = 1e-4
 LANDED_STATE_HZ = 5.0
 #: MAV_CMD_DO_SET_MODE.
 MAV_CMD_DO_SET_MODE = 176
+#: MAV_CMD_RUN_PREARM_CHECKS: PX4 and ArduCopter answer with their failing checks
+#: (STATUSTEXT "Preflight Fail: …" / "PreArm: …").
+MAV_CMD_RUN_PREARM_CHECKS = 401
 #: The autopilot's component id; HEARTBEATs of others (a camera, a gimbal) are not its mode.
 AUTOPILOT_COMPONENT = 1
 
@@ -230,9 +233,15 @@ class MavsdkVehicleLink:
                         missing = ["MAVSDK health_all_ok"]
                     await asyncio.sleep(2 * POLL_S)
         except TimeoutError:
-            said = self.state.reason_since(said_before)
+            if "armable" in missing:  # its own word on why: asked for, not left to chance
+                heard = self.state.texts_heard
+                await self._say_why_not_armable()
+                await self._reason_said(heard)
+            # what it said while we waited, else since we connected
+            said = self.state.reasons_since(said_before) or self.state.reasons_since(0)
             raise NotReadyError(
-                self.name, within, missing, said=said, autopilot=self.autopilot.name
+                self.name, within, missing, said="; ".join(said) or None,
+                autopilot=self.autopilot.name,
             ) from None
 
     def _not_ready(self) -> list[str]:
@@ -254,18 +263,31 @@ class MavsdkVehicleLink:
     async def set_mode(self, custom_mode: int) -> None:
         """DO_SET_MODE with the autopilot's own ``custom_mode`` (a raw COMMAND_LONG: MAVSDK
         has no call for an arbitrary mode); the HEARTBEAT says whether it took."""
+        main, sub = self.autopilot.mode_command(custom_mode)
+        await self._command_long(
+            f"mode {self.autopilot.mode_name(custom_mode)}",
+            MAV_CMD_DO_SET_MODE,
+            (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub),
+        )
+
+    async def _say_why_not_armable(self) -> None:
+        """Ask the autopilot to run its pre-arm checks, so that it says (again) which fail:
+        PX4 names a failing check when a ground station connects, a text MAVSDK may pass on
+        before anyone listens, and not again while it keeps failing."""
+        with contextlib.suppress(CommandError):
+            await self._command_long("pre-arm checks", MAV_CMD_RUN_PREARM_CHECKS, ())
+
+    async def _command_long(self, what: str, command_id: int, params: Sequence[float]) -> None:
+        """A raw COMMAND_LONG to the autopilot, ``params`` as param1.. (the rest 0), through
+        MAVSDK's mavlink_direct; the answer is not awaited (its effect is watched for)."""
         from mavsdk.plugins.mavlink_direct import MavlinkMessage
 
-        main, sub = self.autopilot.mode_command(custom_mode)
         fields = {
             "target_system": self.system_id,
             "target_component": AUTOPILOT_COMPONENT,
-            "command": MAV_CMD_DO_SET_MODE,
+            "command": command_id,
             "confirmation": 0,
-            "param1": MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-            "param2": main,
-            "param3": sub,
-            **{f"param{k}": 0 for k in range(4, 8)},
+            **{f"param{k}": (params[k - 1] if k <= len(params) else 0) for k in range(1, 8)},
         }
         command = MavlinkMessage(
             message_name="COMMAND_LONG",
@@ -275,11 +297,7 @@ class MavsdkVehicleLink:
             target_component_id=AUTOPILOT_COMPONENT,
             fields_json=json.dumps(fields),
         )
-        await self._call(
-            f"mode {self.autopilot.mode_name(custom_mode)}",
-            lambda: self._direct.send_command(command),
-            5.0,
-        )
+        await self._call(what, lambda: self._direct.send_command(command), 5.0)
 
     async def set_params(self, params: Sequence[Param]) -> None:
         """Set each parameter and read it back: a set that reports an error may still have

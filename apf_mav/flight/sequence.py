@@ -69,6 +69,10 @@ LAYER_SPACING = 3.0
 LAYER_MARGIN = 2.0
 #: A vehicle is "at" an explicit target (form-up, return legs) within this of it (m).
 WAYPOINT_TOLERANCE = 0.5
+#: A vehicle about to be landed over its home is settled there first: at most this fast
+#: (m/s, measured). LAND brakes to its stopping point: PX4's leader, 0.4 m over its home at
+#: 2.1 m/s, touched down 1.57 m away. Above the hover noise of PX4's EKF velocity.
+SETTLED_SPEED = 0.5
 #: Take-off is complete within this of its target altitude (m).
 TAKEOFF_TOLERANCE = 1.0
 #: Seconds between the last preflight parameter write and the take-off command.
@@ -222,6 +226,11 @@ class Flight:
         self.event(f"{log_events.SIGNAL} {name} received", WARNING)
         if not self._ticking and self._task is not None:
             self._task.cancel()
+
+    def _speed(self, i: int) -> float:
+        """Vehicle ``i``'s measured speed (m/s) in its latest sample (inf without one)."""
+        s = self.links[i].state.sample
+        return math.inf if s is None else math.hypot(*s.velocity_ned)
 
     def positions(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
         """(n, 3) last positions, (n,) fresh since the last call, (n,) sample ages (s)."""
@@ -481,16 +490,26 @@ class Flight:
         await self._loop(None, done, self.limits.mission, "mission")
 
     async def _fly_to(
-        self, targets: FloatArray, within: float, what: str, who: Sequence[int] | None = None
+        self,
+        targets: FloatArray,
+        within: float,
+        what: str,
+        who: Sequence[int] | None = None,
+        *,
+        settle: bool = False,
     ) -> None:
         """Every vehicle of ``who`` to its explicit target (the others keep theirs: where
-        they are)."""
+        they are); with ``settle``, also slowed to :data:`SETTLED_SPEED` there."""
         active = np.zeros(self.n, dtype=bool)
         active[list(range(self.n) if who is None else who)] = True
 
         def done(pos: FloatArray, now: float) -> bool:
             d = np.linalg.norm(pos - targets, axis=1)
-            return bool(np.all(d[active] <= WAYPOINT_TOLERANCE))
+            if not np.all(d[active] <= WAYPOINT_TOLERANCE):
+                return False
+            return not settle or all(
+                self._speed(int(i)) <= SETTLED_SPEED for i in np.flatnonzero(active)
+            )
 
         await self._loop(targets, done, within, what)
 
@@ -771,7 +790,7 @@ class Flight:
         for i in who:
             hx, hy = self.mission.vehicles[i].home_xy
             targets[i, :2] = (hx, hy)
-        await self._fly_to(targets, self.limits.return_leg, "return (home)", who)
+        await self._fly_to(targets, self.limits.return_leg, "return (home)", who, settle=True)
         self.event("return: above the homes")
 
     async def _land(self, who: Sequence[int]) -> None:

@@ -23,7 +23,7 @@ from apf_mav.flight import Flight, FlightLimits, FlightResult, fly
 from apf_mav.mission import Mission
 from apf_mav.planner import Commands, FleetState, PlannerState
 from sitl_mock.testing import MockFleet
-from sitl_mock.vehicle import Mode
+from sitl_mock.vehicle import Mode, VehicleConfig
 from tests.flight.helpers import FleetFactory, MissionFactory
 from tests.support.tlog import tlog_messages
 
@@ -377,6 +377,22 @@ async def test_takeoff_timeout_lands_the_vehicles_already_up(
     assert "take-off not complete within 0.3 s" in text and text.startswith("vehicle "), text
     assert any(fleet.state(s).flight_time > 0 for s in SIDS), "someone was up"
     assert_landed(fleet)
+
+
+@pytest.mark.timeout(60)
+async def test_not_ready_says_px4s_reason_given_once_at_connect(
+    short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
+) -> None:
+    """PX4 names a failing check when a ground station connects and not again while it
+    fails (as SITL did with COM_ARMABLE=0): the one line still carries its reason."""
+    path = short_mission()
+    fleet = fast_fleet(path, config=VehicleConfig.fast(COM_ARMABLE=0))
+    with pytest.raises(FlightError) as info:
+        await run(fleet, path, tmp_path, limits=FlightLimits(ready=2.0))
+    text = str(info.value)
+    assert text.startswith("vehicle leader: not ready within 2 s: no armable"), text
+    assert text.endswith("(PX4: Preflight Fail: Vehicle is in safety configuration)"), text
+    assert not any(fleet.state(s).flight_time > 0 for s in SIDS)
 
 
 @pytest.mark.timeout(60)

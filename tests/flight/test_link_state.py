@@ -41,3 +41,17 @@ def test_the_specific_reason_wins_over_the_generic_line() -> None:
     assert s.reason_since(before) == "Preflight Fail: No offboard signal"
     assert s.said_since(before) == "Arming denied: Resolve system health failures first"
     assert s.reason_since(s.texts_heard) is None
+
+
+def test_every_failed_check_once_in_the_order_last_said() -> None:
+    s = VehicleState(1)
+    s.hear_text("Preflight Fail: Vehicle is in safety configuration")
+    s.hear_text("Preflight Fail: Battery unhealthy")
+    s.hear_text("Preflight Fail: Vehicle is in safety configuration")
+    s.hear_text("Arming denied: Resolve system health failures first\t")
+    assert s.reasons_since(0) == [
+        "Preflight Fail: Battery unhealthy",
+        "Preflight Fail: Vehicle is in safety configuration",
+    ]
+    assert s.reasons_since(3) == ["Arming denied: Resolve system health failures first"]
+    assert s.reasons_since(s.texts_heard) == []

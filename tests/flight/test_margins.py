@@ -10,6 +10,7 @@ event loop on a fixed schedule, as a CPU hog does.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -84,3 +85,23 @@ async def test_late_ticks_and_a_slow_airframe_keep_the_margins(
     assert o is not None
     log = read_log(result.tlog, origin=(o.lat, o.lon, o.alt))
     assert_replanned(log, mission, far=1e-3, near=1e-2, ticks=100)
+
+
+@pytest.mark.timeout(120)
+async def test_the_return_lands_a_slow_airframe_at_its_home(
+    short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
+) -> None:
+    """PX4 v1.16 SITL's leader reached 0.4 m above its home still flying 2.1 m/s; LAND
+    brakes to its stopping point and it touched down 1.57 m away. The return waits for each
+    vehicle to settle over its home before landing it."""
+    path = short_mission("return", vehicles=CROSSING, goal=[16.0, 0.0, 5.0], on_arrival="return")
+    mission = Mission.from_yaml(path)
+    fleet = fast_fleet(path, config=replace(VehicleConfig.fast(), airframe=SLOW_AIRFRAME))
+    urls = [fleet.url(v.system_id) for v in mission.vehicles]
+    result = await fly(mission, urls, log_dir=tmp_path / "logs")
+    assert result.outcome == "arrived", result.detail
+    for v in mission.vehicles:
+        s = fleet.state(v.system_id)
+        off = math.hypot(s.world_enu[0] - v.home_xy[0], s.world_enu[1] - v.home_xy[1])
+        assert off <= 1.0, (v.id, off)  # 0.5 m of waypoint tolerance, a brake from 0.5 m/s
+        assert not s.armed

@@ -79,32 +79,6 @@ def test_the_formation_flies_end_to_end(sitl: str, tmp_path: Path) -> None:
     assert any("Disarmed by landing" in t for t in texts), sorted(texts)[:10]
 
 
-def test_an_arming_refusal_names_the_vehicle_and_px4s_reason(
-    sitl: str, tmp_path: Path, observer: Observer
-) -> None:
-    """COM_ARMABLE=0 on f2's instance (a check PX4 makes before arming): one line naming f2
-    and PX4's own reason; nobody is left armed or in the air. (The mission's ready timeout
-    is shortened to 20 s: f2 never reports itself armable.)"""
-    f2 = next(v for v in MISSION.vehicles if v.id == "f2")
-    url = f"udpin:127.0.0.1:{14540 + f2.system_id - 1}"
-    mission = tmp_path / "short_ready.yaml"
-    mission.write_text(
-        MISSION_PATH.read_text().replace("ready_timeout_s: 60", "ready_timeout_s: 20")
-    )
-    set_int_param(url, f2.system_id, "COM_ARMABLE", 0)
-    try:
-        flight = CliFlight(mission, tmp_path)
-        code = flight.finish(timeout=200)
-    finally:
-        set_int_param(url, f2.system_id, "COM_ARMABLE", 1)
-    assert code == 1, flight.out[-2000:]
-    lines = [line for line in flight.err.splitlines() if line.strip()]
-    assert len(lines) == 1, flight.err
-    assert lines[0].startswith("error: vehicle f2: "), lines[0]
-    assert "PX4: Preflight Fail: Vehicle is in safety configuration" in lines[0], lines[0]
-    assert observer.wait(lambda: _all_down(observer), 30.0), observer.seen
-
-
 def test_sigint_lands_or_holds_everyone_and_exits_130(
     sitl: str, tmp_path: Path, observer: Observer
 ) -> None:
@@ -161,3 +135,31 @@ def test_a_frozen_instance_aborts_the_flight_the_others_land(
     assert code == 1, flight.out[-2000:] + flight.err[-2000:]
     assert "f1" in flight.err and "link lost" in flight.err, flight.err
     assert observer.wait(lambda: _all_down(observer), 90.0)
+
+
+def test_an_arming_refusal_names_the_vehicle_and_px4s_reason(
+    sitl: str, tmp_path: Path, observer: Observer
+) -> None:
+    """COM_ARMABLE=0 on f2's instance (a check PX4 makes before arming): one line naming f2
+    and PX4's own reason; nobody is left armed or in the air. (The mission's ready timeout
+    is shortened to 20 s: f2 never reports itself armable.) Last in the file: the parameter
+    change is the one thing these tests do to an instance that a later flight could feel."""
+    f2 = next(v for v in MISSION.vehicles if v.id == "f2")
+    url = f"udpin:127.0.0.1:{14540 + f2.system_id - 1}"
+    mission = tmp_path / "short_ready.yaml"
+    mission.write_text(
+        MISSION_PATH.read_text().replace("ready_timeout_s: 60", "ready_timeout_s: 20")
+    )
+    set_int_param(url, f2.system_id, "COM_ARMABLE", 0)
+    try:
+        flight = CliFlight(mission, tmp_path)
+        code = flight.finish(timeout=200)
+    finally:
+        set_int_param(url, f2.system_id, "COM_ARMABLE", 1)
+    assert code == 1, flight.out[-2000:]
+    lines = [line for line in flight.err.splitlines() if line.strip()]
+    assert len(lines) == 1, flight.err
+    assert lines[0].startswith("error: vehicle f2: "), lines[0]
+    assert "(PX4: " in lines[0], lines[0]
+    assert "Preflight Fail: Vehicle is in safety configuration" in lines[0], lines[0]
+    assert observer.wait(lambda: _all_down(observer), 30.0), observer.seen

@@ -167,6 +167,17 @@ def test_arming_refused_by_parameter(param: str, value: float, line: str) -> Non
     assert texts(v)[-1] == line
 
 
+def test_a_ground_station_connecting_hears_the_failing_checks_once() -> None:
+    """PX4 v1.16 SITL with COM_ARMABLE=0 said "Vehicle is in safety configuration" when the
+    controller connected as a ground station, and not again while it waited to arm."""
+    v = Vehicle(1, HOME, config=VehicleConfig.fast(COM_ARMABLE=0))
+    run(v, 0.5)
+    before = len(texts(v))
+    v.note_heartbeat(*GCS)
+    run(v, 1.0, each=lambda v: v.note_heartbeat(*GCS))
+    assert texts(v)[before:] == ["Preflight Fail: Vehicle is in safety configuration"]
+
+
 def test_disarm_refused_in_air_unless_forced() -> None:
     v = airborne()
     assert disarm(v) is Result.TEMPORARILY_REJECTED
@@ -595,7 +606,9 @@ def test_statustext_only_for_a_ground_station_in_50_byte_chunks(
     c.poll(0.2)
     assert c.texts() == [], "no STATUSTEXT to a companion computer"
     assert fleet.state(1).statustexts[-1] == ARM_DENIED, "(said, to nobody)"
-    c.heartbeat()  # MAV_TYPE_GCS
+    c.heartbeat()  # MAV_TYPE_GCS: told at once what fails
+    c.poll(0.2)
+    assert c.texts() == ["Preflight Fail: Vehicle is in safety configuration"]
     mark = len(c.received)
     assert c.command(1, 400, 1.0) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
     c.poll(0.2)
