@@ -227,10 +227,20 @@ class Flight:
         if not self._ticking and self._task is not None:
             self._task.cancel()
 
-    def _speed(self, i: int) -> float:
-        """Vehicle ``i``'s measured speed (m/s) in its latest sample (inf without one)."""
+    def _settled(self, i: int, target: FloatArray) -> bool:
+        """Vehicle ``i`` at most :data:`SETTLED_SPEED` fast, and where it would come to rest
+        from there (its autopilot's dead time and lag) within :data:`WAYPOINT_TOLERANCE` of
+        ``target`` horizontally: where LAND will put it down."""
         s = self.links[i].state.sample
-        return math.inf if s is None else math.hypot(*s.velocity_ned)
+        if s is None:
+            return False
+        vn, ve, vd = s.velocity_ned
+        if math.hypot(vn, ve, vd) > SETTLED_SPEED:
+            return False
+        lag = self.law.lags[i]
+        coast = lag.dead_time + lag.tau
+        rest = self._last_pos[i, :2] + coast * np.array([ve, vn])
+        return float(np.linalg.norm(rest - target[:2])) <= WAYPOINT_TOLERANCE
 
     def positions(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
         """(n, 3) last positions, (n,) fresh since the last call, (n,) sample ages (s)."""
@@ -508,7 +518,7 @@ class Flight:
             if not np.all(d[active] <= WAYPOINT_TOLERANCE):
                 return False
             return not settle or all(
-                self._speed(int(i)) <= SETTLED_SPEED for i in np.flatnonzero(active)
+                self._settled(int(i), targets[i]) for i in np.flatnonzero(active)
             )
 
         await self._loop(targets, done, within, what)

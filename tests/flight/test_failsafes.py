@@ -291,8 +291,8 @@ async def test_watchdog_zeroes_velocity_within_0_3_s_of_a_stalled_loop(
 async def test_separation_below_minimum_all_hold(
     short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
 ) -> None:
-    """A rogue second controller streams setpoints to f1 (at 3× our rate) that drift it into
-    the leader at 1.5 m/s: below flight.min_separation the whole fleet holds, in time."""
+    """A rogue second controller streams setpoints to f1 (at 5× our rate) that drift it into
+    the leader at 2.5 m/s: below flight.min_separation the whole fleet holds, in time."""
     path = short_mission()
     fleet = fast_fleet(path)
     rogue = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -300,12 +300,12 @@ async def test_separation_below_minimum_all_hold(
     stop = threading.Event()
 
     def push() -> None:
-        while not stop.wait(1 / 60):
+        while not stop.wait(1 / 100):
             st = fleet.state(2)
             if st.mode is not Mode.OFFBOARD:
                 continue
             lead, me = np.array(fleet.state(1).world_enu), np.array(st.world_enu)
-            d = (lead - me) / max(float(np.linalg.norm(lead - me)), 1e-6) * 1.5
+            d = (lead - me) / max(float(np.linalg.norm(lead - me)), 1e-6) * 2.5
             sp = mav.set_position_target_local_ned_encode(
                 0, 2, 1, 1, 0x9C7, 0, 0, 0, d[1], d[0], -d[2], 0, 0, 0, 0, 0
             )
