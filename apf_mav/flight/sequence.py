@@ -53,7 +53,7 @@ from apf_mav.logs import events as log_events
 from apf_mav.logs.tlog import LATE_TICK_DIAGNOSTIC, TlogWriter
 from apf_mav.mavlink import enu_to_ned, geodetic_to_enu
 from apf_mav.mission import Mission, Policy
-from apf_mav.planner import Commands, FleetState, Planner, PlannerState
+from apf_mav.planner import Commands, FleetState, FreshSamples, Planner, PlannerState
 
 __all__ = ["Flight", "FlightSnapshot", "VehicleSnapshot"]
 
@@ -181,7 +181,7 @@ class Flight:
         self._task: asyncio.Task[Any] | None = None
         self._side_tasks: set[asyncio.Task[None]] = set()
         self._last_seq = np.zeros(self.n, dtype=np.int64)
-        self._plan_ref = np.full((self.n, 3), np.nan)
+        self._plan_fresh = FreshSamples(self.n, self.mission.planner.step)
         self._last_pos = np.full((self.n, 3), np.nan)
         self.path_lengths = np.zeros(self.n)
         self.min_clearance = math.inf
@@ -532,7 +532,7 @@ class Flight:
     ) -> None:
         """Tick at ``rate_hz`` until ``done`` (or raise :class:`Abort`)."""
         state: PlannerState = self.planner.initial_state()
-        self._plan_ref = np.full((self.n, 3), np.nan)
+        self._plan_fresh = FreshSamples(self.n, self.mission.planner.step)
         start = time.monotonic()
         k = 0
         self._sent_at = None
@@ -586,14 +586,7 @@ class Flight:
         tick_targets = targets
         if targets is not None:
             tick_targets = np.where(self.commanded[:, None], targets, pos)
-        # The planner's detectors and distance counters see a sample as fresh once the
-        # vehicle has moved a planner step d since the last one: offline every step moves d,
-        # while a vehicle accelerating from a hover moves millimetres per tick, and |ΔU| <
-        # U_min would call it trapped (docs/design.md §4.10: detectors on fresh samples only).
-        ref = self._plan_ref
-        moved = np.linalg.norm(pos - np.nan_to_num(ref), axis=1)
-        plan_fresh = fresh & (np.isnan(ref[:, 0]) | (moved >= self.mission.planner.step))
-        ref[plan_fresh] = pos[plan_fresh]
+        plan_fresh = self._plan_fresh(pos, fresh)  # new, and a planner step d away (§4.10)
         try:
             cmds, state = self.planner.step(
                 FleetState(pos, fresh=plan_fresh, targets=tick_targets), state

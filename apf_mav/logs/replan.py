@@ -19,7 +19,7 @@ from apf_mav.logs.series import TelemetryLog, VehicleLog
 from apf_mav.logs.tlog import LATE_TICK_DIAGNOSTIC
 from apf_mav.mavlink import autopilot_for
 from apf_mav.mission import Mission
-from apf_mav.planner import FleetState, Planner
+from apf_mav.planner import FleetState, FreshSamples, Planner
 
 __all__ = ["GOAL_DISTANCE_DIAGNOSTIC", "RACE_WINDOW", "ReplanResult", "replan"]
 
@@ -80,10 +80,12 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
     marks ``apf-mav fly``'s mission phase, only its ticks are re-planned, with the planner
     state fresh at its first tick as in the flight; the form-up and return phases fly to
     explicit targets the log does not record. The planner sees each vehicle's latest sample
-    recorded at or before the tick's first setpoint (``fresh`` where it is new), except that
+    recorded at or before the tick's first setpoint, except that
     where the flight recorded its goal distances (DEBUG_VECT ``apf<system id>``) the sample
     within :data:`RACE_WINDOW` s of the tick that matches them is taken: record times and
-    what the planner read can disagree by a thread switch. The acceleration limit
+    what the planner read can disagree by a thread switch. A sample is fresh for the
+    planner as in the flight (:class:`~apf_mav.planner.FreshSamples`: new since the last
+    tick and a planner step from the last fresh one). The acceleration limit
     starts from each vehicle's previous recorded setpoint. A late tick runs the barrier's
     model on by the lateness the flight recorded (NAMED_VALUE_FLOAT ``late``, every tick;
     in an older log without it, by the lateness the record times show). Ticks before every
@@ -124,6 +126,7 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
     commanded = np.ones(n, dtype=bool)
     motion = law.start_motion(dt)
     state = planner.initial_state()
+    samples = FreshSamples(n, mission.planner.step)  # as the flight's mission phase
     leader = mission.leader_index
     offsets = mission.slot_offsets
     goal = mission.goal_array
@@ -146,18 +149,19 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
         elif sent_at is not None and t0 - sent_at - dt > LATE_TICK_S:
             motion = motion.later(t0 - sent_at - dt)  # an older log: guessed from the times
         sent_at = float(st[j - 1])
+        idx = np.array([np.searchsorted(vl.t, t0, side="right") - 1 for vl in vls])
         if window is not None and not window[0] <= t0 <= window[1]:
             for p in range(i, j):
                 previous[sv[p]] = sval[p]
             motion = motion.sent(previous)  # the barrier's model follows every tick
+            last = idx  # and the flight's freshness of samples
             continue
-        idx = np.array([np.searchsorted(vl.t, t0, side="right") - 1 for vl in vls])
         if not (idx >= 0).all():
             continue
         if all(r is not None for r in rho_rec):
             idx = _match_samples(vls, idx, t0, rho_rec, leader, offsets, goal)
         X = np.array([vl.position[k] for vl, k in zip(vls, idx, strict=True)])
-        commands, state = planner.step(FleetState(X, fresh=idx != last), state)
+        commands, state = planner.step(FleetState(X, fresh=samples(X, idx != last)), state)
         v = law.mission(commands, X, previous, dt, commanded, motion)
         ticks += 1
         for p, d in zip(range(i, j), members, strict=True):

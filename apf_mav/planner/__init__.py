@@ -11,10 +11,13 @@ an explicit state that is copied, never mutated, so a step is reproducible and r
   :class:`Commands`, :class:`Event`;
 - :mod:`~apf_mav.planner.step` — :class:`Planner`: forces, memory, the step;
 - :mod:`~apf_mav.planner.escapes` — local-minimum detection and the escapes;
-- :mod:`~apf_mav.planner.guards` — line of sight and the collision guard.
+- :mod:`~apf_mav.planner.guards` — line of sight and the collision guard;
+- :mod:`~apf_mav.planner.samples` — :class:`FreshSamples`, which live samples the
+  detectors see as fresh (the flight's and the re-planner's).
 """
 
 from apf_mav.planner.config import FIX_NAMES, METHODS, Method, PlannerConfig, Switches
+from apf_mav.planner.samples import FreshSamples
 from apf_mav.planner.state import Commands, Event, EventKind, FleetState, PlannerState
 from apf_mav.planner.step import Planner, PlanningProblem
 
@@ -25,6 +28,7 @@ __all__ = [
     "Event",
     "EventKind",
     "FleetState",
+    "FreshSamples",
     "Method",
     "Planner",
     "PlannerConfig",

@@ -25,6 +25,7 @@ from apf_mav.mission import Mission
 from sitl_mock.dynamics import AirframeParams
 from sitl_mock.vehicle import VehicleConfig
 from tests.flight.helpers import FleetFactory, MissionFactory
+from tests.support.replan import assert_replanned
 
 #: PX4's response as the barrier models it (apf_mav.mavlink.px4.PX4_LAG), on the mock.
 SLOW_AIRFRAME = AirframeParams(
@@ -79,13 +80,16 @@ async def test_late_ticks_and_a_slow_airframe_keep_the_margins(
     assert result.min_clearance >= mission.planner.vehicle_radius, result.min_clearance
     # ... and the mock's truth: nobody touched an obstacle, nobody came too close
     assert fleet.contacts == []
-    # the log says how late each tick was, as the barrier's model was told (replan reads it)
+    # the log says how late each tick was, as the barrier's model was told ...
     assert result.tlog is not None
     o = mission.origin
     assert o is not None
-    late = read_log(result.tlog, origin=(o.lat, o.lon, o.alt)).diagnostics[LATE_TICK_DIAGNOSTIC]
+    log = read_log(result.tlog, origin=(o.lat, o.lon, o.alt))
+    late = log.diagnostics[LATE_TICK_DIAGNOSTIC]
     recorded = int((late.values >= LATE_S - 0.1).sum())
     assert recorded >= 0.9 * ticks["late"], (recorded, ticks)
+    # ... and replay --replan reproduces every tick, the late ones included
+    assert_replanned(log, mission, far=1e-3, near=1e-2, ticks=100)
 
 
 @pytest.mark.timeout(120)
