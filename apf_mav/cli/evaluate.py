@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import json
+import math
 import multiprocessing
 import os
 import signal
@@ -24,7 +25,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from rich.console import Console
+from rich.console import Console, Group, RenderableType
 from rich.measure import Measurement
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 from rich.table import Table
@@ -70,7 +71,10 @@ def add_parser(sub: Any) -> None:
         default=os.cpu_count() or 1,
         help="processes (default: cores)",
     )
-    p.add_argument("--rows", help="comma-separated subset of near,type1,type2,formation")
+    p.add_argument(
+        "--rows",
+        help=f"comma-separated subset of {','.join(ev.ROWS)}, or all (the default)",
+    )
     p.add_argument("--methods", help="comma-separated subset of traditional,paper,robust")
     p.add_argument("--json", metavar="FILE", help="write every run and the table as JSON")
     p.add_argument(
@@ -91,9 +95,10 @@ def add_parser(sub: Any) -> None:
 
 
 def names(text: str | None, known: Sequence[str], option: str, what: str) -> list[str]:
-    """The comma-separated ``text`` as a list without repeats (``known`` when not given);
+    """The comma-separated ``text`` as a list without repeats (``known`` when not given or
+    ``all``);
     an unknown name is a :class:`UsageError` that suggests the nearest known one."""
-    if not text:
+    if not text or text.strip() == "all":
         return list(known)
     chosen = [name.strip() for name in text.split(",")]
     for name in chosen:
@@ -161,7 +166,7 @@ class _Stop:
 _UNBOUNDED = 10_000
 
 
-def natural_width(out: Console, table: Table) -> int:
+def natural_width(out: Console, table: RenderableType) -> int:
     """The width ``table`` takes without wrapping a cell."""
     return Measurement.get(out, out.options.update(max_width=_UNBOUNDED), table).maximum
 
@@ -189,7 +194,8 @@ def table2(
     else:
         table = Table("scenario", "paper trad.", "paper impr.", *methods, title=title)
     for row in rows:
-        trad, impr = ev.PAPER_TABLE2[row]
+        paper = ev.PAPER_TABLE2.get(row)
+        base = cells.get((row, BASELINE))
         cols = []
         for m in methods:
             c = cells.get((row, m))
@@ -198,19 +204,33 @@ def table2(
                 continue
             lo, hi = c.interval
             rate = f"{c.rate * 100:5.1f} % [{lo * 100:.0f}–{hi * 100:.0f}]"
-            path = "—" if c.reached == 0 else f"{c.mean_path:.1f} m"
-            second = f"coll {c.collided}, {path}" if compact else f"coll {c.collided}, path {path}"
-            cols.append(f"{rate}\n{second}{_runs(c, trials)}")
-        if compact:
-            table.add_row(row, f"{trad * 100:.0f} → {impr * 100:.0f} %", *cols)
+            path = "—" if c.reached == 0 else f"{c.path_ratio:.2f}"
+            ratio = math.nan if base is None else c.steps_against(base)
+            steps = "—" if math.isnan(ratio) else f"{ratio:.2f}×"
+            second = f"coll {c.collided}" + (f" · ×{path}" if compact else f", path {path}")
+            cols.append(f"{rate}\n{second}\nsteps {steps}{_runs(c, trials)}")
+        if paper is None:
+            in_paper = ["—"] if compact else ["—", "—"]
+        elif compact:
+            in_paper = [f"{paper[0] * 100:.0f} → {paper[1] * 100:.0f} %"]
         else:
-            table.add_row(ev.ROW_TITLES[row], f"{trad * 100:.0f} %", f"{impr * 100:.0f} %", *cols)
+            in_paper = [f"{paper[0] * 100:.0f} %", f"{paper[1] * 100:.0f} %"]
+        table.add_row(row if compact else ev.ROW_TITLES[row], *in_paper, *cols)
     return table
 
 
-TABLE2_NOTES = ("success rate [95 % Wilson interval]; collisions; mean path length of successes",)
+#: The method every other one's steps are measured against.
+BASELINE = "traditional"
+
+TABLE2_NOTES = (
+    "success rate [95 % Wilson interval]; collisions (contacts), path: the leader's path over "
+    "its straight line (mean of successes);",
+    "steps: steps to the formation at the goal over traditional's, on the layouts both reached",
+)
 TABLE2_COMPACT_NOTES = (
-    "success rate [95 % Wilson interval]; collisions, mean path length of successes",
+    "success rate [95 % Wilson interval]; coll: collisions;",
+    "×: the leader's path over its straight line (mean of successes);",
+    "steps: steps to formation-at-goal over traditional's, on layouts both reached;",
     "in paper: the paper's success rates, traditional → improved",
 )
 
@@ -221,21 +241,33 @@ def _brief(c: ev.Cell | None, trials: int) -> str:
     return f"{c.rate * 100:.1f} %, {c.collided}\n{c.min_clearance:.2f} m{_runs(c, trials)}"
 
 
-def ablation_table(cells: Cells, rows: Sequence[str], *, trials: int, compact: bool) -> Table:
+#: A compact ablation table holds at most this many scenario columns (80 columns wide);
+#: more rows are split over several tables.
+ABLATION_COMPACT_ROWS = 4
+
+
+def ablation_table(
+    cells: Cells, rows: Sequence[str], *, trials: int, compact: bool
+) -> Table | Group:
     """Robust with each fix off in turn. Full: a row per scenario, a column per fix;
-    ``compact``: turned round, a row per fix and a column per scenario key (fits 80)."""
+    ``compact``: turned round, a row per fix and a column per scenario key, at most
+    :data:`ABLATION_COMPACT_ROWS` scenarios to a table (fits 80)."""
     if compact:
-        table = Table(
-            "fix switched off",
-            *rows,
-            title="What each fix buys: robust with that one fix off",
-            show_edge=False,
-            pad_edge=False,
-        )
-        for label in ("robust", *ev.ABLATIONS):
-            name = "none (robust)" if label == "robust" else label.removeprefix("robust-")
-            table.add_row(name, *[_brief(cells.get((row, label)), trials) for row in rows])
-        return table
+        parts = []
+        for first in range(0, len(rows), ABLATION_COMPACT_ROWS):
+            some = rows[first : first + ABLATION_COMPACT_ROWS]
+            table = Table(
+                "fix switched off",
+                *some,
+                title="What each fix buys: robust with that one fix off" if first == 0 else None,
+                show_edge=False,
+                pad_edge=False,
+            )
+            for label in ("robust", *ev.ABLATIONS):
+                name = "none (robust)" if label == "robust" else label.removeprefix("robust-")
+                table.add_row(name, *[_brief(cells.get((row, label)), trials) for row in some])
+            parts.append(table)
+        return parts[0] if len(parts) == 1 else Group(*parts)
     table = Table(
         "scenario",
         "robust",
@@ -268,8 +300,8 @@ def _at_least(out: Console, width: int) -> Iterator[None]:
 
 def show(
     out: Console,
-    full: Table,
-    compact: Table,
+    full: RenderableType,
+    compact: RenderableType,
     *,
     notes: Sequence[str] = (),
     compact_notes: Sequence[str] = (),
@@ -405,7 +437,13 @@ def _write_json(
                 "collided": c.collided,
                 "outcomes": c.outcomes,
                 "mean_path": c.mean_path,
-                "paper": ev.PAPER_TABLE2[row],
+                "path_ratio": c.path_ratio,
+                "steps_vs_traditional": (
+                    c.steps_against(cells[(row, BASELINE)])
+                    if (row, BASELINE) in cells
+                    else None
+                ),
+                "paper": ev.PAPER_TABLE2.get(row),
             }
             for (row, m), c in cells.items()
         },

@@ -29,6 +29,9 @@ The generators (distances in metres, angles in degrees, all uniform unless said)
     [50, 65]) beside the goal: its axis r_at + [0.4, 2] to either side of the goal across the
     line of flight (r_at its radius at the goal's altitude) and shifted ±5 % of the way along
     it, so the goal's clearance to it is 0.5–4.5 m (median 2.3 m over 200 layouts).
+``sparse``, ``forest`` — Table 3's formation through a random forest of 20 or 100
+    cylinders and cones standing on the ground (:mod:`apf_mav.sim.forest` documents the
+    generator); no paper figures.
 
 Layouts that fail validation (a start or target inside an obstacle) or put a final slot
 within 0.5 m of an obstacle are drawn again from the same generator, so a trial's layout
@@ -58,6 +61,7 @@ from apf_mav.core.geometry import Obstacles, min_clearance
 from apf_mav.errors import MissionError
 from apf_mav.mission import Mission
 from apf_mav.planner.config import FIX_NAMES, METHODS, Method
+from apf_mav.sim.forest import FOREST_ROWS, CrowdedForestError, forest_layout
 from apf_mav.sim.simulate import SimResult, simulate_batch
 
 #: The paper's Table 2: (traditional, improved) success rates.
@@ -72,8 +76,11 @@ ROW_TITLES: dict[str, str] = {
     "type1": "Single drone, Type 1 local minimum",
     "type2": "Single drone, Type 2 local minimum",
     "formation": "Drone formation with multiple obstacles",
+    "sparse": f"Formation through a sparse forest ({FOREST_ROWS['sparse'].count} obstacles)",
+    "forest": f"Formation through a forest ({FOREST_ROWS['forest'].count} obstacles)",
 }
-ROWS: tuple[str, ...] = tuple(PAPER_TABLE2)
+#: Every row, in the order of the table (a row's index seeds its layouts: new rows go last).
+ROWS: tuple[str, ...] = (*PAPER_TABLE2, *FOREST_ROWS)
 
 #: Table 3's followers: slot offsets from the leader (its initial positions).
 TABLE3_OFFSETS: tuple[tuple[float, float, float], ...] = (
@@ -227,11 +234,17 @@ def gen_formation(rng: np.random.Generator) -> dict[str, Any]:
     }
 
 
+def _forest(row: str) -> Generator:
+    spec = FOREST_ROWS[row]
+    return lambda rng: forest_layout(rng, spec, row, TABLE3_OFFSETS)
+
+
 GENERATORS: dict[str, Generator] = {
     "near": gen_near,
     "type1": gen_type1,
     "type2": gen_type2,
     "formation": gen_formation,
+    **{row: _forest(row) for row in FOREST_ROWS},
 }
 
 
@@ -247,8 +260,8 @@ def layout(row: str, seed: int, trial: int, attempts: int = 100) -> Mission:
     for _ in range(attempts):
         try:
             mission = Mission.from_dict(GENERATORS[row](rng), source=f"<{row} trial {trial}>")
-        except MissionError as exc:  # a start or target inside an obstacle: draw again
-            last = str(exc)
+        except (MissionError, CrowdedForestError) as exc:  # a start or target inside an obstacle,
+            last = str(exc)  # or a forest too crowded for its gaps: draw again
             continue
         obstacles = Obstacles.from_specs(mission.obstacles)
         if min_clearance(mission.final_positions, obstacles).min() >= FINAL_CLEARANCE:
@@ -264,8 +277,9 @@ class Trial:
     method: str  # a method, or an ablation "robust-<fix>"
     outcome: str
     steps: int
-    path_length: float
+    path_length: float  # the leader's
     min_clearance: float
+    straight: float = math.nan  # the leader's straight line, start to goal
 
 
 @dataclass
@@ -277,6 +291,8 @@ class Cell:
     collided: int = 0
     outcomes: dict[str, int] = field(default_factory=dict)
     path_lengths: list[float] = field(default_factory=list)
+    path_ratios: list[float] = field(default_factory=list)  # leader path / straight line
+    steps: dict[int, int] = field(default_factory=dict)  # trial -> steps, of the successes
     min_clearance: float = float("inf")  # over every run of the cell
 
     def add(self, t: Trial) -> None:
@@ -286,8 +302,23 @@ class Cell:
         if t.outcome == "reached":
             self.reached += 1
             self.path_lengths.append(t.path_length)
+            self.path_ratios.append(t.path_length / t.straight)
+            self.steps[t.trial] = t.steps
         if t.outcome == "collided":
             self.collided += 1
+
+    @property
+    def path_ratio(self) -> float:
+        """Mean leader path over its straight line, over the successes."""
+        return float(np.mean(self.path_ratios)) if self.path_ratios else float("nan")
+
+    def steps_against(self, base: Cell) -> float:
+        """Steps to formation-at-goal over ``base``'s on the layouts both reached (the sums'
+        ratio); nan without a common success."""
+        common = self.steps.keys() & base.steps.keys()
+        if not common:
+            return float("nan")
+        return sum(self.steps[t] for t in common) / sum(base.steps[t] for t in common)
 
     @property
     def rate(self) -> float:
@@ -342,10 +373,11 @@ def run_chunk(row: str, seed: int, trials: list[int], method: str) -> list[Trial
             method=method,
             outcome=r.outcome,
             steps=r.steps,
-            path_length=float(r.path_lengths[0]),
+            path_length=float(r.path_lengths[r.leader]),
             min_clearance=r.min_obstacle_clearance,
+            straight=float(np.linalg.norm(m.goal_array - m.starts[m.leader_index])),
         )
-        for t, r in zip(trials, results, strict=True)
+        for t, r, m in zip(trials, results, missions, strict=True)
     ]
 
 
@@ -357,9 +389,9 @@ def chunks(n: int, size: int) -> Iterable[list[int]]:
 #: A job: one chunk of one row with one method, the arguments of :func:`run_chunk`.
 Job = tuple[str, int, list[int], str]
 
-#: The row whose chunks take longest (six drones, six obstacles): about five times a
-#: single-drone chunk.
-LONG_ROW = "formation"
+#: The rows whose chunks take longest (six drones): about five times a single-drone chunk
+#: for ``formation``'s six obstacles, ten to twenty in a forest.
+LONG_ROWS = frozenset({"formation", *FOREST_ROWS})
 
 
 def schedule(jobs: Iterable[Job]) -> list[Job]:
@@ -367,8 +399,8 @@ def schedule(jobs: Iterable[Job]) -> list[Job]:
     rest, so that the long ones start early (the workers finish together) and a short one
     finishes within the first second (the progress bar moves from the start)."""
     jobs = list(jobs)  # walked twice
-    long = [j for j in jobs if j[0] == LONG_ROW]
-    short = [j for j in jobs if j[0] != LONG_ROW]
+    long = [j for j in jobs if j[0] in LONG_ROWS]
+    short = [j for j in jobs if j[0] not in LONG_ROWS]
     paired = [j for pair in zip(short, long, strict=False) for j in pair]
     k = min(len(short), len(long))
     return paired + short[k:] + long[k:]

@@ -112,10 +112,11 @@ def evaluation() -> Iterator[Evaluation]:
 
 
 def assert_partial(out: str, err: str) -> None:
-    done = re.search(r"interrupted: (\d+) of 2400 runs done", err)
+    total = 200 * len(ev.ROWS) * len(METHODS)  # the evaluation's runs
+    done = re.search(rf"interrupted: (\d+) of {total} runs done", err)
     assert done, err
     assert int(done.group(1)) >= 50, err  # at least one chunk
-    assert f"Table 2, partial: {done.group(1)} of 2400 runs" in out
+    assert f"Table 2, partial: {done.group(1)} of {total} runs" in out
     assert "Traceback" not in err, err
 
 
@@ -188,7 +189,7 @@ def test_a_json_path_in_an_unwritable_directory_is_refused_before_work(
     [
         (["--rows", "nera"], "--rows: unknown row 'nera' (did you mean 'near'?)"),
         (["--rows", "near,typ2"], "--rows: unknown row 'typ2' (did you mean 'type2'?)"),
-        (["--rows", "near,"], "--rows: unknown row '' (choose from near, type1, type2, formation)"),
+        (["--rows", "near,"], f"--rows: unknown row '' (choose from {', '.join(ev.ROWS)})"),
         (["--methods", "robst"], "--methods: unknown method 'robst' (did you mean 'robust'?)"),
         (["--methods", "zzz"], "--methods: unknown method 'zzz' (choose from traditional, paper"),
         (["--trials", "0"], "--trials: must be at least 1"),
@@ -214,7 +215,7 @@ def cell(row: str, m: str, runs: int) -> ev.Cell:
     c = ev.Cell()
     for k in range(runs):
         outcome = "collided" if k % 16 == 0 else "reached"
-        c.add(ev.Trial(row, k, m, outcome, 3000, 123.45, 12.345))
+        c.add(ev.Trial(row, k, m, outcome, 3000 + k, 123.45, 12.345, straight=100.0))
     return c
 
 
@@ -256,17 +257,17 @@ def test_tables_fit_80_columns_with_every_header_whole(trials: int) -> None:
     lines = render(False, worst_cells(trials), trials)
     text = "\n".join(lines)
     assert max(len(line) for line in lines) <= 80, text
+    split = cli.ABLATION_COMPACT_ROWS
     assert headers(lines) == [
         ["scenario", "in paper", *METHODS],
-        ["fix switched off", *ev.ROWS],
+        *[["fix switched off", *ev.ROWS[k : k + split]] for k in range(0, len(ev.ROWS), split)],
     ]
     labels = [line.split("│")[0].strip() for line in lines if "│" in line]
-    assert [name for name in labels if name] == [
-        *ev.ROWS,
-        "none (robust)",
-        *[a.removeprefix("robust-") for a in ev.ABLATIONS],
-    ]
-    assert re.search(r"coll \d+, 123\.\d m", text) and f"{trials - 1} of {trials} runs" in text
+    fixes = ["none (robust)", *[a.removeprefix("robust-") for a in ev.ABLATIONS]]
+    tables = -(-len(ev.ROWS) // split)
+    assert [name for name in labels if name] == [*ev.ROWS, *fixes * tables]
+    assert re.search(r"coll \d+ · ×1\.23", text) and f"{trials - 1} of {trials} runs" in text
+    assert "steps 1.00×" in text
     assert "…" not in text
 
 

@@ -11,6 +11,7 @@ import pytest
 
 from apf_mav.core.geometry import Obstacles, min_clearance
 from apf_mav.sim import evaluate as ev
+from apf_mav.sim.forest import FOREST_ROWS
 
 
 @pytest.mark.parametrize("row", ev.ROWS)
@@ -43,6 +44,50 @@ def test_type1_row_aligns_the_cylinder_exactly_in_most_trials() -> None:
         off = abs(d[0] * (c[1] - start[1]) - d[1] * (c[0] - start[0])) / np.linalg.norm(d)
         aligned += off == 0.0
     assert 55 <= aligned <= 85  # ALIGNED_TYPE1 = 0.7
+
+
+@pytest.mark.parametrize("row", list(FOREST_ROWS))
+def test_a_forest_keeps_its_gaps_count_and_formation(row: str) -> None:
+    spec = FOREST_ROWS[row]
+    for t in range(10):
+        m = ev.layout(row, 0, t)
+        assert len(m.obstacles) == spec.count and m.ground == 0.0
+        obs = Obstacles.from_specs(m.obstacles)
+        # surfaces at the ground (their widest) at least `gap` apart
+        i, k = np.triu_indices(len(obs), 1)
+        axes = np.linalg.norm(obs.center[i] - obs.center[k], axis=1)
+        assert (axes - obs.radius[i] - obs.radius[k]).min() >= spec.gap
+        # every start and final slot `clear` from every surface, horizontally
+        for p in (*m.starts, *m.final_positions):
+            assert (np.linalg.norm(obs.center - p[:2], axis=1) - obs.radius).min() >= spec.clear
+        # inside the field: along the line of flight, `width` across it
+        start, goal = m.starts[m.leader_index], m.goal_array
+        u = (goal - start)[:2] / np.linalg.norm((goal - start)[:2])
+        rel = obs.center - start[:2]
+        along, across = rel @ u, rel @ np.array([-u[1], u[0]])
+        assert along.min() >= 0 and along.max() <= np.linalg.norm((goal - start)[:2])
+        assert np.abs(across).max() <= spec.width / 2
+        # Table 3's slots, turned to the heading: behind the leader along the line of flight
+        slots = np.delete(m.slot_offsets, m.leader_index, 0)
+        for off, table3 in zip(slots, ev.TABLE3_OFFSETS, strict=True):
+            np.testing.assert_allclose(off[:2], table3[0] * u, atol=1e-9)
+            assert off[2] == table3[2]
+        assert set(obs.is_cone) == {False, True}
+
+
+def test_steps_are_compared_on_the_layouts_both_methods_reached() -> None:
+    def cell(steps: dict[int, int | None]) -> ev.Cell:
+        c = ev.Cell()
+        for k, n in steps.items():
+            outcome = "trapped" if n is None else "reached"
+            c.add(ev.Trial("forest", k, "m", outcome, n or 9999, 110.0, 1.0, straight=100.0))
+        return c
+
+    base = cell({0: 100, 1: 200, 2: None, 3: 400})
+    other = cell({0: 150, 1: None, 2: 300, 3: 500})
+    assert other.steps_against(base) == pytest.approx((150 + 500) / (100 + 400))
+    assert other.path_ratio == pytest.approx(1.1)
+    assert math.isnan(cell({0: None}).steps_against(base))
 
 
 @pytest.mark.parametrize(
