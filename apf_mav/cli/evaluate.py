@@ -241,6 +241,7 @@ def _brief(c: ev.Cell | None, trials: int) -> str:
     return f"{c.rate * 100:.1f} %, {c.collided}\n{c.min_clearance:.2f} m{_runs(c, trials)}"
 
 
+ABLATION_COMPACT_TITLE = "What each fix buys: robust with that one fix off (+: on)"
 #: A compact ablation table holds at most this many scenario columns (80 columns wide);
 #: more rows are split over several tables.
 ABLATION_COMPACT_ROWS = 4
@@ -259,20 +260,20 @@ def ablation_table(
             table = Table(
                 "fix switched off",
                 *some,
-                title="What each fix buys: robust with that one fix off" if first == 0 else None,
+                title=ABLATION_COMPACT_TITLE if first == 0 else None,
                 show_edge=False,
                 pad_edge=False,
             )
             for label in ("robust", *ev.ABLATIONS):
-                name = "none (robust)" if label == "robust" else label.removeprefix("robust-")
+                name = "none (robust)" if label == "robust" else ev.ablation_name(label)
                 table.add_row(name, *[_brief(cells.get((row, label)), trials) for row in some])
             parts.append(table)
         return parts[0] if len(parts) == 1 else Group(*parts)
     table = Table(
         "scenario",
         "robust",
-        *[a.removeprefix("robust-") for a in ev.ABLATIONS],
-        title="What each fix buys: robust with that one fix off "
+        *[ev.ablation_name(a) for a in ev.ABLATIONS],
+        title="What each fix buys: robust with that one fix off, or an opt-in one on (+) "
         "(success %, collisions, least clearance of any run)",
     )
     for row in rows:

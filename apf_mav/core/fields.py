@@ -76,6 +76,7 @@ def obstacle_repulsion(
     reach_exponent: float,
     improved: bool,
     rho_g_floor: FloatArray | None = None,
+    rho_g_cap: float | None = None,
 ) -> Repulsion:
     """Traditional or improved (× ρ_g^ℜ) repulsion of each (drone ``pi``, obstacle) pair.
 
@@ -87,6 +88,8 @@ def obstacle_repulsion(
     improved : multiply by ρ_g^ℜ (the paper's method) or not (traditional APF)
     rho_g_floor : (n,) optional; the factor uses max(ρ_g, floor) (``follower_reach_floor``),
         whose gradient is zero where the floor binds.
+    rho_g_cap : optional; the factor uses min(ρ_g, cap) (``bounded_reach``), whose gradient
+        is zero where the cap binds. With a floor as well, the floor wins.
     """
     active = rho <= rho_0
     r = np.maximum(rho, RHO_FLOOR)
@@ -96,11 +99,15 @@ def obstacle_repulsion(
     half_sq = 0.5 * k_obs * inv_gap * inv_gap
     if not improved:
         return Repulsion(half_sq, slope[:, None] * grad_rho, active)
-    rg = rho_g if rho_g_floor is None else np.maximum(rho_g, rho_g_floor)
+    rg = rho_g if rho_g_cap is None else np.minimum(rho_g, rho_g_cap)
+    if rho_g_floor is not None:
+        rg = np.maximum(rg, rho_g_floor)
     rg_safe = np.maximum(rg, GOAL_EPS)
     factor = rg**reach_exponent  # ρ_g^ℜ, exactly 0 at the target
-    # d(ρ_g^ℜ)/dρ_g = ℜ ρ_g^(ℜ−1); zero where the floor binds.
+    # d(ρ_g^ℜ)/dρ_g = ℜ ρ_g^(ℜ−1); zero where the floor or the cap binds.
     dfactor = reach_exponent * rg_safe ** (reach_exponent - 1.0)
+    if rho_g_cap is not None:
+        dfactor = np.where(rho_g <= rho_g_cap, dfactor, 0.0)
     if rho_g_floor is not None:
         dfactor = np.where(rho_g >= rho_g_floor, dfactor, 0.0)
     f1 = (slope * factor[pi])[:, None] * grad_rho

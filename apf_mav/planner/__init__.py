@@ -16,7 +16,14 @@ an explicit state that is copied, never mutated, so a step is reproducible and r
   detectors see as fresh (the flight's and the re-planner's).
 """
 
-from apf_mav.planner.config import FIX_NAMES, METHODS, Method, PlannerConfig, Switches
+from apf_mav.planner.config import (
+    FIX_NAMES,
+    METHODS,
+    OPT_IN_FIXES,
+    Method,
+    PlannerConfig,
+    Switches,
+)
 from apf_mav.planner.samples import FreshSamples
 from apf_mav.planner.state import Commands, Event, EventKind, FleetState, PlannerState
 from apf_mav.planner.step import Planner, PlanningProblem
@@ -24,6 +31,7 @@ from apf_mav.planner.step import Planner, PlanningProblem
 __all__ = [
     "FIX_NAMES",
     "METHODS",
+    "OPT_IN_FIXES",
     "Commands",
     "Event",
     "EventKind",

@@ -50,6 +50,11 @@ class PlannerConfig(BaseModel):
         description="net/travelled displacement below which a drone is trapped",
     )
 
+    reach_cap: float = Field(
+        default=5.0,
+        gt=0,
+        description="ρ_g (m) beyond which bounded_reach stops the factor ρ_g^ℜ growing",
+    )
     # --- the fixes of method: robust (None = on for robust, off otherwise) ---------------
     goal_line_of_sight: bool | None = Field(
         default=None,
@@ -77,6 +82,16 @@ class PlannerConfig(BaseModel):
             "distance to its slot is not shrinking and an obstacle is within rho_0."
         ),
     )
+    follower_still_slot: bool | None = Field(
+        default=None,
+        description=(
+            "Followers keeping pace: a follower flying with its moving slot holds its "
+            "distance to it, so |ΔU| < U_min although it is progressing (in a forest, at "
+            "every obstacle it passes). A follower's ΔU test only counts while its slot "
+            "stands still (moved under d/2 since its last sample); the progress detector "
+            "still catches a follower stuck while the leader flies on."
+        ),
+    )
     tangent_escape: bool | None = Field(
         default=None,
         description=(
@@ -102,6 +117,17 @@ class PlannerConfig(BaseModel):
             "Followers' weakened avoidance: a follower's rho_g^ℜ shrinks near its moving slot, "
             "which weakens its avoidance exactly when it passes an obstacle. For followers the "
             "factor uses max(rho_g, rho_0)."
+        ),
+    )
+    bounded_reach: bool | None = Field(
+        default=False,
+        description=(
+            "Opt-in (off for every method unless set): gaps far from the goal. ρ_g^ℜ makes "
+            "the repulsion 14× the classic one 45 m from the goal, and gaps traditional APF "
+            "slides through look closed (in a forest, the leader bounces in front of them). "
+            "The factor uses min(ρ_g, reach_cap): the same near the goal, where it is needed. "
+            "Not on for robust yet: it lets the leader into a concave pocket of four "
+            "cylinders in one of 200 Table 2 formation layouts, which it cannot leave."
         ),
     )
     collision_guard: bool | None = Field(
@@ -132,9 +158,11 @@ class PlannerConfig(BaseModel):
             goal_line_of_sight=pick(self.goal_line_of_sight),
             progress_detector=pick(self.progress_detector),
             follower_slot_progress=pick(self.follower_slot_progress),
+            follower_still_slot=pick(self.follower_still_slot),
             tangent_escape=pick(self.tangent_escape),
             cap_repulsion=pick(self.cap_repulsion),
             follower_reach_floor=pick(self.follower_reach_floor),
+            bounded_reach=pick(self.bounded_reach),
             collision_guard=pick(self.collision_guard),
         )
 
@@ -143,11 +171,15 @@ FIX_NAMES: tuple[str, ...] = (
     "goal_line_of_sight",
     "progress_detector",
     "follower_slot_progress",
+    "follower_still_slot",
     "tangent_escape",
     "cap_repulsion",
     "follower_reach_floor",
     "collision_guard",
 )
+#: Fixes that stay off for every method unless a mission sets them (measured, not yet
+#: good enough to be robust's default); the ablation shows robust with each one on.
+OPT_IN_FIXES: tuple[str, ...] = ("bounded_reach",)
 
 
 @dataclass(frozen=True, slots=True)
@@ -159,7 +191,9 @@ class Switches:
     goal_line_of_sight: bool
     progress_detector: bool
     follower_slot_progress: bool
+    follower_still_slot: bool
     tangent_escape: bool
     cap_repulsion: bool
     follower_reach_floor: bool
+    bounded_reach: bool
     collision_guard: bool

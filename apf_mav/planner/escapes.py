@@ -55,6 +55,11 @@ def detect(
         # A follower's ΔU moves with its slot: only trust it while it is not closing in.
         closing = tick.goal_distance < old.goal_distance
         trig &= ~follower | ~closing
+    if sw.follower_still_slot:
+        # A follower keeping pace with a moving slot holds its distance, and ΔU ≈ 0: that
+        # is progress. Its ΔU test counts only while the slot stands still.
+        slot_moved = np.linalg.norm(tick.targets - old.targets, axis=1) > 0.5 * cfg.step
+        trig &= ~follower | ~slot_moved
     if tick.dropped is not None:
         # The progress test only changes when a crumb drops (every trap_window / 16).
         trig |= new.crumbs.trapped(

@@ -78,6 +78,7 @@ class PlannerState:
     potential: FloatArray  # (n,) U_all at the last fresh sample (inf before the first)
     positions: FloatArray  # (n, 3) last fresh positions (nan before the first)
     goal_distance: FloatArray  # (n,) ρ_g at the last fresh sample
+    targets: FloatArray  # (n, 3) the target (goal or slot) at the last fresh sample
     travelled: FloatArray  # (n,) metres flown (fresh samples)
     crumbs: minima.Breadcrumbs
     escape: NDArray[np.intp]  # (n,) minima.NONE / TYPE1 / TYPE2 / TANGENT
@@ -96,6 +97,7 @@ class PlannerState:
             potential=np.full(n, np.inf),  # |ΔU| = ∞ on the first sample
             positions=np.full((n, 3), np.nan),
             goal_distance=np.full(n, np.inf),
+            targets=np.full((n, 3), np.nan),
             travelled=np.zeros(n),
             crumbs=minima.Breadcrumbs(n),
             escape=np.zeros(n, dtype=np.intp),

@@ -205,6 +205,7 @@ class Planner:
                 reach_exponent=cfg.reach_exponent,
                 improved=sw.improved_repulsion,
                 rho_g_floor=floor,
+                rho_g_cap=cfg.reach_cap if sw.bounded_reach else None,
             )
         )
         if has_pairs:
@@ -340,10 +341,12 @@ class Planner:
         if fleet.fresh is None:
             # Copies: the commands must not share memory with the planner's state.
             new.potential, new.positions, new.goal_distance = u_all.copy(), X.copy(), rho_g.copy()
+            new.targets = T.copy()
         else:
             new.potential = np.where(fresh, u_all, state.potential)
             new.positions = np.where(fresh[:, None], X, state.positions)
             new.goal_distance = np.where(fresh, rho_g, state.goal_distance)
+            new.targets = np.where(fresh[:, None], T, state.targets)
         commands = Commands(
             direction=direction,
             step_length=step_length,

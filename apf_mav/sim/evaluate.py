@@ -60,7 +60,7 @@ import numpy as np
 from apf_mav.core.geometry import Obstacles, min_clearance
 from apf_mav.errors import MissionError
 from apf_mav.mission import Mission
-from apf_mav.planner.config import FIX_NAMES, METHODS, Method
+from apf_mav.planner.config import FIX_NAMES, METHODS, OPT_IN_FIXES, Method
 from apf_mav.sim.forest import FOREST_ROWS, CrowdedForestError, forest_layout
 from apf_mav.sim.simulate import SimResult, simulate_batch
 
@@ -345,13 +345,24 @@ def wilson(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float,
 
 
 #: An ablation variant is written ``robust-<fix>``: robust with that one fix switched off.
-ABLATIONS: tuple[str, ...] = tuple(f"robust-{fix}" for fix in FIX_NAMES)
+#: ``robust+<fix>``: robust with an opt-in fix (:data:`OPT_IN_FIXES`) switched on.
+ABLATIONS: tuple[str, ...] = (
+    *(f"robust-{fix}" for fix in FIX_NAMES),
+    *(f"robust+{fix}" for fix in OPT_IN_FIXES),
+)
+
+
+def ablation_name(label: str) -> str:
+    """How a table names an ablation: the fix switched off, or ``+fix`` for one on."""
+    return label.removeprefix("robust-").replace("robust+", "+")
 
 
 def variant(label: str) -> tuple[Method, dict[str, Any]]:
     """The method and planner overrides of a column label (a method or an ablation)."""
     if label in METHODS:
         return label, {}
+    if label.startswith("robust+") and label.removeprefix("robust+") in OPT_IN_FIXES:
+        return "robust", {f"planner.{label.removeprefix('robust+')}": True}
     base, _, fix = label.partition("-")
     if base != "robust" or fix not in FIX_NAMES:
         raise ValueError(f"unknown method or ablation {label!r}")
@@ -544,7 +555,8 @@ def evaluate(
 ) -> tuple[dict[tuple[str, str], Cell], list[Trial]]:
     """Run every (row, method) on the same layouts; returns the table cells and all trials.
 
-    ``methods`` may also hold ablations (:data:`ABLATIONS`): ``robust-<fix>`` is robust with
+    ``methods`` may also hold ablations (:data:`ABLATIONS`; ``robust+<fix>`` turns an opt-in
+    fix on): ``robust-<fix>`` is robust with
     that fix off, which shows what each fix buys. ``progress(done, total)`` is called as
     each chunk of runs finishes.
 

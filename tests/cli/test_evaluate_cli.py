@@ -263,7 +263,7 @@ def test_tables_fit_80_columns_with_every_header_whole(trials: int) -> None:
         *[["fix switched off", *ev.ROWS[k : k + split]] for k in range(0, len(ev.ROWS), split)],
     ]
     labels = [line.split("│")[0].strip() for line in lines if "│" in line]
-    fixes = ["none (robust)", *[a.removeprefix("robust-") for a in ev.ABLATIONS]]
+    fixes = ["none (robust)", *[ev.ablation_name(a) for a in ev.ABLATIONS]]
     tables = -(-len(ev.ROWS) // split)
     assert [name for name in labels if name] == [*ev.ROWS, *fixes * tables]
     assert re.search(r"coll \d+ · ×1\.23", text) and f"{trials - 1} of {trials} runs" in text
@@ -273,7 +273,7 @@ def test_tables_fit_80_columns_with_every_header_whole(trials: int) -> None:
 
 def test_wide_prints_the_full_tables_unwrapped() -> None:
     lines = render(True, worst_cells(200), 200)
-    fixes = [a.removeprefix("robust-") for a in ev.ABLATIONS]
+    fixes = [ev.ablation_name(a) for a in ev.ABLATIONS]
     assert headers(lines) == [
         ["scenario", "paper trad.", "paper impr.", *METHODS],
         ["scenario", "robust", *fixes],
@@ -298,4 +298,4 @@ def test_the_command_fits_80_columns(
     assert code == 0
     lines = out.splitlines()
     assert max(len(line) for line in lines) <= 80, out
-    assert all(a.removeprefix("robust-") in out for a in ev.ABLATIONS) and "…" not in out
+    assert all(ev.ablation_name(a) in out for a in ev.ABLATIONS) and "…" not in out

@@ -54,6 +54,7 @@ def repulsion(
     improved: bool,
     cap: bool = True,
     floor: FloatArray | None = None,
+    reach_cap: float | None = None,
 ) -> fields.Repulsion:
     """The code's pipeline for one obstacle per drone: ρ_obs → ρ_g → U_obs, F_obs."""
     pi = np.arange(len(points), dtype=np.intp)
@@ -70,6 +71,7 @@ def repulsion(
         reach_exponent=RE,
         improved=improved,
         rho_g_floor=floor,
+        rho_g_cap=reach_cap,
     )
 
 
@@ -172,6 +174,28 @@ def test_improved_repulsion_with_reach_floor_is_minus_gradient(cone: bool, binds
     if binds:  # the factor is the constant floor^ℜ: the force is the traditional one × it
         plain = repulsion(points, targets, o, j, improved=False)
         np.testing.assert_allclose(rep.force, plain.force * floor_value**RE, rtol=1e-12)
+
+
+@pytest.mark.parametrize("binds", [True, False], ids=["cap-binds", "cap-free"])
+@pytest.mark.parametrize("cone", [False, True], ids=["cylinder", "cone"])
+def test_improved_repulsion_with_reach_cap_is_minus_gradient(cone: bool, binds: bool) -> None:
+    rng = np.random.default_rng(SEED)
+    cap_value = 5.0
+    goal = (cap_value + 0.1, 40.0) if binds else (0.1, cap_value - 0.1)
+    obs, points, targets, j, steps = _samples(rng, cone, "far", False, goal)
+    o = to_obstacles(obs)
+    rep = repulsion(points, targets, o, j, improved=True, reach_cap=cap_value)
+
+    def u_of(x: FloatArray) -> FloatArray:
+        return repulsion(x, targets, o, j, improved=True, reach_cap=cap_value).potential
+
+    assert_fd_close(rep.force, -ref.fd_gradient(u_of, points, steps))
+    if binds:  # the factor is the constant cap^ℜ: the force is the traditional one × it
+        plain = repulsion(points, targets, o, j, improved=False)
+        np.testing.assert_allclose(rep.force, plain.force * cap_value**RE, rtol=1e-12)
+    else:  # within the cap: the paper's improved repulsion, untouched
+        paper = repulsion(points, targets, o, j, improved=True)
+        np.testing.assert_allclose(rep.force, paper.force, rtol=1e-12)
 
 
 def _cluster(rng: np.random.Generator, n: int) -> FloatArray:

@@ -549,3 +549,27 @@ def test_robust_steps_never_end_inside_the_keep_out_zones() -> None:
             clear = min(ref.clearance(x, o)[0] for x in X.tolist() for o in obs)
             sep = np.linalg.norm(X[:, None] - X[None], axis=2)[np.triu_indices(4, 1)].min()
             assert clear >= radius and sep >= 2 * radius
+
+
+@pytest.mark.parametrize("still_slot", [True, False])
+def test_a_follower_keeping_pace_with_its_slot_is_not_trapped(still_slot: bool) -> None:
+    """A follower flying with its moving slot holds its distance to it: ΔU ≈ 0 although it
+    is progressing. ``follower_still_slot`` keeps its ΔU test for a slot standing still."""
+    # A cylinder 2.9 m from the follower's line (just within rho_0): |ΔU| stays < U_min.
+    obs = to_obstacles([ref.Obstacle(6.0, 3.4, 0.5, 30.0, cone=False)])
+    cfg = config(method="robust", follower_still_slot=still_slot, progress_detector=False)
+    planner = Planner(cfg, obs, [60.0, 0.0, 5.0], np.array([[0.0, 0, 0], [-3.0, 0, 0]]))
+    state = planner.initial_state()
+    trapped = []
+    for k in range(60):  # both fly d per step along x; the follower 0.5 m behind its slot
+        x = k * cfg.step
+        X = np.array([[x + 3.0, 0.0, 5.0], [x - 0.5, 0.0, 5.0]])
+        c, state = planner.step(FleetState(X), state)
+        trapped += [e for e in c.events if e.kind == "trapped" and e.drone == 1]
+    assert bool(trapped) is not still_slot, trapped
+    # The slot standing still (the leader arrived), the follower stuck: trapped either way.
+    X = np.array([[60.0, 0.0, 5.0], [6.0 - 0.5, 0.0, 5.0]])
+    planner = Planner(cfg, obs, [60.0, 0.0, 5.0], np.array([[0.0, 0, 0], [-3.0, 0, 0]]))
+    _, state = planner.step(FleetState(X), planner.initial_state())
+    c, _ = planner.step(FleetState(X), state)
+    assert [e.kind for e in c.events if e.drone == 1][:1] == ["trapped"]
