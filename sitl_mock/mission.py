@@ -61,9 +61,10 @@ KNOWN_KEYS: dict[str, tuple[str, ...]] = {
     "planner": (
         "method", "k_att", "k_obs", "k_rep", "rho_0", "rho_rep0", "step", "reach_exponent",
         "u_min", "goal_tolerance", "slot_tolerance", "vehicle_radius", "max_steps",
-        "escape_distance", "trap_window", "trap_ratio", "goal_line_of_sight",
-        "progress_detector", "follower_slot_progress", "tangent_escape", "cap_repulsion",
-        "follower_reach_floor", "collision_guard",
+        "escape_distance", "trap_window", "trap_ratio", "reach_cap", "goal_line_of_sight",
+        "progress_detector", "follower_slot_progress", "follower_still_slot",
+        "tangent_escape", "cap_repulsion", "follower_reach_floor", "bounded_reach",
+        "collision_guard",
     ),
 }  # fmt: skip
 

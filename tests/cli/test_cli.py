@@ -147,6 +147,7 @@ def test_evaluate_ablation_shows_what_a_fix_buys(capsys: pytest.CaptureFixture[s
         "--methods",
         "robust",
         "--ablation",
+        "--wide",  # the full table: a column per fix
     )
     assert code == 0
     assert "What each fix buys" in out
