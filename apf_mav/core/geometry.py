@@ -24,7 +24,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from functools import cached_property
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +41,9 @@ AXIS_EPS = 1e-12
 #: Obstacle counts up to this use a dense drones × obstacles pass; above it a k-d tree
 #: prunes pairs. Measured in benchmarks/bench_planner.py: the tree pays off from ~50.
 DENSE_MAX_OBSTACLES = 48
+
+#: Drone counts up to this pair every two drones; above it a k-d tree finds the near pairs.
+DENSE_MAX_DRONES = 64
 
 
 class ObstacleLike(Protocol):
@@ -125,6 +129,31 @@ class Obstacles:
     @classmethod
     def empty(cls) -> Obstacles:
         return cls.from_arrays(np.zeros((0, 2)), [], [], [])
+
+    def subset(self, start: int, stop: int) -> Obstacles:
+        """Obstacles ``start`` … ``stop − 1`` (one mission's share of a batch)."""
+        if start == 0 and stop == len(self):
+            return self
+        part = slice(start, stop)
+        return Obstacles(
+            self.center[part], self.radius[part], self.height[part], self.is_cone[part]
+        )
+
+    @cached_property
+    def axis_tree(self) -> Any:
+        """A 2-D k-d tree (``scipy.spatial.cKDTree``) over the axes, built on first use."""
+        return cKDTree(self.center)
+
+    def widest_at_or_below(self, z: FloatArray) -> FloatArray:
+        """(k,) an upper bound, over every obstacle, of the radius at or below height ``z``.
+
+        A cylinder's radius is r at every height; a cone's is at most r above its base and
+        grows by r/h per metre below z = 0, so ``max r + max(r/h) · max(−z, 0)`` bounds it.
+        """
+        if not len(self):
+            return np.zeros(len(z))
+        widening = float(np.max(-self.slope))
+        return float(np.max(self.radius)) + widening * np.maximum(-z, 0.0)
 
     def effective_radius(self, z: FloatArray, pj: IntArray) -> FloatArray:
         """Radius of obstacle ``pj[k]`` at height ``z[k]`` (r, or r(h − z)/h for a cone).
@@ -341,7 +370,10 @@ class PairIndex:
         self.obs = obs
         self.groups = groups
         self.dense = len(obs) <= dense_max and groups is None
-        self._tree = None if self.dense or len(obs) == 0 else cKDTree(_shifted(obs.center, groups))
+        self._tree: Any = None
+        if not self.dense and len(obs):
+            # One mission's tree is the obstacles' own, shared with min_clearance.
+            self._tree = obs.axis_tree if groups is None else cKDTree(_shifted(obs.center, groups))
         self._dense_cache: dict[int, tuple[IntArray, IntArray]] = {}
 
     def pairs(
@@ -380,7 +412,7 @@ def drone_pairs(
 ) -> tuple[IntArray, IntArray]:
     """Unordered drone pairs (i < k) that may be closer than ``reach``, within groups."""
     n = len(points)
-    if n <= 64 and groups is None:
+    if n <= DENSE_MAX_DRONES and groups is None:
         i, k = np.triu_indices(n, 1)
         return i.astype(np.intp), k.astype(np.intp)
     shifted = (
@@ -394,6 +426,62 @@ def drone_pairs(
 
 #: Clearance tables are computed this many (point, obstacle) pairs at a time (memory bound).
 CLEARANCE_CHUNK_PAIRS = 200_000
+
+#: The pruned :func:`min_clearance` seeds each point's bound with this many nearest axes.
+NEAREST_AXES = 4
+
+#: Relative and absolute (metres) widening of the pruned search's radius, so that the k-d
+#: tree's own rounding can never drop an obstacle that lies exactly at the bound.
+PRUNE_SLACK = 1e-9
+
+
+#: The pruned :func:`min_separations` finds each window's candidate pairs once for this
+#: many frames: a longer window lets the drones move further, so it keeps more pairs.
+SEPARATION_WINDOW = 8
+
+
+def min_separations(frames: FloatArray, dense_max: int = DENSE_MAX_DRONES) -> FloatArray:
+    """(t,) the least distance between two of the n points of each frame (``inf`` for n < 2).
+
+    Parameters
+    ----------
+    frames : (t, n, 3) positions, e.g. a fleet at every step
+
+    Exact either way: every pair for up to ``dense_max`` points, in bounded-memory chunks of
+    frames. Otherwise per window of ``SEPARATION_WINDOW`` frames, with D the window's largest
+    displacement of a drone from the first frame and s the least separation there: a pair
+    farther than s + 4D apart in the first frame stays farther than s + 2D apart, while the
+    closest pair of the first frame stays within s + 2D, so the pairs within s + 4D (a k-d
+    tree query) hold each frame's least separation.
+    """
+    t, n = frames.shape[0], frames.shape[1]
+    out = np.full(t, np.inf)
+    if n < 2 or t == 0:
+        return out
+    if n <= dense_max:
+        i, k = np.triu_indices(n, 1)
+        size = max(1, CLEARANCE_CHUNK_PAIRS // len(i))
+        for s in range(0, t, size):
+            out[s : s + size] = _frame_min(frames[s : s + size], i, k)
+        return out
+    for s in range(0, t, SEPARATION_WINDOW):
+        win = frames[s : s + SEPARATION_WINDOW]
+        first = win[0]
+        shift = win - first
+        drift = float(np.sqrt(np.einsum("tij,tij->ti", shift, shift).max()))
+        tree = cKDTree(first)
+        nearest, _ = tree.query(first, k=2)
+        reach = (float(nearest[:, 1].min()) + 4.0 * drift) * (1.0 + PRUNE_SLACK) + PRUNE_SLACK
+        pairs = tree.query_pairs(reach, output_type="ndarray")
+        out[s : s + len(win)] = _frame_min(win, pairs[:, 0], pairs[:, 1])
+    return out
+
+
+def _frame_min(frames: FloatArray, i: IntArray, k: IntArray) -> FloatArray:
+    """(t,) the least distance over the pairs (i, k) in each of the (t, n, 3) frames."""
+    d = frames[:, i] - frames[:, k]
+    dist: FloatArray = np.sqrt(np.einsum("tpj,tpj->tp", d, d)).min(axis=1)
+    return dist
 
 
 def clearances(points: FloatArray, obs: Obstacles) -> FloatArray:
@@ -409,13 +497,64 @@ def clearances(points: FloatArray, obs: Obstacles) -> FloatArray:
     return out
 
 
-def min_clearance(points: FloatArray, obs: Obstacles) -> FloatArray:
-    """(k,) each point's minimum true clearance over all obstacles (``inf`` with none)."""
+def min_clearance(
+    points: FloatArray, obs: Obstacles, dense_max: int = DENSE_MAX_OBSTACLES
+) -> FloatArray:
+    """(k,) each point's minimum true clearance over all obstacles (``inf`` with none).
+
+    Exact either way: a dense (points × obstacles) pass for up to ``dense_max`` obstacles,
+    otherwise :func:`pruned_min_clearance`.
+    """
     k, m = len(points), len(obs)
     if m == 0:
         return np.full(k, np.inf)
+    if m > dense_max:
+        return pruned_min_clearance(points, obs)
     best = np.empty(k)
     size = max(1, CLEARANCE_CHUNK_PAIRS // m)
     for s in range(0, k, size):
         best[s : s + size] = clearances(points[s : s + size], obs).min(axis=1)
+    return best
+
+
+def pruned_min_clearance(points: FloatArray, obs: Obstacles) -> FloatArray:
+    """(k,) :func:`min_clearance` through the axes' k-d tree, skipping far obstacles exactly.
+
+    The true clearance to obstacle *j* is at least (ρ_xy − w)/slant_j, w the widest radius
+    of *j* at or below the point (:func:`near_pairs`), so it is at least ``c`` wherever
+    ρ_xy > W + max(c, 0) · max slant, W bounding w over every obstacle
+    (:meth:`Obstacles.widest_at_or_below`). Each point's exact clearance to its
+    ``NEAREST_AXES`` nearest axes gives such a ``c`` (an upper bound of its minimum); only
+    the points with another axis inside that radius query the tree again, for every
+    obstacle there.
+    """
+    k, m = len(points), len(obs)
+    if m == 0:
+        return np.full(k, np.inf)
+    best = np.empty(k)
+    if k == 0:
+        return best
+    tree = obs.axis_tree
+    xy = points[:, :2]
+    nearest = min(NEAREST_AXES, m)
+    axis_dist, near = tree.query(xy, k=nearest)
+    axis_dist = axis_dist.reshape(k, nearest)
+    pi = np.repeat(np.arange(k), nearest)
+    dist, _ = clearance(points, obs, pi, near.reshape(-1))
+    best[:] = dist.reshape(k, nearest).min(axis=1)
+    if nearest == m:
+        return best
+    reach = obs.widest_at_or_below(points[:, 2]) + np.maximum(best, 0.0) * float(obs.slant.max())
+    reach = reach * (1.0 + PRUNE_SLACK) + PRUNE_SLACK
+    # An axis beyond the last of the nearest ones is at least that far away.
+    open_ = np.flatnonzero(axis_dist[:, -1] <= reach)
+    if not len(open_):
+        return best
+    hits = tree.query_ball_point(xy[open_], reach[open_], return_sorted=False)
+    counts = np.fromiter((len(h) for h in hits), dtype=np.intp, count=len(open_))
+    total = int(counts.sum())
+    pj = np.fromiter((j for h in hits for j in h), dtype=np.intp, count=total)
+    pi = np.repeat(open_, counts)
+    dist, _ = clearance(points, obs, pi, pj)
+    np.minimum.at(best, pi, dist)
     return best

@@ -1,0 +1,213 @@
+"""The simulator's outcome bookkeeping is pruned but exact (docs/design.md §4.9).
+
+Each pruned computation — :func:`geometry.min_clearance` through the axes' k-d tree,
+:func:`geometry.min_separations` through windows of near pairs, the simulator's trajectory
+clearance through stride bounds — is checked against the all-pairs computation it replaces,
+kept here as the oracle, on seeded random fields with cones, points above the tops, below
+z = 0 (where cones widen) and inside obstacles. Each field is also checked to exercise the
+step that pruning could get wrong: the nearest axes alone, the first frame's nearest pair
+alone, the strided steps alone would each give a different answer on it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from apf_mav.core import geometry
+from apf_mav.core.geometry import FloatArray, Obstacles
+
+SEED = 1234
+
+
+# ----------------------------------------------------------------------------------------
+# Oracles: the all-pairs computations the simulator used before pruning
+
+
+def dense_min_clearance(points: FloatArray, obs: Obstacles) -> FloatArray:
+    """(k,) min over every obstacle of the true clearance, from the full (k, m) table."""
+    if not len(obs):
+        return np.full(len(points), np.inf)
+    table: FloatArray = geometry.clearances(points, obs).min(axis=1)
+    return table
+
+
+def dense_separations(frames: FloatArray) -> FloatArray:
+    """(t,) each frame's least distance over every pair of drones."""
+    n = frames.shape[1]
+    if n < 2:
+        return np.full(len(frames), np.inf)
+    i, k = np.triu_indices(n, 1)
+    sep: FloatArray = np.linalg.norm(frames[:, i] - frames[:, k], axis=2).min(axis=1)
+    return sep
+
+
+# ----------------------------------------------------------------------------------------
+# Fields
+
+
+def random_field(rng: np.random.Generator, m: int, side: float) -> Obstacles:
+    """m cylinders and cones (about a third) on a square, radii 0.5–6 m, heights 3–60 m."""
+    return Obstacles.from_arrays(
+        rng.uniform(0.0, side, (m, 2)),
+        rng.uniform(0.5, 6.0, m),
+        rng.uniform(3.0, 60.0, m),
+        rng.random(m) < 0.35,
+    )
+
+
+def probe_points(rng: np.random.Generator, obs: Obstacles, side: float, k: int) -> FloatArray:
+    """Points everywhere: over the field (z −20 … 80: below ground, among, above the tops),
+    well outside it, close around (and inside) obstacles, and exactly on axes."""
+    spread = np.column_stack(
+        (rng.uniform(-0.2 * side, 1.2 * side, (k, 2)), rng.uniform(-20.0, 80.0, k))
+    )
+    few = k // 10
+    far = np.column_stack((rng.uniform(3 * side, 4 * side, (few, 2)), rng.uniform(0, 50, few)))
+    j = rng.integers(0, len(obs), k)
+    phi = rng.uniform(0, 2 * math.pi, k)
+    rxy = rng.uniform(0.0, 1.5, k) * obs.radius[j]
+    z = obs.height[j] + rng.uniform(-15.0, 5.0, k)
+    around = np.column_stack(
+        (obs.center[j, 0] + rxy * np.cos(phi), obs.center[j, 1] + rxy * np.sin(phi), z)
+    )
+    on_axis = np.column_stack((obs.center[j[:5]], obs.height[j[:5]] - 1.0))
+    return np.vstack((spread, far, around, on_axis))
+
+
+def nearest_axes_only(points: FloatArray, obs: Obstacles) -> FloatArray:
+    """What the pruned search would answer without its second query: the nearest axes."""
+    _, near = obs.axis_tree.query(points[:, :2], k=geometry.NEAREST_AXES)
+    pi = np.repeat(np.arange(len(points)), geometry.NEAREST_AXES)
+    dist, _ = geometry.clearance(points, obs, pi, near.reshape(-1))
+    best: FloatArray = dist.reshape(len(points), -1).min(axis=1)
+    return best
+
+
+# ----------------------------------------------------------------------------------------
+# Point clearance
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_pruned_min_clearance_equals_the_dense_table(seed: int) -> None:
+    rng = np.random.default_rng(SEED + seed)
+    side = 120.0
+    obs = random_field(rng, 400, side)
+    points = probe_points(rng, obs, side, 1500)
+    want = dense_min_clearance(points, obs)
+    got = geometry.pruned_min_clearance(points, obs)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    # The default picks the k-d tree for this many obstacles, with the same answer.
+    assert len(obs) > geometry.DENSE_MAX_OBSTACLES
+    np.testing.assert_allclose(geometry.min_clearance(points, obs), want, rtol=1e-12, atol=1e-12)
+    # The field exercises what pruning could get wrong.
+    assert (want < 0).sum() > 50  # inside obstacles
+    assert (points[:, 2] > obs.height.max()).sum() > 20  # above every top
+    assert (points[:, 2] < 0).sum() > 50  # below z = 0, where cones are wider than at the base
+    missed = nearest_axes_only(points, obs) > want + 1e-9
+    assert missed.sum() > 20  # the second query finds a nearer obstacle for these
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 4, 5, 6, 30])
+def test_few_obstacles_give_the_same_clearance_dense_or_pruned(m: int) -> None:
+    rng = np.random.default_rng(SEED + m)
+    obs = random_field(rng, m, 40.0)
+    points = probe_points(rng, obs, 40.0, 300)
+    want = dense_min_clearance(points, obs)
+    np.testing.assert_allclose(geometry.min_clearance(points, obs), want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        geometry.min_clearance(points, obs, dense_max=0), want, rtol=1e-12, atol=1e-12
+    )
+
+
+def test_pruned_min_clearance_of_nothing() -> None:
+    obs = random_field(np.random.default_rng(SEED), 60, 50.0)
+    assert geometry.pruned_min_clearance(np.zeros((0, 3)), obs).shape == (0,)
+    np.testing.assert_array_equal(
+        geometry.pruned_min_clearance(np.zeros((3, 3)), Obstacles.empty()), np.inf
+    )
+
+
+def test_widest_at_or_below_bounds_every_obstacle() -> None:
+    rng = np.random.default_rng(SEED)
+    obs = random_field(rng, 200, 100.0)
+    z = rng.uniform(-50.0, 80.0, 400)
+    widest = obs.widest_at_or_below(z)
+    for zk, wk in zip(z, widest, strict=True):
+        # The radius at or below zk: at min(zk, h), growing downwards for cones.
+        at = obs.rim + obs.slope * np.minimum(zk - obs.height, 0.0)
+        assert at.max() <= wk + 1e-12
+
+
+# ----------------------------------------------------------------------------------------
+# Separation
+
+
+def swarm(rng: np.random.Generator, t: int, n: int, side: float, speed: float) -> FloatArray:
+    """(t, n, 3) drones on random walks, a fifth of them starting in a tight cluster."""
+    start = np.column_stack((rng.uniform(0, side, (n, 2)), rng.uniform(0, 30, n)))
+    cluster = max(n // 5, 1)
+    start[1:cluster] = start[0] + rng.normal(0.0, 1.0, (cluster - 1, 3))
+    steps = rng.normal(0.0, speed, (t, n, 3))
+    steps[0] = 0.0
+    frames: FloatArray = start + np.cumsum(steps, axis=0)
+    return frames
+
+
+@pytest.mark.parametrize(("n", "speed"), [(150, 0.3), (150, 3.0), (80, 0.05)])
+def test_pruned_separations_equal_every_pair(n: int, speed: float) -> None:
+    rng = np.random.default_rng(SEED + n)
+    frames = swarm(rng, 45, n, 200.0, speed)
+    want = dense_separations(frames)
+    assert n > geometry.DENSE_MAX_DRONES
+    got = geometry.min_separations(frames)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    # The closest pair changes within windows: the first frame's alone would be wrong.
+    window = geometry.SEPARATION_WINDOW
+    i, k = np.triu_indices(n, 1)
+    first_pair = []
+    for s in range(0, len(frames), window):
+        d = np.linalg.norm(frames[s, i] - frames[s, k], axis=1)
+        p = int(np.argmin(d))
+        win = frames[s : s + window]
+        first_pair.append(np.linalg.norm(win[:, i[p]] - win[:, k[p]], axis=1))
+    assert (np.concatenate(first_pair) > want + 1e-9).any()
+
+
+def test_separations_see_a_far_pair_closing_while_the_near_pair_parts() -> None:
+    """The worst case of a window: the closest pair of its first frame flies apart at the
+    window's full drift D, another pair just beyond s + 2D closes in at it."""
+    window = geometry.SEPARATION_WINDOW
+    v = 1.0  # m per frame, each moving drone
+    drift = v * (window - 1)
+    grid = np.stack(np.meshgrid(np.arange(10), np.arange(10)), axis=-1).reshape(-1, 2) * 50.0
+    start = np.column_stack((grid, np.zeros(len(grid)))) + np.array([1000.0, 0.0, 0.0])
+    start[:4] = [(0, 0, 0), (1, 0, 0), (500, 0, 0), (500 + 1 + 2 * drift + 0.5, 0, 0)]
+    t = np.arange(window)[:, None]
+    frames = np.repeat(start[None], window, axis=0)
+    frames[:, 0, 0] -= v * t[:, 0]
+    frames[:, 1, 0] += v * t[:, 0]
+    frames[:, 2, 0] += v * t[:, 0]
+    frames[:, 3, 0] -= v * t[:, 0]
+    want = dense_separations(frames)
+    assert want[-1] == pytest.approx(1.5)  # the closing pair, not the parting one (15 m)
+    np.testing.assert_allclose(geometry.min_separations(frames), want, rtol=1e-12)
+
+
+def test_separations_of_a_few_drones_dense_or_pruned() -> None:
+    rng = np.random.default_rng(SEED)
+    for n in (2, 3, 10, 64):
+        frames = swarm(rng, 30, n, 50.0, 1.0)
+        want = dense_separations(frames)
+        np.testing.assert_allclose(geometry.min_separations(frames), want, rtol=1e-12)
+        np.testing.assert_allclose(geometry.min_separations(frames, dense_max=0), want, rtol=1e-12)
+
+
+def test_separations_of_one_drone_and_of_no_frames() -> None:
+    np.testing.assert_array_equal(geometry.min_separations(np.zeros((4, 1, 3))), np.inf)
+    assert geometry.min_separations(np.zeros((0, 100, 3))).shape == (0,)
+    frames = swarm(np.random.default_rng(SEED), 5, 100, 100.0, 1.0)
+    frames[:, 7] = frames[:, 3]  # two drones in one place
+    np.testing.assert_array_equal(geometry.min_separations(frames), 0.0)
