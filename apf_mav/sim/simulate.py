@@ -220,7 +220,7 @@ def simulate_batch(
         last = int(end_step[g])
         pos = positions[: last + 1, sl].copy()
         gd = goal_distance[: last + 1, sl].copy()
-        obs_g = Obstacles.from_specs(m.obstacles)
+        obs_g = obs.subset(int(obs_base[g]), int(obs_base[g + 1]))
         per_drone = _trajectory_clearance(pos, obs_g)
         seg = np.linalg.norm(np.diff(pos, axis=0), axis=2)
         kept = tuple(e for e in events[g] if e.step - 1 <= last)
@@ -303,17 +303,43 @@ def _collisions(
     return found, bound
 
 
+#: The trajectory's clearance is computed exactly at every this many steps first; a step
+#: in between is computed only where that bound leaves it able to lower the drone's minimum.
+CLEARANCE_STRIDE = 8
+
+
 def _trajectory_clearance(positions: FloatArray, obs: geometry.Obstacles) -> FloatArray:
-    """Per-drone minimum true clearance over a whole trajectory (steps, n, 3)."""
+    """Per-drone minimum true clearance over a whole trajectory (steps, n, 3).
+
+    Exact: the clearance changes by at most the distance moved (it is a signed distance),
+    so at a step between two computed ones it is at least either one less the straight-line
+    distance from there. Steps whose bound is no lower than the drone's least computed
+    clearance cannot lower it and are skipped.
+    """
     steps, n, _ = positions.shape
-    best = geometry.min_clearance(positions.reshape(-1, 3), obs)
-    per_drone: FloatArray = best.reshape(steps, n).min(axis=0)
-    return per_drone
+    if not len(obs):
+        return np.full(n, np.inf)
+    if steps <= 2 * CLEARANCE_STRIDE:
+        every = geometry.min_clearance(positions.reshape(-1, 3), obs)
+        dense: FloatArray = every.reshape(steps, n).min(axis=0)
+        return dense
+    coarse = np.unique(np.append(np.arange(0, steps, CLEARANCE_STRIDE), steps - 1))
+    known = geometry.min_clearance(positions[coarse].reshape(-1, 3), obs).reshape(-1, n)
+    best: FloatArray = known.min(axis=0)
+    # Each step's computed neighbours: coarse[j] <= t <= coarse[j + 1].
+    t = np.arange(steps)
+    j = np.minimum(np.searchsorted(coarse, t, side="right") - 1, len(coarse) - 2)
+    before = known[j] - np.linalg.norm(positions - positions[coarse[j]], axis=2)
+    after = known[j + 1] - np.linalg.norm(positions - positions[coarse[j + 1]], axis=2)
+    todo = np.maximum(before, after) < best
+    todo[coarse] = False
+    if todo.any():
+        ts, drones = np.nonzero(todo)
+        found = geometry.min_clearance(positions[ts, drones], obs)
+        np.minimum.at(best, drones, found)
+    return best
 
 
 def _min_separation(positions: FloatArray) -> float:
-    n = positions.shape[1]
-    if n < 2:
-        return float("inf")
-    i, k = np.triu_indices(n, 1)
-    return float(np.linalg.norm(positions[:, i] - positions[:, k], axis=2).min())
+    """The least distance between two drones over a whole trajectory (steps, n, 3)."""
+    return float(geometry.min_separations(positions).min(initial=np.inf))

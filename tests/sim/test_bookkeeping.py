@@ -11,13 +11,21 @@ alone, the strided steps alone would each give a different answer on it.
 
 from __future__ import annotations
 
+import importlib
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 
 from apf_mav.core import geometry
 from apf_mav.core.geometry import FloatArray, Obstacles
+from apf_mav.mission import Mission
+from apf_mav.sim import simulate, simulate_batch
+from tests.support.paths import MISSIONS
+
+# ``apf_mav.sim.simulate`` the attribute is the function; the module holds the helpers.
+sim_module = importlib.import_module("apf_mav.sim.simulate")
 
 SEED = 1234
 
@@ -32,6 +40,13 @@ def dense_min_clearance(points: FloatArray, obs: Obstacles) -> FloatArray:
         return np.full(len(points), np.inf)
     table: FloatArray = geometry.clearances(points, obs).min(axis=1)
     return table
+
+
+def dense_trajectory_clearance(positions: FloatArray, obs: Obstacles) -> FloatArray:
+    steps, n, _ = positions.shape
+    every = dense_min_clearance(positions.reshape(-1, 3), obs)
+    per_drone: FloatArray = every.reshape(steps, n).min(axis=0)
+    return per_drone
 
 
 def dense_separations(frames: FloatArray) -> FloatArray:
@@ -211,3 +226,118 @@ def test_separations_of_one_drone_and_of_no_frames() -> None:
     frames = swarm(np.random.default_rng(SEED), 5, 100, 100.0, 1.0)
     frames[:, 7] = frames[:, 3]  # two drones in one place
     np.testing.assert_array_equal(geometry.min_separations(frames), 0.0)
+
+
+# ----------------------------------------------------------------------------------------
+# Trajectory clearance (strided bounds, then the steps that could lower a minimum)
+
+
+def trajectories(
+    rng: np.random.Generator, obs: Obstacles, steps: int, n: int, side: float
+) -> FloatArray:
+    """(steps, n, 3): straight flights at 0.5 m per step across the field, through and over
+    obstacles, some from below z = 0."""
+    start = np.column_stack((rng.uniform(0, side, (n, 2)), rng.uniform(-10.0, 70.0, n)))
+    heading = rng.normal(size=(n, 3)) * np.array([1.0, 1.0, 0.1])
+    heading /= np.linalg.norm(heading, axis=1, keepdims=True)
+    t = np.arange(steps)[:, None, None]
+    path: FloatArray = start + 0.5 * t * heading
+    return path
+
+
+@pytest.mark.parametrize(
+    ("m", "steps", "n"), [(300, 400, 40), (300, 12, 40), (6, 300, 6), (0, 50, 3), (50, 17, 5)]
+)
+def test_trajectory_clearance_equals_every_step(m: int, steps: int, n: int) -> None:
+    rng = np.random.default_rng(SEED + m + steps)
+    side = max(30.0, math.sqrt(m * 100.0))
+    obs = random_field(rng, m, side) if m else Obstacles.empty()
+    positions = trajectories(rng, obs, steps, n, side)
+    want = dense_trajectory_clearance(positions, obs)
+    got = sim_module._trajectory_clearance(positions, obs)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    if m and steps > 2 * sim_module.CLEARANCE_STRIDE:
+        assert (want < 0).any()  # some flights go through an obstacle
+        # Some drone's least clearance falls between the strided steps.
+        strided = positions[:: sim_module.CLEARANCE_STRIDE]
+        assert (dense_trajectory_clearance(strided, obs) > want + 1e-9).any()
+
+
+# ----------------------------------------------------------------------------------------
+# End to end: simulate reports what the all-pairs bookkeeping would
+
+
+def field_mission(seed: int, n: int, m: int, travel: float = 60.0) -> dict[str, Any]:
+    """One leader and n − 1 followers starting on their slots among m obstacles."""
+    rng = np.random.default_rng(seed)
+    side = math.sqrt(m * 100.0)
+    obs = random_field(rng, m, side)
+    X = np.column_stack((rng.uniform(0, side, (n, 2)), rng.uniform(5.0, 40.0, n)))
+    while True:
+        goal = X[0] + np.array([travel, 0.0, 0.0])
+        bad = geometry.min_clearance(X, obs) < 1.0
+        bad[0] |= geometry.min_clearance(goal[None], obs)[0] < 1.0
+        if not bad.any():
+            break
+        X[bad] = np.column_stack(
+            (rng.uniform(0, side, (int(bad.sum()), 2)), rng.uniform(5.0, 40.0, int(bad.sum())))
+        )
+    vehicles: list[dict[str, Any]] = [
+        {"id": "leader", "role": "leader", "start": X[0].tolist(), "system_id": 1}
+    ]
+    vehicles += [
+        {
+            "id": f"f{i}",
+            "role": "follower",
+            "start": X[i].tolist(),
+            "slot": {"offset": (X[i] - X[0]).tolist()},
+            "system_id": i + 1,
+        }
+        for i in range(1, n)
+    ]
+    obstacles = [
+        {
+            "type": "cone" if obs.is_cone[j] else "cylinder",
+            "center": obs.center[j].tolist(),
+            "radius": float(obs.radius[j]),
+            "height": float(obs.height[j]),
+        }
+        for j in range(m)
+    ]
+    return {
+        "version": 1,
+        "name": f"field-{seed}",
+        "ground": None,
+        "goal": goal.tolist(),
+        "vehicles": vehicles,
+        "obstacles": obstacles,
+    }
+
+
+def assert_bookkeeping_exact(result: Any, mission: Mission) -> None:
+    obs = Obstacles.from_specs(mission.obstacles)
+    per_drone = dense_trajectory_clearance(result.positions, obs)
+    np.testing.assert_allclose(result.clearance_per_drone, per_drone, rtol=1e-12, atol=1e-12)
+    assert result.min_obstacle_clearance == pytest.approx(per_drone.min(), rel=1e-12)
+    sep = dense_separations(result.positions).min()
+    assert result.min_separation == pytest.approx(sep, rel=1e-12)
+
+
+def test_simulate_of_a_large_field_reports_the_all_pairs_figures() -> None:
+    mission = Mission.from_dict(field_mission(SEED, 80, 200))
+    result = simulate(mission, max_steps=60)
+    assert result.steps > 2 * sim_module.CLEARANCE_STRIDE
+    assert_bookkeeping_exact(result, mission)
+
+
+def test_simulate_of_the_paper_formation_reports_the_all_pairs_figures() -> None:
+    mission = Mission.from_yaml(MISSIONS / "paper_formation.yaml")
+    result = simulate(mission)
+    assert result.outcome == "reached"
+    assert_bookkeeping_exact(result, mission)
+
+
+def test_batch_bookkeeping_uses_each_missions_own_obstacles() -> None:
+    missions = [Mission.from_dict(field_mission(SEED + s, 70, 120)) for s in range(2)]
+    for result, mission in zip(simulate_batch(missions, max_steps=30), missions, strict=True):
+        assert_bookkeeping_exact(result, mission)
