@@ -40,6 +40,9 @@ TRAP_DISTANCE = 0.5
 #: earliest trapped step ends the run; the steps simulated past it are discarded).
 TRAP_BATCH = 64
 
+#: Steps of history (positions, goal distances) allocated at first; doubled when full.
+HISTORY_ROWS = 1024
+
 
 @dataclass(frozen=True)
 class SimResult:
@@ -126,8 +129,10 @@ def simulate_batch(
     X = np.concatenate([m.starts for m in missions]).astype(float)
     n = len(X)
     obs, index, radius = planner.obstacles, planner.index, cfg.vehicle_radius
-    positions = np.empty((horizon + 1, n, 3))
-    goal_distance = np.empty((horizon + 1, n))
+    # The history grows as the run goes: most runs end long before the horizon.
+    rows = min(horizon + 1, HISTORY_ROWS)
+    positions = np.empty((rows, n, 3))
+    goal_distance = np.empty((rows, n))
     positions[0] = X
     state = planner.initial_state()
     n_groups = len(missions)
@@ -212,6 +217,9 @@ def simulate_batch(
         X = X + disp
         budget -= float(np.sqrt(np.einsum("ij,ij->i", disp, disp).max()))
         step += 1
+        if step == len(positions):
+            positions = _grown(positions, horizon + 1)
+            goal_distance = _grown(goal_distance, horizon + 1)
         positions[step] = X
 
     results = []
@@ -242,6 +250,13 @@ def simulate_batch(
             )
         )
     return results
+
+
+def _grown(history: FloatArray, cap: int) -> FloatArray:
+    """``history`` with room for twice as many steps (at most ``cap``), its rows kept."""
+    out = np.empty((min(2 * len(history), cap), *history.shape[1:]))
+    out[: len(history)] = history
+    return out
 
 
 def _local(

@@ -341,3 +341,14 @@ def test_batch_bookkeeping_uses_each_missions_own_obstacles() -> None:
     missions = [Mission.from_dict(field_mission(SEED + s, 70, 120)) for s in range(2)]
     for result, mission in zip(simulate_batch(missions, max_steps=30), missions, strict=True):
         assert_bookkeeping_exact(result, mission)
+
+
+def test_the_history_grows_without_changing_the_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    mission = Mission.from_yaml(MISSIONS / "paper_formation.yaml")
+    whole = simulate(mission, max_steps=300)
+    monkeypatch.setattr(sim_module, "HISTORY_ROWS", 7)
+    grown = simulate(mission, max_steps=300)
+    assert grown.steps == whole.steps
+    np.testing.assert_array_equal(grown.positions, whole.positions)
+    np.testing.assert_array_equal(grown.goal_distance, whole.goal_distance)
+    assert grown.outcome == whole.outcome
