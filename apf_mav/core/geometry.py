@@ -323,6 +323,32 @@ def clearance(
     return dist, normal
 
 
+def clearance_distance(
+    points: FloatArray, obs: Obstacles, pi: IntArray, pj: IntArray
+) -> FloatArray:
+    """(P,) the ``dist`` of :func:`clearance` alone, the same values at a third of the cost.
+
+    For tables and minima, which need no normal.
+    """
+    g = pair_geometry(points, obs, pi, pj)
+    dz, rxy = g.dz, g.rho_xy
+    side = rxy - obs.radius[pj]
+    # Cylinder: below the top the side, or inside the nearer of side and top; above the top
+    # straight down onto the cap, or onto the rim edge.
+    dist: FloatArray = np.where(
+        dz <= 0, np.where(side < 0, np.maximum(side, dz), side), np.hypot(np.maximum(side, 0.0), dz)
+    )
+    cone = np.flatnonzero(obs.is_cone[pj])
+    if len(cone):
+        dzc, rc = dz[cone], rxy[cone]
+        k = obs.radius[pj[cone]] / obs.height[pj[cone]]
+        s = np.sqrt(1.0 + k * k)
+        # The apex, or the slanted side (where the foot along the generator is below it).
+        apex = (rc * k - dzc) / s <= 0
+        dist[cone] = np.where(apex, np.hypot(rc, dzc), (rc + k * dzc) / s)
+    return dist
+
+
 #: Groups (independent problems planned in one batch, e.g. evaluation trials) are moved this
 #: far apart along x in the neighbour search only, so no pair crosses groups. The geometry
 #: itself is always computed in the true coordinates.
@@ -492,8 +518,7 @@ def clearances(points: FloatArray, obs: Obstacles) -> FloatArray:
     for s in range(0, k, size):
         pts = points[s : s + size]
         pi, pj = dense_pairs(len(pts), m)
-        dist, _ = clearance(pts, obs, pi, pj)
-        out[s : s + size] = dist.reshape(len(pts), m)
+        out[s : s + size] = clearance_distance(pts, obs, pi, pj).reshape(len(pts), m)
     return out
 
 
@@ -540,8 +565,7 @@ def pruned_min_clearance(points: FloatArray, obs: Obstacles) -> FloatArray:
     axis_dist, near = tree.query(xy, k=nearest)
     axis_dist = axis_dist.reshape(k, nearest)
     pi = np.repeat(np.arange(k), nearest)
-    dist, _ = clearance(points, obs, pi, near.reshape(-1))
-    best[:] = dist.reshape(k, nearest).min(axis=1)
+    best[:] = clearance_distance(points, obs, pi, near.reshape(-1)).reshape(k, nearest).min(axis=1)
     if nearest == m:
         return best
     reach = obs.widest_at_or_below(points[:, 2]) + np.maximum(best, 0.0) * float(obs.slant.max())
@@ -555,6 +579,5 @@ def pruned_min_clearance(points: FloatArray, obs: Obstacles) -> FloatArray:
     total = int(counts.sum())
     pj = np.fromiter((j for h in hits for j in h), dtype=np.intp, count=total)
     pi = np.repeat(open_, counts)
-    dist, _ = clearance(points, obs, pi, pj)
-    np.minimum.at(best, pi, dist)
+    np.minimum.at(best, pi, clearance_distance(points, obs, pi, pj))
     return best

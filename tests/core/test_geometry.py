@@ -100,6 +100,23 @@ def test_clearance_matches_reference_on_dense_batch() -> None:
     assert n_inside > 5  # the batch exercises the inside branch too
 
 
+def test_clearance_distance_is_the_distance_of_clearance() -> None:
+    """The normal-free distance gives exactly clearance's dist, branch by branch."""
+    rng = np.random.default_rng(SEED)
+    obs = mixed_obstacles(rng, 12)
+    points = np.vstack([batch(rng, 40), near_batch(rng, obs, 20)])
+    o = to_obstacles(obs)
+    pi, pj = geometry.dense_pairs(len(points), len(obs))
+    dist, _ = geometry.clearance(points, o, pi, pj)
+    got = geometry.clearance_distance(points, o, pi, pj)
+    np.testing.assert_array_equal(got, dist)
+    g = geometry.pair_geometry(points, o, pi, pj)
+    above, inside = g.dz > 0, dist < 0
+    for cone in (False, True):
+        kind = o.is_cone[pj] == cone
+        assert (kind & above).sum() > 10 and (kind & inside).sum() > 10 and (kind & ~above).any()
+
+
 def test_min_clearance_is_minimum_over_obstacles() -> None:
     rng = np.random.default_rng(SEED)
     obs = mixed_obstacles(rng, 7)

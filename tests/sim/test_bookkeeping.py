@@ -35,10 +35,12 @@ SEED = 1234
 
 
 def dense_min_clearance(points: FloatArray, obs: Obstacles) -> FloatArray:
-    """(k,) min over every obstacle of the true clearance, from the full (k, m) table."""
+    """(k,) min over every obstacle of :func:`geometry.clearance`, every pair computed."""
     if not len(obs):
         return np.full(len(points), np.inf)
-    table: FloatArray = geometry.clearances(points, obs).min(axis=1)
+    pi, pj = geometry.dense_pairs(len(points), len(obs))
+    dist, _ = geometry.clearance(points, obs, pi, pj)
+    table: FloatArray = dist.reshape(len(points), len(obs)).min(axis=1)
     return table
 
 
