@@ -1,13 +1,19 @@
-"""Planner speed: one ``Planner.step`` for 6×6, 100×1000 and 1000×1000 (drones × obstacles)
-and the full paper-formation simulation, each against a straightforward per-drone
-Python-loop implementation of the same forces, run in the same process.
+"""Planner speed: one ``Planner.step`` for 6×6, 100×1000, 1000×1000 and 1000×10000
+(drones × obstacles) and the full paper-formation simulation, each against a straightforward
+per-drone Python-loop implementation of the same forces, run in the same process; and the
+simulator's time per step at scale against the planner step alone on the same positions.
 
     python benchmarks/bench_planner.py [--quick]
 
-Targets: 6 × 6 ≤ 100 µs, 100 × 1000 ≤ 3 ms per step, paper formation ≤ 0.2 s.
+Targets: 6 × 6 ≤ 100 µs, 100 × 1000 ≤ 3 ms per step, paper formation ≤ 0.2 s, and
+``simulate`` per step at 100 × 1000 ≤ 1.5 × the planner step inside it.
 The loop baseline computes only the paper's forces (attraction, improved repulsion,
 inter-drone repulsion) with no detector, escape or fix, so the ratio understates the work
 the vectorised step does.
+
+A mission has at most 254 vehicles (MAVLink system ids), so the simulator at 1000 drones
+is ``simulate_batch`` of ten 100-drone missions, each on its own field of 1000 obstacles:
+10 000 obstacles in all, each drone seeing its mission's 1000.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from apf_mav.core.geometry import FloatArray, Obstacles, min_clearance
 from apf_mav.mission import Mission
 from apf_mav.planner import FleetState, Planner
 from apf_mav.planner.config import PlannerConfig
-from apf_mav.sim.simulate import simulate
+from apf_mav.sim.simulate import simulate, simulate_batch
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -99,11 +105,56 @@ def field(n: int, m: int, seed: int = 7) -> tuple[Obstacles, FloatArray, FloatAr
     return obs, X, T
 
 
-def timed(fn: Callable[[], object], repeat: int, budget: float = 2.0) -> float:
-    """Best-of-3 mean seconds per call of ``fn`` (repeat calls per round, capped by budget)."""
-    fn()
+def field_mission(n: int, m: int, seed: int = 7, travel: float = 60.0) -> Mission:
+    """A leader and n − 1 followers among the m obstacles of :func:`field`, each follower
+    starting on its slot (its offset from the leader's start), the goal ``travel`` metres
+    on along x: the simulator's workload at scale."""
+    obs, X, _ = field(n, m, seed)
+    goal = X[0] + np.array([travel, 0.0, 0.0])
+    while min_clearance(goal[None], obs)[0] < 1.0:
+        goal[0] += 1.0
+    vehicles: list[dict[str, object]] = [
+        {"id": "leader", "role": "leader", "start": X[0].tolist(), "system_id": 1}
+    ]
+    vehicles += [
+        {
+            "id": f"f{i}",
+            "role": "follower",
+            "start": X[i].tolist(),
+            "slot": {"offset": (X[i] - X[0]).tolist()},
+            "system_id": i + 1,
+        }
+        for i in range(1, n)
+    ]
+    obstacles = [
+        {
+            "type": "cone" if obs.is_cone[j] else "cylinder",
+            "center": obs.center[j].tolist(),
+            "radius": float(obs.radius[j]),
+            "height": float(obs.height[j]),
+        }
+        for j in range(m)
+    ]
+    return Mission.from_dict(
+        {
+            "version": 1,
+            "name": f"field-{n}x{m}-{seed}",
+            "ground": None,
+            "goal": goal.tolist(),
+            "vehicles": vehicles,
+            "obstacles": obstacles,
+        },
+        source=f"<field {n} x {m}>",
+    )
+
+
+def timed(fn: Callable[[], object], repeat: int, budget: float = 2.0, rounds: int = 3) -> float:
+    """Best-of-``rounds`` mean seconds per call of ``fn`` (repeat calls per round, capped by
+    budget), after one warm-up call when there are several rounds."""
+    if rounds > 1:
+        fn()
     best = math.inf
-    for _ in range(3):
+    for _ in range(rounds):
         t0 = time.perf_counter()
         count = 0
         while count < repeat and (count == 0 or time.perf_counter() - t0 < budget):
@@ -113,7 +164,9 @@ def timed(fn: Callable[[], object], repeat: int, budget: float = 2.0) -> float:
     return best
 
 
-def bench_step(n: int, m: int, method: str, repeat: int) -> tuple[float, float]:
+def bench_step(
+    n: int, m: int, method: str, repeat: int, loop_rounds: int = 3
+) -> tuple[float, float]:
     obs, X, T = field(n, m)
     cfg = PlannerConfig.model_validate({"method": method})
     # Every drone is a leader of its own: explicit targets, the same work per drone.
@@ -121,8 +174,42 @@ def bench_step(n: int, m: int, method: str, repeat: int) -> tuple[float, float]:
     state = planner.initial_state()
     fleet = FleetState(X, targets=T)
     vec = timed(lambda: planner.step(fleet, state), repeat)
-    loop = timed(lambda: loop_step(cfg, obs, X, T), max(1, repeat // 50), budget=3.0)
+    loop = timed(
+        lambda: loop_step(cfg, obs, X, T), max(1, repeat // 50), budget=3.0, rounds=loop_rounds
+    )
     return vec, loop
+
+
+def bench_simulate(missions: list[Mission], steps: int) -> tuple[float, float, float, int, str]:
+    """``simulate_batch`` seconds per step (its set-up and outcome bookkeeping included),
+    the planner step alone on the same positions from the same state, the planner's set-up
+    (part of the first), the steps simulated and the outcomes."""
+    results = simulate_batch(missions, max_steps=steps)
+    taken = max(r.steps for r in results) + 1  # the planner steps simulate ran
+    sim = timed(lambda: simulate_batch(missions, max_steps=steps), 1, budget=5.0) / taken
+
+    def build() -> Planner:
+        return Planner.from_mission(missions[0]) if len(missions) == 1 else Planner.batch(missions)
+
+    setup = timed(build, 1, budget=5.0)
+    planner = build()
+    # Every mission's positions at every step (a finished one holds its last).
+    frames = np.concatenate(
+        [
+            np.concatenate((r.positions, np.repeat(r.positions[-1:], taken - len(r.positions), 0)))
+            for r in results
+        ],
+        axis=1,
+    )
+
+    def run() -> None:
+        state = planner.initial_state()
+        for x in frames:
+            _, state = planner.step(FleetState(x), state)
+
+    plan = timed(run, 1, budget=5.0) / taken
+    outcomes = sorted({r.outcome for r in results})
+    return sim, plan, setup, taken - 1, "/".join(outcomes)
 
 
 def bench_flight_steps(mission: Mission, method: str) -> tuple[float, float, int]:
@@ -157,17 +244,20 @@ def main() -> None:
     for method in ("paper", "robust"):
         vec, loop, steps = bench_flight_steps(mission, method)
         print(
-            f"step    6 ×    6 {method:11s}      {vec * 1e6:9.0f} µs {loop * 1e6:9.0f} µs "
+            f"step    6 ×     6 {method:10s}      {vec * 1e6:9.0f} µs {loop * 1e6:9.0f} µs "
             f"{loop / vec:8.1f}×  ≤ 100 µs{' ok' if vec <= 100e-6 else ' MISSED'}"
             f"  (mean over the {steps} steps of the paper formation)"
         )
-    for n, m, target in ((6, 6, None), (100, 1000, 3e-3), (1000, 1000, None)):
+    for n, m, target in ((6, 6, None), (100, 1000, 3e-3), (1000, 1000, None), (1000, 10000, None)):
         for method in ("paper", "robust"):
-            vec, loop = bench_step(n, m, method, reps if n < 1000 else max(5, reps // 100))
+            big = n * m >= 10**7
+            vec, loop = bench_step(
+                n, m, method, reps if n < 1000 else max(5, reps // 100), 1 if big else 3
+            )
             goal = f"≤ {target * 1e6:.0f} µs" if target else ""
             ok = "" if target is None else (" ok" if vec <= target else " MISSED")
             print(
-                f"step {n:4d} × {m:4d} {method:11s}      {vec * 1e6:9.0f} µs {loop * 1e6:9.0f} µs "
+                f"step {n:4d} × {m:5d} {method:10s}      {vec * 1e6:9.0f} µs {loop * 1e6:9.0f} µs "
                 f"{loop / vec:8.1f}×  {goal}{ok}" + ("  (random field, one step)" if n == 6 else "")
             )
     for method in ("paper", "robust"):
@@ -187,6 +277,24 @@ def main() -> None:
             f"{sim * 1e3:7.0f} ms {loop * 1e3:9.0f} ms {loop / sim:8.1f}×  ≤ 200 ms"
             f"{' ok' if sim <= 0.2 else ' MISSED'}"
         )
+    print(f"\n{'case':34s} {'simulate':>12s} {'planner':>12s} {'ratio':>9s}  target")
+    sim, plan, setup, steps, outcome = bench_simulate(
+        [field_mission(100, 1000)], 150 if args.quick else 400
+    )
+    print(
+        f"simulate 100 × 1000 per step        {sim * 1e6:9.0f} µs {plan * 1e6:9.0f} µs "
+        f"{sim / plan:8.2f}×  ≤ 1.5×{' ok' if sim <= 1.5 * plan else ' MISSED'}"
+        f"  ({steps} steps, {outcome}; 1 leader + 99 followers, robust; "
+        f"set-up {setup * 1e3:.0f} ms in all)"
+    )
+    tiles = [field_mission(100, 1000, seed=7 + k) for k in range(10)]
+    sim, plan, setup, steps, outcome = bench_simulate(tiles, 40 if args.quick else 100)
+    print(
+        f"simulate 1000 × 10000 per step      {sim * 1e6:9.0f} µs {plan * 1e6:9.0f} µs "
+        f"{sim / plan:8.2f}×  "
+        f"  ({steps} steps, {outcome}; simulate_batch of 10 × (100 × 1000); "
+        f"set-up {setup * 1e3:.0f} ms in all)"
+    )
 
 
 if __name__ == "__main__":
