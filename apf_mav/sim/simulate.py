@@ -334,10 +334,10 @@ def _trajectory_clearance(positions: FloatArray, obs: geometry.Obstacles) -> Flo
     steps, n, _ = positions.shape
     if not len(obs):
         return np.full(n, np.inf)
-    if steps <= 2 * CLEARANCE_STRIDE:
+    if steps <= 2 * CLEARANCE_STRIDE:  # too short for strides to pay
         every = geometry.min_clearance(positions.reshape(-1, 3), obs)
-        dense: FloatArray = every.reshape(steps, n).min(axis=0)
-        return dense
+        per_drone: FloatArray = every.reshape(steps, n).min(axis=0)
+        return per_drone
     coarse = np.unique(np.append(np.arange(0, steps, CLEARANCE_STRIDE), steps - 1))
     known = geometry.min_clearance(positions[coarse].reshape(-1, 3), obs).reshape(-1, n)
     best: FloatArray = known.min(axis=0)
