@@ -34,6 +34,7 @@ from apf_mav.cli.common import (
     EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_TERMINATED,
+    check_image,
     check_writable,
     console,
     escape,
@@ -77,6 +78,11 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--methods", help="comma-separated subset of traditional,paper,robust")
     p.add_argument("--json", metavar="FILE", help="write every run and the table as JSON")
+    p.add_argument(
+        "--plot",
+        metavar="FILE.png",
+        help="draw success rates with their intervals, path and step ratios per row and method",
+    )
     p.add_argument(
         "--ablation",
         action="store_true",
@@ -329,6 +335,8 @@ def run(args: argparse.Namespace, out: Console) -> int:
     # Every argument before any work, not after minutes of it.
     if args.json:
         check_writable(args.json, "--json")
+    if args.plot:
+        check_image(args.plot, "--plot")
     rows = names(args.rows, ev.ROWS, "--rows", "row")
     methods = names(args.methods, METHODS, "--methods", "method")
     stop = _Stop(out)
@@ -372,9 +380,20 @@ def _evaluate(
         _print_tables(args, out, cells, rows, methods, elapsed, stopped)
     if args.json:
         _write_json(args, cells, trials, elapsed, stopped)
+    if args.plot and cells:
+        from apf_mav.cli.plots import plot_evaluation
+
+        what = "partial, " if stopped is not None else ""
+        title = f"{args.trials} trials per cell ({what}seed {args.seed})"
+        # with --ablation, the opt-in fixes switched on too: what robust could become
+        drawn = methods + ([a for a in ev.ABLATIONS if "+" in a] if args.ablation else [])
+        with writing(args.plot, "--plot"):
+            plot_evaluation(cells, rows, drawn, args.plot, title=title)
     if stopped is None:
         if args.json:
             out.print(f"results written to {escape(args.json)}")
+        if args.plot:
+            out.print(f"plot written to {escape(args.plot)}")
         return EXIT_OK
     kept = ["partial results above" if cells else "nothing finished"]
     if args.json:

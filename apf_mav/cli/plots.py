@@ -1,6 +1,7 @@
 """Plots (matplotlib, headless Agg): a simulation's 3-D paths with the obstacles and ρ_g
 over time (``plan --plot``); a replayed flight's paths, clearance, separation, formation
-error, speed and altitude (``replay --plot``)."""
+error, speed and altitude (``replay --plot``); an evaluation's success rates, path and
+step ratios per row and method (``evaluate --plot``)."""
 
 from __future__ import annotations
 
@@ -20,13 +21,24 @@ from apf_mav.logs.replay import ReplaySummary
 
 if TYPE_CHECKING:
     from apf_mav.mission import Mission, Obstacle
+    from apf_mav.sim.evaluate import Cell
     from apf_mav.sim.simulate import SimResult
 
 
-def _obstacle_surface(ax: Any, obstacle: Obstacle, z_low: float) -> None:
-    theta = np.linspace(0, 2 * np.pi, 40)
+#: Above this many obstacles a scene is a forest: its obstacles are drawn lighter, coarser and
+#: cut a little above the highest path, so that the paths stay readable among them.
+FOREST_OBSTACLES = 20
+#: How far above the highest path a forest's obstacles are drawn (m).
+FOREST_CUT = 3.0
+
+
+def _obstacle_surface(
+    ax: Any, obstacle: Obstacle, z_low: float, *, z_high: float = np.inf, forest: bool = False
+) -> None:
+    theta = np.linspace(0, 2 * np.pi, 16 if forest else 40)
     h = obstacle.height
-    z = np.linspace(min(z_low, h), h, 12)
+    top = min(h, z_high)
+    z = np.linspace(min(z_low, top), top, 4 if forest else 12)
     if obstacle.type == "cylinder":
         r = np.full_like(z, obstacle.radius)
         colour = "tab:gray"
@@ -37,8 +49,9 @@ def _obstacle_surface(ax: Any, obstacle: Obstacle, z_low: float) -> None:
     rr = np.broadcast_to(r[:, None], tt.shape)
     cx, cy = obstacle.center
     ax.plot_surface(
-        cx + rr * np.cos(tt), cy + rr * np.sin(tt), zz, color=colour, alpha=0.25, linewidth=0
-    )
+        cx + rr * np.cos(tt), cy + rr * np.sin(tt), zz, color=colour,
+        alpha=0.08 if forest else 0.25, linewidth=0, zorder=1,
+    )  # fmt: skip
 
 
 #: Line styles cycled over the vehicles, so that paths on top of each other (followers
@@ -77,15 +90,22 @@ def draw_scene(
     z_low = float(np.nanmin(paths[..., 2])) if paths.size else 0.0
     if mission.ground is not None:
         z_low = max(min(z_low, mission.ground), mission.ground)
+    forest = len(mission.obstacles) > FOREST_OBSTACLES
+    z_high = float(np.nanmax(paths[..., 2])) + FOREST_CUT if forest and paths.size else np.inf
+    # Paths over the obstacles: matplotlib's own depth order hides them in a forest.
+    ax.computed_zorder = False
     for obstacle in mission.obstacles:
-        _obstacle_surface(ax, obstacle, z_low)
+        _obstacle_surface(ax, obstacle, z_low, z_high=z_high, forest=forest)
     every = max(1, len(paths) // 12)
     for i, label in enumerate(labels):
-        ax.plot(paths[:, i, 0], paths[:, i, 1], paths[:, i, 2], lw=1.2, label=label,
-                markevery=(i % every, every), marker=styles[i]["marker"], markersize=3,
-                **_line(styles[i]))  # fmt: skip
+        ax.plot(paths[:, i, 0], paths[:, i, 1], paths[:, i, 2], lw=1.6 if forest else 1.2,
+                label=label, markevery=(i % every, every), marker=styles[i]["marker"],
+                markersize=3, zorder=10, **_line(styles[i]))  # fmt: skip
     goal = mission.goal_array
-    ax.scatter(*goal, marker="*", s=120, color="red", label="goal")
+    ax.scatter(*goal, marker="*", s=120, color="red", label="goal", zorder=11)
+    if forest:
+        ax.text2D(0.02, 0.02, f"obstacles cut {FOREST_CUT:g} m above the highest path",
+                  transform=ax.transAxes, fontsize=7, color="0.4")  # fmt: skip
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")
     ax.set_zlabel("z up (m)")
@@ -104,8 +124,12 @@ def draw_top_view(
     for obstacle in mission.obstacles:
         colour = "tab:gray" if obstacle.type == "cylinder" else "tab:brown"
         ax.add_patch(
-            Circle(obstacle.center, obstacle.radius, color=colour, alpha=0.2, linewidth=0)
+            Circle(obstacle.center, obstacle.radius, facecolor=colour, alpha=0.2, linewidth=0)
         )
+        ax.add_patch(  # its outline: a disc stays a disc however light
+            Circle(obstacle.center, obstacle.radius, fill=False, edgecolor=colour, alpha=0.5,
+                   linewidth=0.5)
+        )  # fmt: skip
     every = max(1, len(paths) // 12)
     for i, label in enumerate(labels):
         ax.plot(paths[:, i, 0], paths[:, i, 1], lw=1.0, label=label, marker=styles[i]["marker"],
@@ -120,7 +144,7 @@ def draw_top_view(
 def simulation_figure(mission: Mission, result: SimResult) -> Any:
     """The 3-D paths with the obstacles, a top view, and each drone's distance to its
     target per step; one colour and line style per vehicle in every panel."""
-    fig = plt.figure(figsize=(17, 6))
+    fig = plt.figure(figsize=(18, 6.2))
     labels = [v.id for v in mission.vehicles]
     styles = vehicle_styles(len(labels))
     ax3 = fig.add_subplot(1, 3, 1, projection="3d")
@@ -323,3 +347,69 @@ def plot_replay(summary: ReplaySummary, mission: Mission | None, path: str | Pat
 
 
 # --- CLI ----------------------------------------------------------------------------------
+
+
+def evaluation_figure(
+    cells: dict[tuple[str, str], Cell],
+    rows: list[str],
+    methods: list[str],
+    *,
+    title: str,
+    baseline: str = "traditional",
+) -> matplotlib.figure.Figure:
+    """``evaluate --plot``: per row and method, the success rate with its 95 % Wilson
+    interval, the leader's path over its straight line (mean of successes), and the steps
+    to formation-at-goal over ``baseline``'s on the layouts both reached."""
+    fig = matplotlib.figure.Figure(figsize=(max(9.0, 1.6 * len(rows) + 4.0), 9.0))
+    axes = fig.subplots(3, 1, sharex=True)
+    x = np.arange(len(rows))
+    width = 0.8 / max(len(methods), 1)
+    colours = matplotlib.colormaps["tab10"]
+    for k, method in enumerate(methods):
+        at = x - 0.4 + width * (k + 0.5)
+        found = [cells.get((row, method)) for row in rows]
+        rate = np.array([np.nan if c is None else 100 * c.rate for c in found])
+        lo = np.array([np.nan if c is None else 100 * c.interval[0] for c in found])
+        hi = np.array([np.nan if c is None else 100 * c.interval[1] for c in found])
+        style = {"color": colours(k), "label": method}
+        axes[0].bar(at, rate, width * 0.9, alpha=0.75, **style)
+        err = np.maximum([rate - lo, hi - rate], 0.0)  # rounding: 100 % has hi − rate ≈ −1e-14
+        axes[0].errorbar(at, rate, yerr=err, fmt="none", ecolor="black",
+                         elinewidth=0.8, capsize=2)  # fmt: skip
+        path = [np.nan if c is None or not c.reached else c.path_ratio for c in found]
+        axes[1].bar(at, np.array(path) - 1.0, width * 0.9, bottom=1.0, alpha=0.75, **style)
+        steps = []
+        for row, c in zip(rows, found, strict=True):
+            base = cells.get((row, baseline))
+            steps.append(np.nan if c is None or base is None else c.steps_against(base))
+        axes[2].bar(at, np.array(steps) - 1.0, width * 0.9, bottom=1.0, alpha=0.75, **style)
+        for row_k, c in enumerate(found):
+            if c is not None and c.collided:
+                axes[0].annotate(f"{c.collided} coll.", (at[row_k], 2.0), ha="center",
+                                 fontsize=7, color="darkred", rotation=90)  # fmt: skip
+    axes[0].set_ylabel("success (%), 95 % interval")
+    axes[0].set_ylim(0, 122)  # room for the legend above the 100 % bars
+    axes[0].set_yticks(range(0, 101, 20))
+    axes[0].set_title(title)
+    axes[0].legend(fontsize=8, ncol=min(len(methods), 6), loc="upper center")
+    axes[1].set_ylabel("leader path / straight line")
+    axes[1].axhline(1.0, color="0.5", lw=0.8)
+    axes[2].set_ylabel(f"steps / {baseline}'s\n(layouts both reached)")
+    axes[2].axhline(1.0, color="0.5", lw=0.8)
+    for ax in axes:
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[2].set_xticks(x, rows)
+    fig.tight_layout()
+    return fig
+
+
+def plot_evaluation(
+    cells: dict[tuple[str, str], Cell],
+    rows: list[str],
+    methods: list[str],
+    path: str | Path,
+    *,
+    title: str,
+) -> None:
+    """:func:`evaluation_figure`, written to ``path``."""
+    evaluation_figure(cells, rows, methods, title=title).savefig(path, dpi=110)

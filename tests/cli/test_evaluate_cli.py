@@ -175,6 +175,24 @@ def test_a_json_path_that_cannot_be_written_is_refused_before_work(
     assert line.endswith(f"directory {tmp_path / 'missing'} does not exist")
 
 
+def test_a_plot_path_that_is_no_image_is_refused_before_work(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    line = refused(capsys, "--plot", str(tmp_path / "table.txt"))
+    assert line.startswith(f"error: --plot {tmp_path / 'table.txt'}: ") and ".png" in line
+
+
+def test_the_plot_is_written_beside_the_table(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    png = tmp_path / "table.png"
+    argv = ["--trials", "2", "--workers", "1", "--rows", "type2", "--plot", str(png)]
+    code, out, err, _ = run(capsys, "evaluate", *argv)
+    assert code == 0, err
+    assert f"plot written to {png}" in out
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into any directory")
 def test_a_json_path_in_an_unwritable_directory_is_refused_before_work(
     capsys: pytest.CaptureFixture[str], tmp_path: Path

@@ -278,3 +278,21 @@ def test_batch_equals_one_by_one_on_evaluation_layouts() -> None:
         s = simulate(m, "robust")
         assert (b.outcome, b.steps) == (s.outcome, s.steps)
         np.testing.assert_allclose(b.positions, s.positions, atol=1e-6)
+
+
+def test_the_shipped_forest_is_the_evaluation_layout_it_says_and_both_methods_cross_it() -> None:
+    from apf_mav.sim.evaluate import layout
+
+    shipped, drawn = load("forest"), layout("forest", 0, 3)  # its header names seed 0, trial 3
+    assert len(shipped.obstacles) == len(drawn.obstacles) == 100
+    for a, b in zip(shipped.obstacles, drawn.obstacles, strict=True):
+        assert a.type == b.type
+        np.testing.assert_allclose([*a.center, a.radius, a.height],
+                                   [*b.center, b.radius, b.height], atol=5e-4)  # fmt: skip
+    np.testing.assert_allclose(shipped.starts, drawn.starts, atol=5e-4)
+    # goal + slot: two rounded figures
+    np.testing.assert_allclose(shipped.final_positions, drawn.final_positions, atol=1e-3)
+    for method in ("traditional", "robust"):
+        r = simulate(shipped, method)
+        assert r.outcome == "reached", (method, r.detail)
+        assert r.min_obstacle_clearance >= shipped.planner.vehicle_radius
