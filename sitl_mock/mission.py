@@ -63,8 +63,8 @@ KNOWN_KEYS: dict[str, tuple[str, ...]] = {
         "u_min", "goal_tolerance", "slot_tolerance", "vehicle_radius", "max_steps",
         "escape_distance", "trap_window", "trap_ratio", "reach_cap", "goal_line_of_sight",
         "progress_detector", "follower_slot_progress", "follower_still_slot",
-        "tangent_escape", "cap_repulsion", "follower_reach_floor", "bounded_reach",
-        "collision_guard",
+        "tangent_escape", "cap_repulsion", "follower_reach_floor", "narrow_slots",
+        "follower_catch_up", "bounded_reach", "collision_guard",
     ),
 }  # fmt: skip
 

@@ -140,6 +140,12 @@ def print_summary(out: Console, result: FlightResult, mock: dict[str, Any] | Non
         f"min obstacle clearance {clr}, min separation {sep}, "
         f"max formation error {result.max_formation_error:.2f} m"
     )
+    if result.formation_stats is not None:
+        mean, p95, worst = result.formation_stats
+        out.print(
+            f"formation error in the mission (followers to their slots, every tick): "
+            f"mean {mean:.2f} m, p95 {p95:.2f} m, max {worst:.2f} m"
+        )
     if mock is not None:
         out.print(
             f"mock referee: {mock.get('collisions', '?')} collision(s), "

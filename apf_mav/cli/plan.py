@@ -76,6 +76,12 @@ def run(args: argparse.Namespace, out: Console) -> int:
         f"max formation error {result.max_formation_error:.3f} m, "
         f"{sum(e.kind == 'trapped' for e in result.events)} trap detection(s)"
     )
+    if result.formation_stats is not None:
+        mean, p95, worst = result.formation_stats
+        out.print(
+            f"formation error on the way (followers to their slots, every step): "
+            f"mean {mean:.2f} m, p95 {p95:.2f} m, max {worst:.2f} m"
+        )
     if args.events:
         for e in result.events:
             who = escape(mission.vehicles[e.drone].id)

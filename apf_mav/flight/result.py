@@ -70,6 +70,8 @@ class FlightResult:
     min_clearance: float
     min_separation: float
     max_formation_error: float
+    # the followers' distance to their slots at every mission tick, pooled: mean, p95, max
+    formation_stats: tuple[float, float, float] | None
     arrival_errors: FloatArray | None
     tlog: Path | None
     final_states: list[VehicleEnd]

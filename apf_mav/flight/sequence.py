@@ -187,6 +187,7 @@ class Flight:
         self.min_clearance = math.inf
         self.min_separation = math.inf
         self.max_formation_error = 0.0
+        self._formation_errors: list[FloatArray] = []  # the followers' at every mission tick
         self.arrival_errors: FloatArray | None = None
         self.ticks = 0
         self._jitter: list[float] = []
@@ -612,8 +613,9 @@ class Flight:
             )
             followers = self.is_follower & self.commanded
             if followers.any():
-                worst = float(self.law.formation_errors(pos)[followers].max())
-                self.max_formation_error = max(self.max_formation_error, worst)
+                errs = self.law.formation_errors(pos)[followers]
+                self._formation_errors.append(errs)
+                self.max_formation_error = max(self.max_formation_error, float(errs.max()))
         else:
             v = self.law.explicit(
                 cmds, pos, self.setpoint, self.period, self.commanded, self.motion
@@ -862,6 +864,7 @@ class Flight:
             min_clearance=self.min_clearance,
             min_separation=self.min_separation,
             max_formation_error=self.max_formation_error,
+            formation_stats=_stats(self._formation_errors),
             arrival_errors=self.arrival_errors,
             tlog=self.tlog.path if self.tlog is not None else None,
             final_states=[
@@ -883,3 +886,9 @@ class Flight:
         )
 
 
+def _stats(samples: list[FloatArray]) -> tuple[float, float, float] | None:
+    """(mean, p95, max) of every sample pooled; None without any."""
+    if not samples:
+        return None
+    pooled = np.concatenate(samples)
+    return float(pooled.mean()), float(np.percentile(pooled, 95)), float(pooled.max())

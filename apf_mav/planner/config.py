@@ -119,6 +119,25 @@ class PlannerConfig(BaseModel):
             "factor uses max(rho_g, rho_0)."
         ),
     )
+    narrow_slots: bool | None = Field(
+        default=None,
+        description=(
+            "A formation that stays a formation: every drone steps d, so a follower that "
+            "detours round an obstacle its slot was dragged past stays behind (5–9 m on the "
+            "shipped formation). Each follower's slot is pulled in along its offset to the "
+            "widest of 1, 0.75, 0.5, 0.25 whose way from the leader keeps rho_0/2 from every "
+            "obstacle, and let out at d a step once clear; full slots near the goal."
+        ),
+    )
+    follower_catch_up: bool | None = Field(
+        default=None,
+        description=(
+            "Followers that can never catch up: offline every drone steps d, so a follower "
+            "that fell behind (a detour, a narrowed slot let out) stays behind until the "
+            "leader arrives. Out of its slot a follower steps up to 2 d (from d at "
+            "slot_tolerance to 2 d two metres further), as in flight it flies up to max_speed."
+        ),
+    )
     bounded_reach: bool | None = Field(
         default=False,
         description=(
@@ -162,6 +181,8 @@ class PlannerConfig(BaseModel):
             tangent_escape=pick(self.tangent_escape),
             cap_repulsion=pick(self.cap_repulsion),
             follower_reach_floor=pick(self.follower_reach_floor),
+            narrow_slots=pick(self.narrow_slots),
+            follower_catch_up=pick(self.follower_catch_up),
             bounded_reach=pick(self.bounded_reach),
             collision_guard=pick(self.collision_guard),
         )
@@ -175,6 +196,8 @@ FIX_NAMES: tuple[str, ...] = (
     "tangent_escape",
     "cap_repulsion",
     "follower_reach_floor",
+    "narrow_slots",
+    "follower_catch_up",
     "collision_guard",
 )
 #: Fixes that stay off for every method unless a mission sets them (measured, not yet
@@ -195,5 +218,7 @@ class Switches:
     tangent_escape: bool
     cap_repulsion: bool
     follower_reach_floor: bool
+    narrow_slots: bool
+    follower_catch_up: bool
     bounded_reach: bool
     collision_guard: bool

@@ -79,6 +79,7 @@ class PlannerState:
     positions: FloatArray  # (n, 3) last fresh positions (nan before the first)
     goal_distance: FloatArray  # (n,) ρ_g at the last fresh sample
     targets: FloatArray  # (n, 3) the target (goal or slot) at the last fresh sample
+    slot_scale: FloatArray  # (n,) each follower's share of its horizontal offset (narrow_slots)
     travelled: FloatArray  # (n,) metres flown (fresh samples)
     crumbs: minima.Breadcrumbs
     escape: NDArray[np.intp]  # (n,) minima.NONE / TYPE1 / TYPE2 / TANGENT
@@ -98,6 +99,7 @@ class PlannerState:
             positions=np.full((n, 3), np.nan),
             goal_distance=np.full(n, np.inf),
             targets=np.full((n, 3), np.nan),
+            slot_scale=np.ones(n),
             travelled=np.zeros(n),
             crumbs=minima.Breadcrumbs(n),
             escape=np.zeros(n, dtype=np.intp),

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from apf_mav.core import fields, formation, geometry, minima
 from apf_mav.core.geometry import FloatArray, ObstacleLike, Obstacles, PairIndex
-from apf_mav.planner import escapes, guards
+from apf_mav.planner import escapes, guards, slots
 from apf_mav.planner.config import Method, PlannerConfig, Switches
 from apf_mav.planner.state import Commands, Event, FleetState, PlannerState, Tick
 
@@ -24,6 +24,10 @@ __all__ = ["FORCE_EPS", "Planner", "PlanningProblem"]
 
 #: Forces shorter than this give no direction (the drone holds).
 FORCE_EPS = 1e-12
+#: ``follower_catch_up``: a follower's step grows from d at ``slot_tolerance`` from its slot
+#: to CATCH_UP_MAX × d, CATCH_UP_SPAN metres further out.
+CATCH_UP_MAX = 2.0
+CATCH_UP_SPAN = 2.0
 
 
 class PlanningProblem(Protocol):
@@ -165,14 +169,18 @@ class Planner:
         if X.shape != (n, 3):
             raise ValueError(f"positions must have shape ({n}, 3), got {X.shape}")
         explicit = fleet.targets is not None
+        slot_scale: FloatArray | None = None
         if fleet.targets is not None:
             T = geometry.check_points(fleet.targets, "targets")
             follower = np.zeros(n, dtype=bool)
             tol = np.full(n, cfg.goal_tolerance)
         else:
-            T = self.targets_for(X)
             follower = self.is_follower
             tol = self.tolerance
+            offsets, slot_scale = (
+                self._slot_offsets(X, state) if sw.narrow_slots else (self.offsets, None)
+            )
+            T = formation.targets(X, self.goals, offsets, self.leader_of)
         fresh = self._all_fresh if fleet.fresh is None else fleet.fresh
         events: list[Event] = []
 
@@ -321,6 +329,12 @@ class Planner:
         direction = f_all / np.where(moving, norm, 1.0)[:, None]
         direction[~moving] = 0.0
         step_length = np.minimum(cfg.step, rho_g)
+        if sw.follower_catch_up and not explicit and follower.any():
+            # Out of its slot, in the open, a follower steps up to CATCH_UP_MAX × d, as in
+            # flight it flies up to max_speed (2 × cruise_speed by default) to catch up.
+            behind = np.clip(1.0 + (rho_g - cfg.slot_tolerance) / CATCH_UP_SPAN, 1.0, CATCH_UP_MAX)
+            catch = follower & (n_active == 0)
+            step_length = np.where(catch, np.minimum(cfg.step * behind, rho_g), step_length)
         if sw.collision_guard:
             direction = guards.collision_guard(
                 X,
@@ -357,5 +371,40 @@ class Planner:
             escape=new.escape.copy(),
             events=tuple(events),
         )
+        if slot_scale is not None:
+            new.slot_scale = slot_scale
         new._owned.clear()
         return commands, new
+
+    def _slot_offsets(self, X: FloatArray, state: PlannerState) -> tuple[FloatArray, FloatArray]:
+        """``narrow_slots``: each follower's offset this step, its horizontal part pulled in
+        as far as the way to it needs, and that share of it (the next state's
+        ``slot_scale``; 1 for leaders)."""
+        out = self.offsets.copy()
+        scales = np.ones(self.n)
+        follower = self.is_follower
+        if not follower.any():
+            return out, scales
+        idx = np.flatnonzero(follower)
+        lead = self.leader_of[idx]
+        offsets = self.offsets[idx]
+        clear = slots.clear_scales(
+            X[lead],
+            offsets,
+            rho_0=self.config.rho_0,
+            obstacles=self.obstacles,
+            index=self.index,
+            groups=None if self.drone_group is None else self.drone_group[idx],
+            slant_max=self._slant_max,
+        )
+        length = np.maximum(np.linalg.norm(offsets[:, :2], axis=1), FORCE_EPS)
+        # Pulled in at once, let out by one planner step a tick.
+        widest = np.minimum(state.slot_scale[idx] + self.config.step / length, 1.0)
+        spans = np.zeros(self.n)  # per leader: its formation's longest offset
+        np.maximum.at(spans, lead, np.linalg.norm(offsets, axis=1))
+        goals = np.broadcast_to(self.goals, (self.n, 3))
+        home = np.linalg.norm(X[lead] - goals[lead], axis=1) <= slots.SLOT_FULL_WITHIN * spans[lead]
+        scale = np.where(home, widest, np.minimum(clear, widest))
+        scales[idx] = scale
+        out[idx] = slots.narrowed(offsets, scale)
+        return out, scales

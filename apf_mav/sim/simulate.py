@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from apf_mav.core import geometry
+from apf_mav.core import formation, geometry
 from apf_mav.core.geometry import FloatArray, Obstacles
 from apf_mav.planner import Event, FleetState, Planner
 from apf_mav.planner.config import Method
@@ -63,6 +63,8 @@ class SimResult:
     method : the planner method used
     detail : one line on why the run ended
     leader : index of the leader among the drones
+    formation_stats : the followers' distance to their own slots (leader + offset) over
+        every step of the run, pooled: (mean, p95, max), or None without followers
     """
 
     outcome: Outcome
@@ -78,6 +80,7 @@ class SimResult:
     method: Method
     detail: str
     leader: int = 0
+    formation_stats: tuple[float, float, float] | None = None
 
     @property
     def max_formation_error(self) -> float:
@@ -247,6 +250,7 @@ def simulate_batch(
                 method=cfg.method,
                 detail=details[g],
                 leader=m.leader_index,
+                formation_stats=formation_stats(pos, m.slot_offsets, m.leader_index),
             )
         )
     return results
@@ -257,6 +261,17 @@ def _grown(history: FloatArray, cap: int) -> FloatArray:
     out = np.empty((min(2 * len(history), cap), *history.shape[1:]))
     out[: len(history)] = history
     return out
+
+
+def formation_stats(
+    positions: FloatArray, offsets: FloatArray, leader: int
+) -> tuple[float, float, float] | None:
+    """(mean, p95, max) of the followers' distances to their slots (leader + offset) over
+    positions (steps, n, 3), pooled; None without followers."""
+    if positions.shape[1] < 2:
+        return None
+    err = np.delete(formation.formation_errors(positions, offsets, leader), leader, axis=1)
+    return float(err.mean()), float(np.percentile(err, 95)), float(err.max())
 
 
 def _local(

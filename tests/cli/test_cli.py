@@ -284,7 +284,7 @@ def test_an_interrupted_flight_says_in_one_line_who_landed_who_holds_and_what_to
     ]
     result = FlightResult(
         "interrupted", "interrupted by SIGINT", 130, 20.0, ("leader", "f1", "f2"),
-        np.zeros(3), 1.0, 2.0, 0.5, None, None, ends,
+        np.zeros(3), 1.0, 2.0, 0.5, None, None, None, ends,
         held={"leader": "above a vehicle that did not land", "f1": "a second signal"},
     )  # fmt: skip
     line = interrupted_line(result)
@@ -295,6 +295,6 @@ def test_an_interrupted_flight_says_in_one_line_who_landed_who_holds_and_what_to
     assert "take them over from a ground station or RC" in line
     everyone = FlightResult(
         "interrupted", "interrupted by SIGTERM", 143, 20.0, ("leader",), np.zeros(1), 1.0,
-        2.0, 0.5, None, None, [ends[2]],
+        2.0, 0.5, None, None, None, [ends[2]],
     )  # fmt: skip
     assert interrupted_line(everyone) == "interrupted by SIGTERM: landed leader"

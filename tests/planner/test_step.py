@@ -122,8 +122,13 @@ def test_first_step_force_is_the_scalar_sum(method: Method, m: int, n: int) -> N
     obs = [ref.random_obstacle(rng, cone=bool(k % 3 == 0), spread=25.0) for k in range(m)]
     X, offsets = scattered_fleet(rng, obs, n)
     goal = np.array([80.0, 75.0, 20.0])
-    # robust's line-of-sight fix replaces the repulsion near targets: off, to compare fields.
-    extra: dict[str, Any] = {"goal_line_of_sight": False} if method == "robust" else {}
+    # robust's line-of-sight fix replaces the repulsion near targets, narrowed slots move
+    # the targets and a follower catching up steps further: off, to compare fields.
+    extra: dict[str, Any] = (
+        {"goal_line_of_sight": False, "narrow_slots": False, "follower_catch_up": False}
+        if method == "robust"
+        else {}
+    )
     cfg = config(method=method, **extra)
     planner = Planner(cfg, to_obstacles(obs), goal, offsets, leader=0)
     assert planner.index.dense == (m <= DENSE_MAX_OBSTACLES)

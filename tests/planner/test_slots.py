@@ -1,0 +1,105 @@
+"""``narrow_slots`` and ``follower_catch_up``: a formation that narrows past obstacles and
+followers that catch up in the open."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from apf_mav.core.geometry import Obstacles, PairIndex, min_clearance
+from apf_mav.planner import FleetState, Planner
+from apf_mav.planner.config import PlannerConfig
+from apf_mav.planner.slots import SLOT_MARGIN_RHO0, SLOT_SCALES, clear_scales, narrowed
+
+RHO_0 = 3.0
+
+
+def cylinders(*specs: tuple[float, float, float]) -> Obstacles:
+    return Obstacles.from_arrays(
+        [(x, y) for x, y, _ in specs], [r for _, _, r in specs], [30.0] * len(specs),
+        [False] * len(specs),
+    )  # fmt: skip
+
+
+def scales(obs: Obstacles, leader: list[float], offset: list[float]) -> float:
+    return float(
+        clear_scales(
+            np.array([leader]), np.array([offset]), rho_0=RHO_0, obstacles=obs,
+            index=PairIndex(obs), groups=None, slant_max=float(obs.slant.max()),
+        )[0]
+    )  # fmt: skip
+
+
+def test_a_slot_keeps_its_offset_where_the_way_to_it_is_clear() -> None:
+    obs = cylinders((0.0, 20.0, 1.0))
+    assert scales(obs, [0.0, 0.0, 5.0], [-6.0, 0.0, 1.5]) == 1.0
+
+
+@pytest.mark.parametrize("across", [4.0, 5.5, 6.5])
+def test_a_slot_behind_an_obstacle_is_pulled_in_just_far_enough(across: float) -> None:
+    """A cylinder beside the leader, across the way to the slot: the widest share of the
+    offset whose whole way keeps rho_0/2 (the sampled paper distance over the slant)."""
+    obs = cylinders((-across, -2.0, 1.0))
+    leader, offset = [0.0, 0.0, 5.0], [-6.0, 0.0, 0.0]
+    s = scales(obs, leader, offset)
+    assert s in SLOT_SCALES and s < 1.0
+    way = np.array(leader) + np.linspace(0, 1, 200)[:, None] * narrowed(
+        np.array([offset]), np.array([s])
+    )
+    assert min_clearance(way, obs).min() >= SLOT_MARGIN_RHO0 * RHO_0 - 1e-9
+    wider = SLOT_SCALES[SLOT_SCALES.index(s) - 1]
+    wider_way = np.array(leader) + np.linspace(0, 1, 200)[:, None] * narrowed(
+        np.array([offset]), np.array([wider])
+    )
+    assert min_clearance(wider_way, obs).min() < SLOT_MARGIN_RHO0 * RHO_0
+
+
+def test_with_no_clear_way_the_slot_takes_the_narrowest_share() -> None:
+    obs = cylinders((-2.5, -2.0, 1.0))  # beside the leader: even a quarter's way is close
+    assert scales(obs, [0.0, 0.0, 5.0], [-6.0, 0.0, 0.0]) == SLOT_SCALES[-1]
+
+
+def test_narrowing_keeps_the_height_of_a_slot() -> None:
+    out = narrowed(np.array([[-6.0, 2.0, 3.0]]), np.array([0.25]))
+    np.testing.assert_allclose(out, [[-1.5, 0.5, 3.0]])
+
+
+def _planner(**fields: object) -> Planner:
+    cfg = PlannerConfig.model_validate({"method": "robust", **fields})
+    obs = cylinders((-3.0, -2.0, 1.0))
+    return Planner(cfg, obs, [100.0, 0.0, 5.0], np.array([[0.0, 0, 0], [-6.0, 0, 0]]))
+
+
+def test_the_narrowed_slot_is_let_out_at_one_step_a_tick() -> None:
+    planner = _planner()
+    X = np.array([[0.0, 0.0, 5.0], [-6.0, 0.0, 5.0]])
+    c, state = planner.step(FleetState(X), planner.initial_state())
+    narrow = float(state.slot_scale[1])
+    assert narrow < 1.0
+    np.testing.assert_allclose(c.targets[1], [-6.0 * narrow, 0.0, 5.0])
+    # past the obstacle the way is clear: the slot widens by d / |offset| a tick
+    X = X + np.array([30.0, 0.0, 0.0])
+    got = []
+    for _ in range(5):
+        c, state = planner.step(FleetState(X), state)
+        got.append(float(state.slot_scale[1]))
+    step = planner.config.step / 6.0
+    np.testing.assert_allclose(got, [min(1.0, narrow + step * k) for k in range(1, 6)])
+    # without the switch the slot is the offset, whatever is in the way
+    off = _planner(narrow_slots=False)
+    c, _ = off.step(FleetState(X - np.array([30.0, 0.0, 0.0])), off.initial_state())
+    np.testing.assert_allclose(c.targets[1], [-6.0, 0.0, 5.0])
+
+
+def test_a_follower_catches_up_in_the_open_and_steps_d_near_obstacles() -> None:
+    planner = _planner(narrow_slots=False)
+    d = planner.config.step
+    far = np.array([[50.0, 0.0, 5.0], [30.0, 0.0, 5.0]])  # 14 m behind its slot, in the open
+    c, _ = planner.step(FleetState(far), planner.initial_state())
+    assert c.step_length[1] == pytest.approx(2.0 * d) and c.step_length[0] == pytest.approx(d)
+    near = np.array([[10.0, 0.0, 5.0], [-3.0, 0.0, 5.0]])  # beside the cylinder (rho 1.5)
+    c, _ = planner.step(FleetState(near), planner.initial_state())
+    assert c.step_length[1] == pytest.approx(d)
+    off = _planner(narrow_slots=False, follower_catch_up=False)
+    c, _ = off.step(FleetState(far), off.initial_state())
+    assert c.step_length[1] == pytest.approx(d)
