@@ -29,6 +29,8 @@ from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 FloatArray = NDArray[np.float64]
@@ -581,3 +583,21 @@ def pruned_min_clearance(points: FloatArray, obs: Obstacles) -> FloatArray:
     pi = np.repeat(open_, counts)
     np.minimum.at(best, pi, clearance_distance(points, obs, pi, pj))
     return best
+
+
+def walls(obs: Obstacles, gap: float, groups: IntArray | None = None) -> IntArray:
+    """(m,) a label per obstacle: obstacles whose surfaces at the ground (their widest) are
+    closer than ``gap`` share a label, and so does everything joined through them (a wall
+    no drone passes through); with ``groups``, only obstacles of one group join."""
+    m = len(obs)
+    if m == 0:
+        return np.zeros(0, dtype=np.intp)
+    reach = 2.0 * float(obs.radius.max()) + gap
+    pairs = cKDTree(_shifted(obs.center, groups)).query_pairs(reach, output_type="ndarray")
+    i, k = pairs[:, 0], pairs[:, 1]
+    apart = np.linalg.norm(obs.center[i] - obs.center[k], axis=1) - obs.radius[i] - obs.radius[k]
+    keep = apart < gap
+    graph = coo_matrix((np.ones(int(keep.sum())), (i[keep], k[keep])), shape=(m, m))
+    _, labels = connected_components(graph, directed=False)
+    out: IntArray = labels.astype(np.intp)
+    return out

@@ -37,8 +37,8 @@ from apf_mav.core.fields import RHO_FLOOR
 from apf_mav.core.geometry import FloatArray
 
 #: Escape kinds recorded in the planner state.
-NONE, TYPE1, TYPE2, TANGENT = 0, 1, 2, 3
-ESCAPE_NAMES = {NONE: "none", TYPE1: "type1", TYPE2: "type2", TANGENT: "tangent"}
+NONE, TYPE1, TYPE2, TANGENT, CLIMB = 0, 1, 2, 3, 4
+ESCAPE_NAMES = {NONE: "none", TYPE1: "type1", TYPE2: "type2", TANGENT: "tangent", CLIMB: "climb"}
 
 #: Horizontal vectors shorter than this have no direction.
 DIR_EPS = 1e-12

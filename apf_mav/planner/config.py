@@ -138,6 +138,16 @@ class PlannerConfig(BaseModel):
             "slot_tolerance to 2 d two metres further), as in flight it flies up to max_speed."
         ),
     )
+    climb_over: bool | None = Field(
+        default=None,
+        description=(
+            "Flying over is an escape too: a trapped drone facing obstacles lower than the "
+            "ceiling (the geofence top less 2 m; none offline without a geofence) climbs "
+            "straight up until rho_0/2 above the tallest of them within 2 rho_0, when that "
+            "is shorter than going round them, or when its last escape round gave up (a "
+            "concave pocket); then the planner flies on over the tops (cap_repulsion)."
+        ),
+    )
     bounded_reach: bool | None = Field(
         default=False,
         description=(
@@ -183,6 +193,7 @@ class PlannerConfig(BaseModel):
             follower_reach_floor=pick(self.follower_reach_floor),
             narrow_slots=pick(self.narrow_slots),
             follower_catch_up=pick(self.follower_catch_up),
+            climb_over=pick(self.climb_over),
             bounded_reach=pick(self.bounded_reach),
             collision_guard=pick(self.collision_guard),
         )
@@ -198,6 +209,7 @@ FIX_NAMES: tuple[str, ...] = (
     "follower_reach_floor",
     "narrow_slots",
     "follower_catch_up",
+    "climb_over",
     "collision_guard",
 )
 #: Fixes that stay off for every method unless a mission sets them (measured, not yet
@@ -220,5 +232,6 @@ class Switches:
     follower_reach_floor: bool
     narrow_slots: bool
     follower_catch_up: bool
+    climb_over: bool
     bounded_reach: bool
     collision_guard: bool

@@ -43,8 +43,12 @@ def detect(
     switches: Switches,
     obstacles: Obstacles,
     events: list[Event],
+    ceiling: FloatArray | None = None,
+    walls: IntArray | None = None,
 ) -> None:
-    """Start an escape for every free drone the detectors call trapped (writes ``new``)."""
+    """Start an escape for every free drone the detectors call trapped (writes ``new``);
+    ``ceiling`` (n,): how high a climb-over escape may take each drone (∞: no limit);
+    ``walls`` (m,): each obstacle's wall (:func:`apf_mav.core.geometry.walls`)."""
     cfg, sw = config, switches
     free = tick.away & tick.fresh & (new.escape == minima.NONE)
     if not free.any():
@@ -88,6 +92,18 @@ def detect(
         kind = minima.TYPE1 if count == 1 else minima.TYPE2
         if sw.tangent_escape:
             kind = minima.TANGENT
+        k = int(i)
+        top = climb_top(k, tick, obstacles, cfg.rho_0) if sw.climb_over else None
+        if (
+            top is not None
+            and (ceiling is None or top <= ceiling[k])
+            and (
+                new.escape_gave_up[k]
+                or climb_cost(k, tick, top) < round_cost(k, tick, obstacles, cfg.rho_0, walls)
+            )
+        ):
+            kind = minima.CLIMB
+            new.escape_top[i] = top
         j = int(nearest[i])
         sign = float(minima.side_sign(X[i : i + 1], T[i : i + 1], obstacles.center[j : j + 1])[0])
         if new.escape_gave_up[i]:
@@ -99,14 +115,64 @@ def detect(
         new.escape_goal_distance[i] = tick.goal_distance[i]
         new.escape_gave_up[i] = False
         events.append(Event(new.step, int(i), "trapped", f"{count} obstacle(s) within rho_0"))
-        events.append(
-            Event(
-                new.step,
-                int(i),
-                "escape_start",
-                f"{minima.ESCAPE_NAMES[kind]} obstacle {j} side {'+' if sign > 0 else '-'}",
-            )
+        how = (
+            f"to z = {new.escape_top[i]:.1f} m"
+            if kind == minima.CLIMB
+            else f"obstacle {j} side {'+' if sign > 0 else '-'}"
         )
+        events.append(Event(new.step, int(i), "escape_start", f"{minima.ESCAPE_NAMES[kind]} {how}"))
+
+
+#: A climb-over escape ends this many ρ_0 above the tallest obstacle it climbs over.
+CLIMB_MARGIN_RHO0 = 0.5
+
+
+def _around(i: int, tick: Tick) -> IntArray:
+    """The obstacles within ρ_0 of drone ``i`` (its active pairs)."""
+    near: IntArray = tick.pj[(tick.pi == i) & tick.active]
+    return near
+
+
+def climb_top(i: int, tick: Tick, obstacles: Obstacles, rho_0: float) -> float | None:
+    """The height a climb over the obstacles within ρ_0 of drone ``i`` ends at (None: none
+    of them)."""
+    near = _around(i, tick)
+    if len(near) == 0:
+        return None
+    return float(obstacles.height[near].max()) + CLIMB_MARGIN_RHO0 * rho_0
+
+
+def climb_cost(i: int, tick: Tick, top: float) -> float:
+    """Metres of climb to ``top`` and back down to the target's height."""
+    z, zt = float(tick.positions[i, 2]), float(tick.targets[i, 2])
+    return max(top - z, 0.0) + max(top - zt, 0.0)
+
+
+def round_cost(
+    i: int, tick: Tick, obstacles: Obstacles, rho_0: float, walls: IntArray | None = None
+) -> float:
+    """Metres of detour round what blocks drone ``i``: the obstacles within ρ_0 of it and,
+    with ``walls`` (each obstacle's wall: obstacles joined by gaps no drone passes), every
+    obstacle of their walls between it and its target; out to the nearer side of the widest
+    of them across the line to its target (ρ_0/2 off their surfaces at the ground) and
+    back."""
+    near = _around(i, tick)
+    X, T = tick.positions[i, :2], tick.targets[i, :2]
+    way = T - X
+    length = float(np.hypot(*way))
+    if len(near) == 0 or length < minima.DIR_EPS:
+        return 0.0
+    if walls is not None:
+        joined = np.flatnonzero(np.isin(walls, walls[near]))
+        along = (obstacles.center[joined] - X) @ (way / length)
+        ahead = (along >= -rho_0) & (along <= length)
+        near = np.union1d(near, joined[ahead])
+    left = np.array([-way[1], way[0]]) / length
+    across = (obstacles.center[near] - X) @ left
+    reach = obstacles.radius[near] + CLIMB_MARGIN_RHO0 * rho_0
+    out_left = max(float((across + reach).max()), 0.0)
+    out_right = max(float((reach - across).max()), 0.0)
+    return 2.0 * min(out_left, out_right)
 
 
 def end_escapes(
@@ -124,8 +190,12 @@ def end_escapes(
         return
     done = esc & ~tick.away
     flown = new.escape_flown >= cfg.escape_distance
-    timed = esc & (new.escape != minima.TANGENT) & flown
+    timed = esc & np.isin(new.escape, (minima.TYPE1, minima.TYPE2)) & flown
     done |= timed
+    climb = esc & (new.escape == minima.CLIMB)
+    if climb.any():
+        over = tick.positions[:, 2] >= new.escape_top - 1e-9
+        done |= climb & (over | (new.escape_flown >= TANGENT_LIMIT * cfg.escape_distance))
     tan = esc & (new.escape == minima.TANGENT)
     if tan.any():
         X, T, n_active = tick.positions, tick.targets, tick.n_active

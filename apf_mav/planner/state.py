@@ -67,6 +67,7 @@ ESCAPE_FIELDS = (
     "escape_sign",
     "escape_goal_distance",
     "escape_gave_up",
+    "escape_top",
 )
 
 
@@ -88,6 +89,7 @@ class PlannerState:
     escape_sign: FloatArray  # (n,) ±1, the side
     escape_goal_distance: FloatArray  # (n,) ρ_g where the drone was trapped
     escape_gave_up: BoolArray  # (n,) last tangent escape hit its limit: flip side next time
+    escape_top: FloatArray  # (n,) the height a climb-over escape ends at
     # Copy-on-write bookkeeping of :meth:`successor`: the arrays this state may write.
     _owned: set[str] = field(default_factory=set, repr=False, compare=False)
 
@@ -108,6 +110,7 @@ class PlannerState:
             escape_sign=np.ones(n),
             escape_goal_distance=np.zeros(n),
             escape_gave_up=np.zeros(n, dtype=bool),
+            escape_top=np.full(n, np.inf),
         )
 
     def successor(self) -> PlannerState:

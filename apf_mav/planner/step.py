@@ -8,6 +8,7 @@ replayable. Everything is in the world frame (ENU metres).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -43,6 +44,18 @@ class PlanningProblem(Protocol):
     def slot_offsets(self) -> FloatArray: ...
     @property
     def leader_index(self) -> int: ...
+
+
+#: A climb-over escape stays this far below the geofence top (m).
+CEILING_MARGIN = 2.0
+
+
+def ceiling_of(mission: PlanningProblem) -> float:
+    """How high the mission's drones may climb to escape: the geofence top less
+    :data:`CEILING_MARGIN`, ∞ without a geofence (an offline mission in open air)."""
+    flight = getattr(mission, "flight", None)
+    fence = getattr(flight, "geofence", None)
+    return math.inf if fence is None else float(fence.max[2]) - CEILING_MARGIN
 
 
 class Planner:
@@ -104,17 +117,27 @@ class Planner:
         self._los_range = guards.LOS_RANGE_RHO0 * config.rho_0
         self._los_samples = guards.los_samples(config.rho_0)
         self._slant_max = float(obstacles.slant.max()) if len(obstacles) else 1.0
+        # How high a climb-over escape may go: ∞ unless from_mission / batch set it.
+        self.ceiling = np.full(self.n, np.inf)
+        # Walls: obstacles joined by gaps narrower than a drone with rho_0/2 either side.
+        self._walls = (
+            geometry.walls(obstacles, 2.0 * config.vehicle_radius + config.rho_0, obstacle_group)
+            if self.switches.climb_over
+            else None
+        )
 
     @classmethod
     def from_mission(cls, mission: PlanningProblem, method: Method | None = None) -> Planner:
         """The planner of a mission, planned with ``method`` if given."""
-        return cls(
+        planner = cls(
             mission.planner.for_method(method),
             Obstacles.from_specs(mission.obstacles),
             mission.goal_array,
             mission.slot_offsets,
             mission.leader_index,
         )
+        planner.ceiling[:] = ceiling_of(mission)
+        return planner
 
     @classmethod
     def batch(cls, missions: Sequence[PlanningProblem], method: Method | None = None) -> Planner:
@@ -143,6 +166,7 @@ class Planner:
             ogroup.append(np.full(len(m.obstacles), g, dtype=np.intp))
             base += k
         planner = cls.__new__(cls)
+        ceilings = np.concatenate([np.full(len(m.slot_offsets), ceiling_of(m)) for m in missions])
         planner._setup(
             config,
             Obstacles.from_specs(specs),
@@ -152,6 +176,7 @@ class Planner:
             np.concatenate(dgroup),
             np.concatenate(ogroup),
         )
+        planner.ceiling = ceilings
         return planner
 
     def initial_state(self) -> PlannerState:
@@ -282,11 +307,19 @@ class Planner:
                 dropped=dropped,
             )
             escapes.end_escapes(new, tick, f_obs_plain, cfg, events)
-            escapes.detect(new, state, tick, cfg, sw, obs, events)
+            escapes.detect(new, state, tick, cfg, sw, obs, events, self.ceiling, self._walls)
             f_pair = escapes.apply_pair_escapes(new, tick, rep, obs)
         changed = f_pair is not rep.force
         f_obs = fields.sum_pairs(f_pair, pi, n, dense_m) if changed else f_obs_plain
         f_all = f_att + f_obs + f_rep
+
+        climbing = new.escape == minima.CLIMB
+        if climbing.any():
+            # Straight up, at least as fast as the obstacles push it sideways.
+            idx = np.flatnonzero(climbing)
+            side = f_obs_plain[idx, :2]
+            lift = np.linalg.norm(f_att[idx], axis=1) + np.linalg.norm(side, axis=1)
+            f_all[idx] = np.column_stack((side, lift)) + f_rep[idx]
 
         tangent = new.escape == minima.TANGENT
         if tangent.any():
