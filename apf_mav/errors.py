@@ -15,7 +15,8 @@ is a bug.
     │   ├── NotReadyError            a vehicle did not become ready to fly in time
     │   ├── FlightTimeoutError       something did not happen in time: what, how long, who
     │   └── CommandError       the autopilot refused or failed a command, and why
-    └── TelemetryError          a log cannot be written or read
+    ├── TelemetryError          a log cannot be written or read
+    └── SweepError              a sweep spec that does not load, or a sweep that cannot run
 
 Each class carries its data as attributes and builds its own message, so callers raise
 ``MissionError(problem, file=..., line=..., path=...)`` and never format strings by hand.
@@ -34,6 +35,7 @@ __all__ = [
     "MissionError",
     "NotReadyError",
     "PreflightError",
+    "SweepError",
     "TelemetryError",
     "UsageError",
 ]
@@ -231,3 +233,28 @@ class TelemetryError(ApfMavError):
 
     def _message(self) -> str:
         return _where(self.file, None, None) + self.problem
+
+
+class SweepError(ApfMavError):
+    """A parameter sweep's spec that does not load, or a sweep that cannot run (no cluster
+    to reach, results of another sweep in its directory).
+
+    ``str()`` is ``file:line: key: problem`` (each part only when known), e.g.
+    ``sweeps/x.yaml:7: grid.planner.k_obz: unknown key (did you mean 'k_obs'?)``.
+    """
+
+    def __init__(
+        self,
+        problem: str,
+        *,
+        file: str | Path | None = None,
+        line: int | None = None,
+        path: str | None = None,
+    ) -> None:
+        super().__init__(problem)
+        self.file = file
+        self.line = line
+        self.path = path
+
+    def _message(self) -> str:
+        return _where(self.file, self.line, self.path) + self.problem

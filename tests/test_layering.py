@@ -43,6 +43,10 @@ RESTRICTED: dict[str, frozenset[str]] = {
     "rich": frozenset({"cli"}),
     "matplotlib": frozenset({"cli"}),
     "sitl_mock": frozenset({"cli"}),
+    # the [cluster] extra: the sweep engine and its verb only, imported when a sweep runs
+    "dask": frozenset({"sim", "cli"}),
+    "distributed": frozenset({"sim", "cli"}),
+    "pyarrow": frozenset({"sim", "cli"}),
 }
 
 #: The package's face re-exports every floor (lazily); it is no floor of its own.
@@ -125,9 +129,9 @@ def test_the_check_catches_an_upward_import(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("package", ["apf_mav", "apf_mav.core", "apf_mav.planner", "apf_mav.sim"])
 def test_pure_floors_load_without_the_flight(package: str) -> None:
-    heavy = ["mavsdk", "rich", "asyncio", "matplotlib"]
+    heavy = ["mavsdk", "rich", "asyncio", "matplotlib", "distributed", "pyarrow"]
     code = (
-        f"import sys, {package}, apf_mav.sim.simulate, apf_mav.mission\n"
+        f"import sys, {package}, apf_mav.sim.simulate, apf_mav.sim.sweep, apf_mav.mission\n"
         f"print(','.join(m for m in {heavy!r} if m in sys.modules))"
     )
     got = subprocess.run(

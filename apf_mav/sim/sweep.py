@@ -1,0 +1,833 @@
+"""Parameter sweeps: a grid (or a random sample) of planner gains and generator parameters
+× scenario rows × methods × trials, run on Dask's distributed scheduler.
+
+A sweep spec (YAML) names what to run::
+
+    rows: [forest, type1, type2]    # evaluate rows, or mission files (one trial each)
+    trials: 50                      # per cell
+    seed: 0                         # the layouts' seed: layout(row, seed, trial)
+    methods: [traditional, robust]  # methods or ablations (robust-<fix>, robust+<fix>)
+    chunk: 50                       # trials per task (default: evaluate's 50)
+    grid:                           # every combination of the values ...
+      planner.k_obs: [5, 10, 20]
+      planner.rho_0: [2, 3, 5]
+    sample:                         # ... or (instead of grid) a seeded random sample
+      count: 20
+      seed: 0
+      params:
+        planner.k_obs: {low: 1, high: 40, log: true}
+        forest.count: {choices: [50, 100]}
+        planner.max_steps: {low: 800, high: 4000, integer: true}
+
+The keys are the dotted paths of ``replay --set`` (``planner.*``, validated like a mission
+file) and the forest rows' generator parameters (``forest.*``: the fields of
+:class:`~apf_mav.sim.forest.ForestSpec`); ``flight.*`` does not act offline and is refused,
+like a ``forest.*`` key with a row that has no forest.
+
+A *cell* is one (parameters, row, method); a *job* is a fixed run of trials of one cell
+(``chunk`` of them, whatever the workers), simulated in lockstep by one
+:func:`~apf_mav.sim.simulate.simulate_batch`: the per-task overhead stays small, and the
+chunks are those of ``evaluate``, so a default cell gives ``evaluate``'s numbers to the bit.
+A cell's figures are computed from its trials sorted by trial index.
+
+The results (:class:`Store`): one Parquet part per finished job under ``OUT/trials/``
+(written as jobs finish, atomically: a part is whole or absent), and the cell table
+``OUT/cells.parquet`` + ``OUT/cells.csv`` rebuilt from them as cells finish. Dask and pyarrow
+are the ``[cluster]`` extra, imported only when a sweep runs or its results are read.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import difflib
+import hashlib
+import itertools
+import json
+import logging
+import math
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from apf_mav.core.geometry import Obstacles, min_clearance
+from apf_mav.errors import ApfMavError, MissionError, SweepError
+from apf_mav.mission import Mission
+from apf_mav.mission.shipped import resolve
+from apf_mav.planner.config import METHODS, PlannerConfig
+from apf_mav.sim import evaluate as ev
+from apf_mav.sim.forest import FOREST_ROWS, CrowdedForestError, ForestSpec, forest_layout
+from apf_mav.sim.simulate import simulate_batch
+
+__all__ = [
+    "CHUNK",
+    "INSTALL_HINT",
+    "Job",
+    "Spec",
+    "Store",
+    "SweepInterrupted",
+    "cell_rows",
+    "load_spec",
+    "run_job",
+    "run_sweep",
+]
+
+#: Trials per job unless the spec says: evaluate's chunk, so that a sweep's default cells
+#: are evaluate's batches exactly.
+CHUNK = 50
+
+#: What to run when the extra is missing.
+INSTALL_HINT = "apf-mav sweep needs the cluster extra: pip install 'apf_mav[cluster]'"
+
+#: The spec's top-level keys.
+SPEC_KEYS = ("rows", "trials", "seed", "methods", "chunk", "grid", "sample")
+
+#: The baseline of the time ratio.
+BASELINE = "traditional"
+
+Params = tuple[tuple[str, Any], ...]
+
+
+# --- the spec ------------------------------------------------------------------------------
+
+
+def _key_lines(node: yaml.Node | None) -> dict[tuple[str, ...], int]:
+    """1-based line of every mapping key, by its path of keys (lists are not entered)."""
+    out: dict[tuple[str, ...], int] = {}
+
+    def walk(n: yaml.Node, at: tuple[str, ...]) -> None:
+        if isinstance(n, yaml.MappingNode):
+            for k, v in n.value:
+                path = (*at, str(k.value))
+                out[path] = k.start_mark.line + 1
+                walk(v, path)
+
+    if node is not None:
+        walk(node, ())
+    return out
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A loaded sweep spec (see the module docs)."""
+
+    rows: tuple[str, ...]
+    trials: int
+    seed: int
+    methods: tuple[str, ...]
+    chunk: int
+    keys: tuple[str, ...]  # the swept keys, in the spec's order
+    configs: tuple[Params, ...]  # every parameter combination
+    missions: Mapping[str, dict[str, Any]] = field(default_factory=dict)  # file rows' data
+    source: str = "<spec>"
+
+    def trials_of(self, row: str) -> int:
+        """A mission file is one layout: one trial; a generated row has ``trials``."""
+        return 1 if row in self.missions else self.trials
+
+    def cells(self) -> Iterator[tuple[Params, str, str]]:
+        for params in self.configs:
+            for row in self.rows:
+                for method in self.methods:
+                    yield params, row, method
+
+    def jobs(self) -> list[Job]:
+        """Every job, in the order they are queued: the long rows' first among the short
+        ones (as evaluate does), each cell's chunks together."""
+        jobs = [
+            Job(params, row, method, self.seed, tuple(part), self.missions.get(row))
+            for params, row, method in self.cells()
+            for part in ev.chunks(self.trials_of(row), self.chunk)
+        ]
+        long = [j for j in jobs if j.row in ev.LONG_ROWS]
+        short = [j for j in jobs if j.row not in ev.LONG_ROWS]
+        paired = [j for pair in zip(short, long, strict=False) for j in pair]
+        k = min(len(short), len(long))
+        return paired + short[k:] + long[k:]
+
+    def fingerprint(self) -> str:
+        """What makes two sweeps the same (for --resume): everything but the file name."""
+        data = [self.rows, self.trials, self.seed, self.methods, self.chunk, self.configs,
+                sorted(self.missions.items())]  # fmt: skip
+        return hashlib.sha256(json.dumps(data, default=str).encode()).hexdigest()[:16]
+
+    def defaults(self, row: str) -> dict[str, Any]:
+        """The default value of each swept key for ``row`` (the configuration evaluate
+        runs)."""
+        out: dict[str, Any] = {}
+        planner = PlannerConfig()
+        if row in self.missions:
+            planner = PlannerConfig.model_validate(self.missions[row].get("planner") or {})
+        for key in self.keys:
+            group, _, name = key.partition(".")
+            if group == "planner":
+                out[key] = getattr(planner, name)
+            elif group == "forest" and row in FOREST_ROWS:
+                out[key] = getattr(FOREST_ROWS[row], name)
+        return out
+
+
+def cell_id(params: Params, row: str, method: str, seed: int) -> str:
+    """A stable name for a cell (file names, Dask keys)."""
+    text = json.dumps([list(map(list, params)), row, method, seed], default=str)
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Job:
+    """Some trials of one cell: the unit of work sent to a worker (picklable)."""
+
+    params: Params
+    row: str
+    method: str
+    seed: int
+    trials: tuple[int, ...]
+    mission: dict[str, Any] | None = None  # a mission-file row's data; None: generated
+
+    @property
+    def cell(self) -> str:
+        return cell_id(self.params, self.row, self.method, self.seed)
+
+    @property
+    def id(self) -> str:
+        return f"{self.cell}-{self.trials[0]:05d}"
+
+
+def load_spec(path: str | Path) -> Spec:
+    """Read and check a sweep spec; every problem is one :class:`SweepError` line naming
+    the file, the line and the key."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SweepError("no such file", file=path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SweepError(f"cannot read: {exc}", file=path) from None
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else None
+        raise SweepError(
+            f"invalid YAML: {getattr(exc, 'problem', None) or exc}", file=path, line=line
+        ) from None
+    lines = _key_lines(node)
+    return _build(data, path, lines)
+
+
+def _build(data: Any, path: Path, lines: Mapping[tuple[str, ...], int]) -> Spec:
+    def fail(problem: str, *at: str) -> SweepError:
+        line = None
+        for n in range(len(at), 0, -1):
+            if at[:n] in lines:
+                line = lines[at[:n]]
+                break
+        return SweepError(problem, file=path, line=line, path=".".join(at) or None)
+
+    if not isinstance(data, dict):
+        raise fail("a sweep spec is a mapping (rows:, trials:, methods:, grid: or sample:)")
+    for key in data:
+        if key not in SPEC_KEYS:
+            close = difflib.get_close_matches(str(key), SPEC_KEYS, n=1)
+            hint = f"did you mean {close[0]!r}?" if close else f"known: {', '.join(SPEC_KEYS)}"
+            raise fail(f"unknown key ({hint})", str(key))
+
+    def whole(key: str, default: int | None, least: int) -> int:
+        value = data.get(key, default)
+        if value is None:
+            raise fail("missing (a whole number)", key)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise fail(f"must be a whole number (got {value!r})", key)
+        if value < least:
+            raise fail(f"must be at least {least} (got {value})", key)
+        return value
+
+    def names(key: str) -> list[str]:
+        value = data.get(key)
+        if isinstance(value, str):
+            value = [value]
+        if not isinstance(value, list) or not value:
+            raise fail("must be a non-empty list", key)
+        if not all(isinstance(v, str) for v in value):
+            raise fail(f"must be a list of names (got {value!r})", key)
+        return list(dict.fromkeys(value))
+
+    trials = whole("trials", None, 1)
+    seed = whole("seed", 0, 0)
+    chunk = whole("chunk", CHUNK, 1)
+    methods = names("methods") if "methods" in data else list(METHODS)
+    for m in methods:
+        try:
+            ev.variant(m)
+        except ValueError:
+            known = [*METHODS, *ev.ABLATIONS]
+            close = difflib.get_close_matches(m, known, n=1)
+            hint = f"did you mean {close[0]!r}?" if close else f"known: {', '.join(METHODS)}"
+            raise fail(f"unknown method {m!r} ({hint})", "methods") from None
+    rows = names("rows")
+    missions: dict[str, dict[str, Any]] = {}
+    for row in rows:
+        if row in ev.ROWS:
+            continue
+        if not (row.endswith((".yaml", ".yml")) or "/" in row):
+            close = difflib.get_close_matches(row, ev.ROWS, n=1)
+            hint = f"did you mean {close[0]!r}?" if close else f"rows: {', '.join(ev.ROWS)}"
+            raise fail(f"unknown row {row!r} ({hint}; or a mission file)", "rows")
+        file = path.parent / row if (path.parent / row).exists() else resolve(row)
+        missions[row] = Mission.from_yaml(file).to_dict()  # a bad file: its own error line
+
+    if ("grid" in data) == ("sample" in data):
+        raise fail("give either grid: or sample: (the parameters to sweep)")
+    if "grid" in data:
+        grid = data["grid"]
+        if not isinstance(grid, dict) or not grid:
+            raise fail("empty grid: give at least one key with a list of values", "grid")
+        keys = [str(k) for k in grid]
+        values: dict[str, list[Any]] = {}
+        for key in keys:
+            vals = grid[key]
+            if not isinstance(vals, list):
+                vals = [vals]
+            if not vals:
+                raise fail("empty list of values", "grid", key)
+            values[key] = list(dict.fromkeys(map(_hashable, vals)))
+
+            def bad_value(problem: str, k: str = key) -> SweepError:
+                return fail(problem, "grid", k)
+
+            _check_key(key, values[key], rows, missions, bad_value)
+        configs = [
+            tuple(zip(keys, combo, strict=True))
+            for combo in itertools.product(*(values[k] for k in keys))
+        ]
+    else:
+        keys, configs = _sample(data["sample"], rows, missions, fail)
+    return Spec(
+        rows=tuple(rows),
+        trials=trials,
+        seed=seed,
+        methods=tuple(methods),
+        chunk=chunk,
+        keys=tuple(keys),
+        configs=tuple(configs),
+        missions=missions,
+        source=str(path),
+    )
+
+
+def _hashable(value: Any) -> Any:
+    return tuple(value) if isinstance(value, list) else value
+
+
+def _sample(
+    sample: Any,
+    rows: list[str],
+    missions: Mapping[str, dict[str, Any]],
+    fail: Callable[..., SweepError],
+) -> tuple[list[str], list[Params]]:
+    if not isinstance(sample, dict):
+        raise fail("must be a mapping (count:, seed:, params:)", "sample")
+    for key in sample:
+        if key not in ("count", "seed", "params"):
+            raise fail("unknown key (known: count, seed, params)", "sample", str(key))
+    count, seed = sample.get("count"), sample.get("seed", 0)
+    for name, value in (("count", count), ("seed", seed)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < (name == "count"):
+            raise fail(f"must be a whole number ≥ {int(name == 'count')} (got {value!r})",
+                       "sample", name)  # fmt: skip
+    params = sample.get("params")
+    if not isinstance(params, dict) or not params:
+        raise fail("empty: give at least one key with {low:, high:} or {choices:}",
+                   "sample", "params")  # fmt: skip
+    keys = [str(k) for k in params]
+    draws: dict[str, Callable[[np.random.Generator], Any]] = {}
+    for key in keys:
+        rule = params[key]
+
+        def bad(problem: str, k: str = key) -> SweepError:
+            return fail(problem, "sample", "params", k)
+
+        if not isinstance(rule, dict):
+            raise bad("must be {low:, high:[, log:, integer:]} or {choices: [...]}")
+        extra = set(rule) - {"low", "high", "log", "integer", "choices"}
+        if extra:
+            raise bad(f"unknown field {sorted(extra)[0]!r} (low, high, log, integer, choices)")
+        if "choices" in rule:
+            choices = rule["choices"]
+            if not isinstance(choices, list) or not choices:
+                raise bad("choices: must be a non-empty list")
+            choices = [_hashable(c) for c in choices]
+            _check_key(key, choices, rows, missions, bad)
+
+            def pick(rng: np.random.Generator, c: list[Any] = choices) -> Any:
+                return c[int(rng.integers(len(c)))]
+
+            draws[key] = pick
+            continue
+        low, high = rule.get("low"), rule.get("high")
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in (low, high)):
+            raise bad(f"low and high must be numbers (got {low!r}, {high!r})")
+        if not low <= high:  # type: ignore[operator]
+            raise bad(f"low must not exceed high (got {low}, {high})")
+        log, integer = bool(rule.get("log", False)), bool(rule.get("integer", False))
+        if log and low <= 0:  # type: ignore[operator]
+            raise bad(f"log: needs low > 0 (got {low})")
+        if integer:
+            ends: list[Any] = [int(low), int(high)]  # type: ignore[arg-type]
+        else:
+            ends = [float(low), float(high)]  # type: ignore[arg-type]
+        _check_key(key, ends, rows, missions, bad)
+
+        def draw(
+            rng: np.random.Generator, lo: float = low, hi: float = high,  # type: ignore[assignment]
+            lg: bool = log, it: bool = integer,
+        ) -> Any:  # fmt: skip
+            x = math.exp(rng.uniform(math.log(lo), math.log(hi))) if lg else rng.uniform(lo, hi)
+            return round(x) if it else float(x)
+
+        draws[key] = draw
+    rng = np.random.default_rng(seed)
+    configs: list[Params] = []
+    for _ in range(count):  # type: ignore[arg-type]
+        configs.append(tuple((k, draws[k](rng)) for k in keys))
+    return keys, list(dict.fromkeys(configs))
+
+
+#: ForestSpec's fields by kind.
+_FOREST_FIELDS = {f.name: f for f in dataclasses.fields(ForestSpec)}
+
+
+def _check_key(
+    key: str,
+    values: Sequence[Any],
+    rows: Sequence[str],
+    missions: Mapping[str, dict[str, Any]],
+    fail: Callable[[str], SweepError],
+) -> None:
+    """Refuse a key that cannot be swept or a value it cannot take."""
+    group, dot, name = key.partition(".")
+    if group == "flight":
+        raise fail("flight.* keys act only in flight, not in the offline simulator: refused")
+    if not dot or group not in ("planner", "forest") or not name:
+        raise fail("only planner.* (as replay --set) and forest.* keys can be swept")
+    if group == "planner":
+        if name == "method":
+            raise fail("the methods are chosen with methods:, not swept as a key")
+        probe = {**ev.GENERATORS["type1"](np.random.default_rng(0)), "name": "probe"}
+        for row in rows:
+            if row in missions:
+                probe = missions[row]
+                break
+        mission = Mission.from_dict(probe, source="<sweep>")
+        for value in values:
+            try:
+                mission.with_overrides({key: list(value) if isinstance(value, tuple) else value})
+            except MissionError as exc:
+                raise fail(exc.problem) from None
+        return
+    if name not in _FOREST_FIELDS:
+        close = difflib.get_close_matches(name, list(_FOREST_FIELDS), n=1)
+        hint = f"did you mean {close[0]!r}?" if close else f"known: {', '.join(_FOREST_FIELDS)}"
+        raise fail(f"unknown key ({hint})")
+    bare = [r for r in rows if r not in FOREST_ROWS]
+    if bare:
+        raise fail(
+            f"row {bare[0]!r} has no generator parameter {name!r} "
+            f"(forest.* keys act on the forest rows: {', '.join(FOREST_ROWS)})"
+        )
+    kind = type(getattr(FOREST_ROWS["forest"], name))
+    for value in values:
+        if kind is tuple:
+            ok = (isinstance(value, tuple) and len(value) == 2
+                  and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+                  and 0 <= value[0] <= value[1])  # fmt: skip
+            if not ok:
+                raise fail(f"must be [low, high] with 0 ≤ low ≤ high (got {value!r})")
+        elif kind is int:
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise fail(f"must be a whole number ≥ 1 (got {value!r})")
+        elif isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
+            raise fail(f"must be a number ≥ 0 (got {value!r})")
+        elif name == "cone_share" and value > 1:
+            raise fail(f"must be in [0, 1] (got {value!r})")
+
+
+# --- one job -------------------------------------------------------------------------------
+
+
+def _forest_layout(row: str, seed: int, trial: int, spec: ForestSpec, attempts: int = 100
+                   ) -> Mission:  # fmt: skip
+    """:func:`~apf_mav.sim.evaluate.layout` with another :class:`ForestSpec`: the same rng,
+    the same redraws (tests/sim/test_sweep.py checks the two agree on the default spec)."""
+    rng = np.random.default_rng([seed, ev.ROWS.index(row), trial])
+    last = ""
+    for _ in range(attempts):
+        try:
+            data = forest_layout(rng, spec, row, ev.TABLE3_OFFSETS)
+            mission = Mission.from_dict(data, source=f"<{row} trial {trial}>")
+        except (MissionError, CrowdedForestError) as exc:
+            last = str(exc)
+            continue
+        obstacles = Obstacles.from_specs(mission.obstacles)
+        if min_clearance(mission.final_positions, obstacles).min() >= ev.FINAL_CLEARANCE:
+            return mission
+        last = "a final slot inside or against an obstacle"
+    raise SweepError(f"no valid layout in {attempts} draws ({last})",
+                     path=f"{row} trial {trial} with {spec}")  # fmt: skip
+
+
+def _missions(job: Job) -> list[Mission]:
+    if job.mission is not None:
+        return [Mission.from_dict(job.mission, source=f"<{job.row}>") for _ in job.trials]
+    forest = {k.removeprefix("forest."): v for k, v in job.params if k.startswith("forest.")}
+    if not forest:
+        return [ev.layout(job.row, job.seed, t) for t in job.trials]
+    spec = dataclasses.replace(FOREST_ROWS[job.row], **forest)
+    return [_forest_layout(job.row, job.seed, t, spec) for t in job.trials]
+
+
+def run_job(job: Job) -> list[ev.Trial]:
+    """Simulate one job's trials in lockstep (what a worker runs). The method's own
+    overrides (an ablation's switch) come after the swept ones."""
+    base, own = ev.variant(job.method)
+    planner = {k: list(v) if isinstance(v, tuple) else v
+               for k, v in job.params if k.startswith("planner.")}  # fmt: skip
+    overrides = {**planner, **own}
+    missions = _missions(job)
+    try:
+        if overrides:
+            missions = [m.with_overrides(overrides) for m in missions]
+    except MissionError as exc:
+        raise SweepError(exc.problem, path=exc.path) from None
+    results = simulate_batch(missions, base)
+    return [
+        ev.Trial(
+            row=job.row,
+            trial=t,
+            method=job.method,
+            outcome=r.outcome,
+            steps=r.steps,
+            path_length=float(r.path_lengths[r.leader]),
+            min_clearance=r.min_obstacle_clearance,
+            straight=float(np.linalg.norm(m.goal_array - m.starts[m.leader_index])),
+        )
+        for t, r, m in zip(job.trials, results, missions, strict=True)
+    ]
+
+
+# --- the cells -----------------------------------------------------------------------------
+
+
+def _tabulate(trials: Sequence[ev.Trial]) -> ev.Cell:
+    cell = ev.Cell()
+    for t in sorted(trials, key=lambda t: t.trial):
+        cell.add(t)
+    return cell
+
+
+def _num(x: float) -> float | None:
+    return None if math.isnan(x) else x
+
+
+def cell_rows(spec: Spec, trials: Mapping[str, Sequence[ev.Trial]]) -> list[dict[str, Any]]:
+    """One row per finished cell (in the spec's order), from ``trials`` by cell id: the
+    parameters, row, method, successes, trials, Wilson interval, contacts, path ratio, time
+    ratio (against traditional's cell of the same parameters and row, on the layouts both
+    reached; None when traditional is not swept or its cell has not finished) and the least
+    clearance."""
+    out: list[dict[str, Any]] = []
+    for params, row, method in spec.cells():
+        cid = cell_id(params, row, method, spec.seed)
+        runs = trials.get(cid, ())
+        if len(runs) < spec.trials_of(row):
+            continue
+        cell = _tabulate(runs)
+        ratio: float | None = None
+        if BASELINE in spec.methods:
+            base_runs = trials.get(cell_id(params, row, BASELINE, spec.seed), ())
+            if len(base_runs) == spec.trials_of(row):
+                ratio = _num(cell.steps_against(_tabulate(base_runs)))
+        lo, hi = cell.interval
+        defaults = spec.defaults(row)
+        out.append(
+            {
+                **{k: _plain(v) for k, v in params},
+                "params": json.dumps({k: _plain(v) for k, v in params}),
+                "default": all(defaults.get(k) == _plain(v) for k, v in params),
+                "row": row,
+                "method": method,
+                "successes": cell.reached,
+                "trials": cell.trials,
+                "rate": cell.rate,
+                "ci_low": lo,
+                "ci_high": hi,
+                "contacts": cell.collided,
+                "path_ratio": _num(cell.path_ratio),
+                "time_ratio": ratio,
+                "min_clearance": cell.min_clearance,
+                "cell": cid,
+            }
+        )
+    return out
+
+
+def _plain(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+# --- the results on disk -------------------------------------------------------------------
+
+
+def _arrow() -> Any:
+    try:
+        import pyarrow
+        import pyarrow.csv
+        import pyarrow.parquet
+    except ImportError:
+        raise SweepError(INSTALL_HINT) from None
+    return pyarrow
+
+
+_TRIAL_FIELDS = [f.name for f in dataclasses.fields(ev.Trial)]
+
+
+class Store:
+    """A sweep's results directory (see the module docs); ``trials`` holds every finished
+    job's trials by cell id, ``done`` the finished jobs' ids."""
+
+    MANIFEST = "sweep.json"
+
+    def __init__(self, out: str | Path, spec: Spec, resume: bool) -> None:
+        self.pa = _arrow()
+        self.out = Path(out)
+        self.spec = spec
+        self.parts = self.out / "trials"
+        self.trials: dict[str, list[ev.Trial]] = {}
+        self.done: set[str] = set()
+        manifest = self.out / self.MANIFEST
+        if manifest.exists():
+            if not resume:
+                raise SweepError(
+                    "already holds a sweep's results: --resume to go on with it, or another --out",
+                    file=self.out,
+                )
+            try:
+                old = json.loads(manifest.read_text())["fingerprint"]
+            except (OSError, ValueError, KeyError):
+                raise SweepError("unreadable sweep.json", file=self.out) from None
+            if old != spec.fingerprint():
+                raise SweepError(
+                    f"holds the results of another sweep (not {spec.source} as it is now): "
+                    "choose another --out",
+                    file=self.out,
+                )
+            self._load()
+        self.parts.mkdir(parents=True, exist_ok=True)
+        text = json.dumps({"fingerprint": spec.fingerprint(), "spec": spec.source}, indent=1)
+
+        def write_manifest(p: Path) -> None:
+            p.write_text(text)
+
+        self._write_atomic(manifest, write_manifest)
+
+    def _load(self) -> None:
+        pq = self.pa.parquet
+        for part in sorted(self.parts.glob("*.parquet")):
+            rows = pq.read_table(part).to_pylist()
+            self.done.add(part.stem)
+            for r in rows:
+                cid = r.pop("cell")
+                self.trials.setdefault(cid, []).append(ev.Trial(**r))
+
+    @staticmethod
+    def _write_atomic(path: Path, write: Callable[[Path], None]) -> None:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            write(tmp)
+            os.replace(tmp, path)
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+
+    def add(self, job: Job, trials: list[ev.Trial]) -> None:
+        """Keep a finished job: its part file first, then in memory."""
+        cols = {name: [getattr(t, name) for t in trials] for name in _TRIAL_FIELDS}
+        table = self.pa.table({"cell": [job.cell] * len(trials), **cols})
+        self._write_atomic(
+            self.parts / f"{job.id}.parquet", lambda p: self.pa.parquet.write_table(table, p)
+        )
+        self.done.add(job.id)
+        self.trials.setdefault(job.cell, []).extend(trials)
+
+    def cells(self) -> list[dict[str, Any]]:
+        return cell_rows(self.spec, self.trials)
+
+    def write_cells(self) -> list[dict[str, Any]]:
+        """Rebuild ``cells.parquet`` and ``cells.csv`` from the finished jobs."""
+        rows = self.cells()
+        if not rows:
+            return rows
+        flat = [{k: json.dumps(v) if isinstance(v, list) else v for k, v in r.items()}
+                for r in rows]  # fmt: skip
+        table = self.pa.Table.from_pylist(flat)
+        self._write_atomic(
+            self.out / "cells.parquet", lambda p: self.pa.parquet.write_table(table, p)
+        )
+        self._write_atomic(self.out / "cells.csv", lambda p: self.pa.csv.write_csv(table, p))
+        return rows
+
+
+def read_cells(out: str | Path) -> list[dict[str, Any]]:
+    """The cell table of a results directory."""
+    pa = _arrow()
+    path = Path(out) / "cells.parquet"
+    if not path.exists():
+        raise SweepError("no cells.parquet: no cell has finished", file=out)
+    rows: list[dict[str, Any]] = pa.parquet.read_table(path).to_pylist()
+    return rows
+
+
+# --- running on Dask -----------------------------------------------------------------------
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by Ctrl-C: what finished is in the store; ``done`` of ``total``
+    cells."""
+
+    def __init__(self, done: int, total: int) -> None:
+        super().__init__(f"interrupted: {done} of {total} cells done")
+        self.done = done
+        self.total = total
+
+
+#: How often, at most, the cell table is rewritten while a sweep runs (seconds).
+CELLS_EVERY = 2.0
+
+
+def _distributed() -> Any:
+    try:
+        import distributed
+    except ImportError:
+        raise SweepError(INSTALL_HINT) from None
+    return distributed
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """SIGINT ignored while the local cluster's processes start: a child inherits the
+    disposition (and Python leaves an ignored SIGINT ignored), so Ctrl-C at a terminal,
+    which reaches the whole process group, stops the sweep here instead of killing workers
+    each with its own traceback. The sweep stops them as it ends."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+@contextlib.contextmanager
+def client(scheduler: str | None, workers: int, dashboard: str | None = None) -> Iterator[Any]:
+    """A Dask client: of the cluster at ``scheduler``, or of a local cluster of ``workers``
+    single-threaded processes bound to 127.0.0.1 (dashboard at ``dashboard`` if given)."""
+    dd = _distributed()
+    if scheduler is not None:
+        try:
+            c = dd.Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepError(f"cannot reach the Dask scheduler: {exc}", path=scheduler) from None
+        try:
+            yield c
+        finally:
+            c.close()
+        return
+    with _sigint_ignored():  # the workers inherit it: Ctrl-C is for this process to handle
+        cluster = dd.LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=dashboard,
+            silence_logs=logging.ERROR,
+        )
+    try:
+        c = dd.Client(cluster)
+        try:
+            yield c
+        finally:
+            c.close()
+    finally:
+        cluster.close()
+
+
+def run_sweep(
+    spec: Spec,
+    store: Store,
+    dask_client: Any,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run the jobs ``store`` has not finished on ``dask_client``'s cluster, keeping each
+    as it finishes; returns the cell rows. A worker lost mid-job loses nothing: the
+    scheduler runs its jobs again elsewhere.
+
+    Raises
+    ------
+    SweepInterrupted
+        on Ctrl-C: the queued jobs are cancelled; everything finished is kept (and the cell
+        table written).
+    """
+    dd = _distributed()
+    jobs = [j for j in spec.jobs() if j.id not in store.done]
+    by_cell: dict[str, int] = {}
+    for j in spec.jobs():
+        by_cell[j.cell] = by_cell.get(j.cell, 0) + 1
+    left = {cid: 0 for cid in by_cell}
+    for j in jobs:
+        left[j.cell] += 1
+    total = len(by_cell)
+
+    def finished() -> int:
+        return sum(1 for n in left.values() if n == 0)
+
+    if progress is not None:
+        progress(finished(), total)
+    store.write_cells()
+    futures = []
+    last = time.monotonic()
+    try:
+        for job in jobs:
+            futures.append(dask_client.submit(run_job, job, key=f"apf-sweep-{job.id}"))
+        owner = {f.key: job for f, job in zip(futures, jobs, strict=True)}
+        for fut in dd.as_completed(futures):
+            job = owner[fut.key]
+            store.add(job, fut.result())
+            fut.release()
+            left[job.cell] -= 1
+            if left[job.cell] == 0:
+                if progress is not None:
+                    progress(finished(), total)
+                if time.monotonic() - last >= CELLS_EVERY:
+                    store.write_cells()
+                    last = time.monotonic()
+    except KeyboardInterrupt:
+        with contextlib.suppress(Exception):
+            dask_client.cancel(futures)
+        store.write_cells()
+        raise SweepInterrupted(finished(), total) from None
+    except ApfMavError:
+        with contextlib.suppress(Exception):
+            dask_client.cancel(futures)
+        store.write_cells()
+        raise
+    return store.write_cells()
