@@ -1,4 +1,4 @@
-"""The ``apf-mav`` command line: check, plan, evaluate, fly, replay, missions.
+"""The ``apf-mav`` command line: check, plan, evaluate, sweep, fly, replay, missions.
 
 A thin layer: parse arguments, call the library, print with rich. Every error the user can
 cause is an :class:`~apf_mav.errors.ApfMavError`; it becomes one red line on stderr, never a
@@ -11,7 +11,7 @@ import argparse
 from collections.abc import Sequence
 from importlib.metadata import version
 
-from apf_mav.cli import check, evaluate, fly, missions, plan, replay
+from apf_mav.cli import check, evaluate, fly, missions, plan, replay, sweep
 from apf_mav.cli.common import (
     EXIT_ERROR,
     EXIT_INTERRUPTED,
@@ -61,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(
         dest="command", required=True, metavar="COMMAND", parser_class=_Parser
     )
-    for verb in (check, plan, evaluate, fly, replay, missions):
+    for verb in (check, plan, evaluate, sweep, fly, replay, missions):
         verb.add_parser(sub)
     for verb_parser in sub.choices.values():
         verb_parser.epilog = epilog
