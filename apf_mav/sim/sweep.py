@@ -737,6 +737,23 @@ def _sigint_ignored() -> Iterator[None]:
         signal.signal(signal.SIGINT, old)
 
 
+def _import_simulator() -> str:
+    """What a worker runs first: the simulator's imports (numpy, scipy, pydantic, the
+    planner), so that the first job does not pay them, and a worker without apf_mav says
+    so at once."""
+    import apf_mav.sim.sweep
+
+    return apf_mav.sim.sweep.__name__
+
+
+def _warm(dask_client: Any, where: str) -> None:
+    try:
+        dask_client.run(_import_simulator)
+    except ImportError as exc:
+        raise SweepError(f"a worker cannot import apf_mav ({exc}): install it on every worker",
+                         path=where) from None  # fmt: skip
+
+
 @contextlib.contextmanager
 def client(scheduler: str | None, workers: int, dashboard: str | None = None) -> Iterator[Any]:
     """A Dask client: of the cluster at ``scheduler``, or of a local cluster of ``workers``
@@ -748,6 +765,7 @@ def client(scheduler: str | None, workers: int, dashboard: str | None = None) ->
         except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"cannot reach the Dask scheduler: {exc}", path=scheduler) from None
         try:
+            _warm(c, scheduler)
             yield c
         finally:
             c.close()
@@ -764,6 +782,7 @@ def client(scheduler: str | None, workers: int, dashboard: str | None = None) ->
     try:
         c = dd.Client(cluster)
         try:
+            _warm(c, "the local cluster")
             yield c
         finally:
             c.close()
@@ -796,12 +815,9 @@ def run_sweep(
     for j in jobs:
         left[j.cell] += 1
     total = len(by_cell)
-
-    def finished() -> int:
-        return sum(1 for n in left.values() if n == 0)
-
+    done = sum(1 for n in left.values() if n == 0)
     if progress is not None:
-        progress(finished(), total)
+        progress(done, total)
     store.write_cells()
     futures = []
     last = time.monotonic()
@@ -815,8 +831,9 @@ def run_sweep(
             fut.release()
             left[job.cell] -= 1
             if left[job.cell] == 0:
+                done += 1
                 if progress is not None:
-                    progress(finished(), total)
+                    progress(done, total)
                 if time.monotonic() - last >= CELLS_EVERY:
                     store.write_cells()
                     last = time.monotonic()
@@ -824,7 +841,7 @@ def run_sweep(
         with contextlib.suppress(Exception):
             dask_client.cancel(futures)
         store.write_cells()
-        raise SweepInterrupted(finished(), total) from None
+        raise SweepInterrupted(done, total) from None
     except ApfMavError:
         with contextlib.suppress(Exception):
             dask_client.cancel(futures)
