@@ -613,15 +613,17 @@ class Store:
         self.parts = self.out / "trials"
         self.trials: dict[str, list[ev.Trial]] = {}
         self.done: set[str] = set()
-        manifest = self.out / self.MANIFEST
-        if manifest.exists():
+        self.manifest = self.out / self.MANIFEST
+        # A directory where nothing finished (the cluster was never reached, say) is
+        # taken as empty.
+        if self.manifest.exists() and any(self.parts.glob("*.parquet")):
             if not resume:
                 raise SweepError(
                     "already holds a sweep's results: --resume to go on with it, or another --out",
                     file=self.out,
                 )
             try:
-                old = json.loads(manifest.read_text())["fingerprint"]
+                old = json.loads(self.manifest.read_text())["fingerprint"]
             except (OSError, ValueError, KeyError):
                 raise SweepError("unreadable sweep.json", file=self.out) from None
             if old != spec.fingerprint():
@@ -631,13 +633,17 @@ class Store:
                     file=self.out,
                 )
             self._load()
+
+    def open(self) -> None:
+        """Make the directory and write the manifest: when the first job is about to be
+        submitted, not before (a sweep that never started leaves nothing behind)."""
         self.parts.mkdir(parents=True, exist_ok=True)
-        text = json.dumps({"fingerprint": spec.fingerprint(), "spec": spec.source}, indent=1)
+        text = json.dumps({"fingerprint": self.spec.fingerprint(), "spec": self.spec.source})
 
         def write_manifest(p: Path) -> None:
             p.write_text(text)
 
-        self._write_atomic(manifest, write_manifest)
+        self._write_atomic(self.manifest, write_manifest)
 
     def _load(self) -> None:
         pq = self.pa.parquet
@@ -818,6 +824,7 @@ def run_sweep(
     done = sum(1 for n in left.values() if n == 0)
     if progress is not None:
         progress(done, total)
+    store.open()
     store.write_cells()
     futures = []
     last = time.monotonic()
