@@ -232,3 +232,26 @@ def test_without_the_extra_it_says_how_to_install_it(
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 1
     err = capsys.readouterr().err.strip()
     assert err == f"error: {sw.INSTALL_HINT}"
+
+
+def test_plots_of_one_key_and_of_a_sample(tmp_path: Path) -> None:
+    """--plot's line (one key) and scatter (a random sample over two), from cells made up
+    here: the figure is written."""
+    from apf_mav.cli import sweep as cli
+
+    for body in ("grid:\n  planner.k_obs: [5.0, 10.0, 20.0]\n",
+                 "sample:\n  count: 4\n  params:\n    planner.k_obs: {low: 1, high: 20}\n"
+                 "    planner.rho_0: {low: 1, high: 5}\n"):  # fmt: skip
+        path = tmp_path / "s.yaml"
+        path.write_text("rows: [type1]\ntrials: 4\nmethods: [robust]\n" + body)
+        spec = sw.load_spec(path)
+        rows = [
+            {**dict(params), "params": json.dumps(dict(params)), "row": "type1",
+             "method": "robust", "rate": i / 4, "ci_low": 0.0, "ci_high": 1.0,
+             "default": False, "successes": i, "trials": 4, "contacts": 0}
+            for i, params in enumerate(spec.configs)
+        ]  # fmt: skip
+        out = tmp_path / f"{len(spec.keys)}.png"
+        cli.plot(spec, rows, str(out))
+        assert out.stat().st_size > 1000
+        assert "configuration" in str(cli.top_table(spec, rows, 2).columns[1].header)

@@ -123,3 +123,15 @@ def test_the_chunk_is_evaluate_s() -> None:
     import inspect
 
     assert inspect.signature(ev.evaluate).parameters["chunk"].default == sw.CHUNK
+
+
+def test_a_mission_file_row_is_one_trial(tmp_path: Path) -> None:
+    from tests.support.paths import ROOT
+
+    spec = sw.load_spec(spec_file(tmp_path, f"rows: [{ROOT}/missions/paper_type1.yaml]\n"
+                                  "trials: 7\nmethods: [robust]\n"
+                                  "grid:\n  planner.k_obs: [10.0]\n"))  # fmt: skip
+    (job,) = spec.jobs()
+    assert job.trials == (0,) and job.mission is not None
+    (row,) = sw.cell_rows(spec, {job.cell: sw.run_job(job)})
+    assert row["trials"] == 1 and row["successes"] == 1
