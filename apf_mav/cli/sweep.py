@@ -199,6 +199,10 @@ def _label(params: dict[str, Any]) -> str:
     return ", ".join(f"{k.split('.', 1)[1]}={_show(v)}" for k, v in params.items())
 
 
+def _hashable(v: Any) -> Any:
+    return tuple(v) if isinstance(v, list) else v
+
+
 def _show(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
@@ -268,13 +272,15 @@ def plot(spec: sw.Spec, rows: Sequence[dict[str, Any]], path: str) -> None:
     grid = len(spec.configs) == math.prod(len(v) for v in values.values())
     image = None
     for (row, method), ax in zip(panels, axes.flat, strict=True):
-        cells = [r for r in rows if r["row"] == row and r["method"] == method]
+        # a [low, high] value (forest.length, …) is a list in the rows, a tuple in the spec
+        cells = [{k: _hashable(v) for k, v in r.items()} for r in rows
+                 if r["row"] == row and r["method"] == method]  # fmt: skip
         ax.set_title(f"{row} · {method}", fontsize=9)
         if not cells:
             ax.text(0.5, 0.5, "no cell finished", ha="center", transform=ax.transAxes)
             continue
         best = max(cells, key=lambda r: (r["rate"], r["ci_low"]))
-        defaults = spec.defaults(row)
+        defaults = {k: _hashable(v) for k, v in spec.defaults(row).items()}
         if len(keys) == 1:
             (k,) = keys
             cells.sort(key=lambda r: r[k])

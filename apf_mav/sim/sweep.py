@@ -562,7 +562,7 @@ def cell_rows(spec: Spec, trials: Mapping[str, Sequence[ev.Trial]]) -> list[dict
             {
                 **{k: _plain(v) for k, v in params},
                 "params": json.dumps({k: _plain(v) for k, v in params}),
-                "default": all(defaults.get(k) == _plain(v) for k, v in params),
+                "default": all(_plain(defaults.get(k)) == _plain(v) for k, v in params),
                 "row": row,
                 "method": method,
                 "successes": cell.reached,

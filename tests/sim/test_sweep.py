@@ -135,3 +135,13 @@ def test_a_mission_file_row_is_one_trial(tmp_path: Path) -> None:
     assert job.trials == (0,) and job.mission is not None
     (row,) = sw.cell_rows(spec, {job.cell: sw.run_job(job)})
     assert row["trials"] == 1 and row["successes"] == 1
+
+
+def test_a_low_high_forest_key_marks_its_default(tmp_path: Path) -> None:
+    text = "rows: [sparse]\ntrials: 1\nmethods: [robust]\n"
+    text += "grid:\n  forest.length: [[90.0, 110.0], [60.0, 70.0]]\n"
+    spec = sw.load_spec(spec_file(tmp_path, text))
+    trials = {job.cell: sw.run_job(job) for job in spec.jobs()}
+    rows = sw.cell_rows(spec, trials)
+    assert [r["default"] for r in rows] == [True, False]
+    assert rows[1]["forest.length"] == [60.0, 70.0]
