@@ -783,6 +783,10 @@ def client(scheduler: str | None, workers: int, dashboard: str | None = None) ->
             processes=True,
             host="127.0.0.1",
             dashboard_address=dashboard,
+            # Without a dashboard the scheduler still serves its small HTTP routes (health,
+            # metrics), by default on 8787: on a free loopback port instead, so that two
+            # sweeps (or another cluster) do not meet there.
+            scheduler_kwargs=None if dashboard else {"dashboard_address": "127.0.0.1:0"},
             silence_logs=logging.ERROR,
         )
     try:

@@ -21,6 +21,9 @@ from apf_mav.sim import evaluate as ev
 from apf_mav.sim import sweep as sw
 
 DASK = str(Path(sys.executable).parent / "dask")
+#: Where the scheduler's and workers' HTTP servers listen: they start even with
+#: --no-dashboard, and on every interface unless told.
+LOOPBACK_ANY = "127.0.0.1:0"
 
 #: Six-drone trials (~0.3 s each), one per job: a sweep that lasts long enough to be hit.
 SLOW_SPEC = """\
@@ -100,6 +103,16 @@ def wait_for(what: str, check: Any, timeout: float = 60) -> None:
         time.sleep(0.05)
 
 
+def listening(procs: list[subprocess.Popen[bytes]]) -> list[str]:
+    """The addresses ``procs`` listen on (TCP, from ``ss``)."""
+    try:
+        table = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True, timeout=10)
+    except FileNotFoundError:
+        pytest.skip("no ss to list the listening sockets")
+    pids = {f"pid={p.pid}," for p in procs}
+    return [line.split()[3] for line in table.stdout.splitlines() if any(p in line for p in pids)]
+
+
 @pytest.fixture
 def cluster(tmp_path: Path) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]]]:
     """A ``dask scheduler`` and two ``dask worker`` processes (no nanny: a kill is a lost
@@ -110,7 +123,7 @@ def cluster(tmp_path: Path) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]
     try:
         procs.append(subprocess.Popen(
             [DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", str(file)],
+             "--dashboard-address", LOOPBACK_ANY, "--scheduler-file", str(file)],
             cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         ))  # fmt: skip
         wait_for("the scheduler file", file.exists)
@@ -120,12 +133,14 @@ def cluster(tmp_path: Path) -> Iterator[tuple[str, list[subprocess.Popen[bytes]]
             with log.open("wb") as stderr:  # the worker has its own copy
                 procs.append(subprocess.Popen(
                     [DASK, "worker", "--scheduler-file", str(file), "--nthreads", "1",
-                     "--nworkers", "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"],
+                     "--nworkers", "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1",
+                     "--dashboard-address", LOOPBACK_ANY],
                     cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=stderr,
                 ))  # fmt: skip
         for log in logs:
             wait_for("a worker registered", lambda log=log: "Registered to" in log.read_text())
         assert address.startswith("tcp://127.0.0.1:")
+        assert listening(procs) and all(a.startswith("127.0.0.1:") for a in listening(procs))
         yield address, procs[1:]
     finally:
         stop(procs)
