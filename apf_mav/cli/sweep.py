@@ -12,6 +12,7 @@ keys, marking the default configuration and the best cell.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import os
@@ -144,6 +145,8 @@ def run(args: argparse.Namespace, out: Console) -> int:
         raise UsageError("--workers sizes the local cluster: not with --scheduler")
     if args.scheduler and args.dashboard:
         raise UsageError("--dashboard is the local cluster's: a --scheduler has its own")
+    if args.dashboard and importlib.util.find_spec("bokeh") is None:
+        raise UsageError("--dashboard needs bokeh: pip install 'bokeh>=3.1'")
     spec = sw.load_spec(args.spec)
     if args.plot and len(spec.keys) > 2:
         raise UsageError(f"--plot draws one or two swept keys (the spec sweeps {len(spec.keys)})")
@@ -187,6 +190,8 @@ def _run(
     ) as progress:
         task = progress.add_task("cells", total=total)
         with sw.client(args.scheduler, args.workers or os.cpu_count() or 1, args.dashboard) as c:
+            if args.dashboard:
+                out.print(f"dashboard: {escape(c.dashboard_link)}")
             return sw.run_sweep(
                 spec, store, c, progress=lambda done, _: progress.update(task, completed=done)
             )

@@ -5,6 +5,7 @@ in-process give the same table; a worker SIGKILLed mid-sweep loses no cell; Ctrl
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import signal
 import subprocess
@@ -234,6 +235,8 @@ def test_bad_arguments_are_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[
     spec.write_text(FAST_SPEC)
     assert main(["sweep", str(spec), "--plot", "x.foo"]) == 2
     assert main(["sweep", str(spec), "--scheduler", "tcp://127.0.0.1:1", "--workers", "2"]) == 2
+    if importlib.util.find_spec("bokeh") is None:
+        assert main(["sweep", str(spec), "--dashboard"]) == 2
     assert all(line.startswith("error: ") for line in capsys.readouterr().err.splitlines())
 
 
