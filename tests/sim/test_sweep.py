@@ -145,3 +145,18 @@ def test_a_low_high_forest_key_marks_its_default(tmp_path: Path) -> None:
     rows = sw.cell_rows(spec, trials)
     assert [r["default"] for r in rows] == [True, False]
     assert rows[1]["forest.length"] == [60.0, 70.0]
+
+
+def test_the_store_resumes_only_its_own_sweep(tmp_path: Path) -> None:
+    spec = sw.load_spec(spec_file(tmp_path, BASE + "grid:\n  planner.k_obs: [10.0, 20.0]\n"))
+    first, _ = spec.jobs()
+    store = sw.Store(tmp_path / "out", spec, resume=False)
+    store.open()
+    store.add(first, sw.run_job(first))
+    again = sw.Store(tmp_path / "out", spec, resume=True)
+    assert again.done == {first.id} and again.trials == store.trials  # read back exactly
+    with pytest.raises(SweepError, match="--resume to go on"):
+        sw.Store(tmp_path / "out", spec, resume=False)
+    other = sw.load_spec(spec_file(tmp_path, BASE + "grid:\n  planner.k_obs: [10.0, 30.0]\n"))
+    with pytest.raises(SweepError, match="another sweep"):
+        sw.Store(tmp_path / "out", other, resume=True)
