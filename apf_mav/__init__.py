@@ -35,6 +35,7 @@ _EXPORTS: dict[str, str] = {
     "MissionError": "apf_mav.errors",
     "NotReadyError": "apf_mav.errors",
     "PreflightError": "apf_mav.errors",
+    "SweepError": "apf_mav.errors",
     "TelemetryError": "apf_mav.errors",
     "UsageError": "apf_mav.errors",
     "Obstacles": "apf_mav.core.geometry",
@@ -70,6 +71,7 @@ if TYPE_CHECKING:
     from apf_mav.errors import MissionError as MissionError
     from apf_mav.errors import NotReadyError as NotReadyError
     from apf_mav.errors import PreflightError as PreflightError
+    from apf_mav.errors import SweepError as SweepError
     from apf_mav.errors import TelemetryError as TelemetryError
     from apf_mav.errors import UsageError as UsageError
     from apf_mav.flight.fly import (

@@ -54,9 +54,43 @@ def clear_scales(
     :data:`SLOT_SCALES` whose way from the leader is clear (a lower bound of the true
     clearance: the paper distance, capped above the top, over the slant)."""
     f = len(leaders)
-    out = np.full(f, SLOT_SCALES[-1])
+    out = np.full(f, SLOT_SCALES[0])
     if f == 0 or len(obstacles) == 0:
-        return np.full(f, SLOT_SCALES[0])
+        return out
+    # Only a follower whose whole offset, from its leader, could come within the margin of
+    # an obstacle has its ways sampled (most of a flight is in the open).
+    # A way lies within |offset_xy| of its leader's axis and no lower than the offset's
+    # height: from there (a cone is widest at its lowest point) the cheap lower bound of
+    # near_pairs tells which could come within the margin.
+    comfort = SLOT_MARGIN_RHO0 * rho_0
+    flat = np.linalg.norm(offsets[:, :2], axis=1)
+    low = leaders - np.column_stack((np.zeros(f), np.zeros(f), np.maximum(-offsets[:, 2], 0.0)))
+    reach = float(flat.max()) + comfort
+    pi, pj = index.pairs(low, reach * slant_max, groups)
+    near = np.zeros(f, dtype=bool)
+    if len(pi):
+        near[pi[geometry.near_pairs(low, obstacles, pi, pj, reach)]] = True
+    if not near.any():
+        return out
+    out[near] = _clear(leaders[near], offsets[near], rho_0=rho_0, obstacles=obstacles,
+                       index=index, groups=None if groups is None else groups[near],
+                       slant_max=slant_max)  # fmt: skip
+    return out
+
+
+def _clear(
+    leaders: FloatArray,
+    offsets: FloatArray,
+    *,
+    rho_0: float,
+    obstacles: Obstacles,
+    index: PairIndex,
+    groups: IntArray | None,
+    slant_max: float,
+) -> FloatArray:
+    """:func:`clear_scales` for followers with an obstacle within reach."""
+    f = len(leaders)
+    out = np.full(f, SLOT_SCALES[-1])
     k = len(SLOT_SCALES)
     cand = np.stack([narrowed(offsets, np.full(f, s)) for s in SLOT_SCALES], axis=1)
     # Samples SLOT_SPACING apart along each way, its own (the end repeated to pad): a
