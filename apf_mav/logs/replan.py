@@ -4,7 +4,7 @@ a log's recorded positions, tick by tick, compared with the setpoints that were 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +19,7 @@ from apf_mav.logs.series import TelemetryLog, VehicleLog
 from apf_mav.logs.tlog import LATE_TICK_DIAGNOSTIC
 from apf_mav.mavlink import autopilot_for
 from apf_mav.mission import Mission
-from apf_mav.planner import FleetState, FreshSamples, Planner
+from apf_mav.planner import FleetState, FreshSamples, Planner, PlannerState
 
 __all__ = ["GOAL_DISTANCE_DIAGNOSTIC", "RACE_WINDOW", "ReplanResult", "replan"]
 
@@ -128,7 +128,6 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
     state = planner.initial_state()
     samples = FreshSamples(n, mission.planner.step)  # as the flight's mission phase
     leader = mission.leader_index
-    offsets = mission.slot_offsets
     goal = mission.goal_array
     rho_rec = [vl.diagnostics.get(GOAL_DISTANCE_DIAGNOSTIC) for vl in vls]
     last = np.full(n, -2, dtype=np.intp)
@@ -159,7 +158,13 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
         if not (idx >= 0).all():
             continue
         if all(r is not None for r in rho_rec):
-            idx = _match_samples(vls, idx, t0, rho_rec, leader, offsets, goal)
+
+            def slots_from(lp: FloatArray, state: PlannerState = state) -> FloatArray:
+                at = np.zeros((n, 3))
+                at[leader] = lp  # the slots the step will narrow to: from the leader alone
+                return planner.slot_offsets(at, state)
+
+            idx = _match_samples(vls, idx, t0, rho_rec, leader, slots_from, goal)
         X = np.array([vl.position[k] for vl, k in zip(vls, idx, strict=True)])
         commands, state = planner.step(FleetState(X, fresh=samples(X, idx != last)), state)
         v = law.mission(commands, X, previous, dt, commanded, motion)
@@ -190,11 +195,12 @@ def _match_samples(
     t0: float,
     rho_rec: Sequence[Any],
     leader: int,
-    offsets: FloatArray,
+    slots_from: Callable[[FloatArray], FloatArray],
     goal: FloatArray,
 ) -> np.ndarray:
     """The samples (one per vehicle) whose goal distances match the recorded ones at ``t0``:
-    the leader's against the goal first, then each follower's against its slot."""
+    the leader's against the goal first, then each follower's against its slot (the offsets
+    ``slots_from(leader position)`` gives: the planner's, narrowed as the step narrows them)."""
     out = idx.copy()
 
     def recorded(k: int) -> float | None:
@@ -219,6 +225,7 @@ def _match_samples(
 
     best(leader, goal)
     lp = vls[leader].position[out[leader]]
+    offsets = slots_from(lp)
     for k in range(len(vls)):
         if k != leader:
             best(k, lp + offsets[k])

@@ -409,6 +409,14 @@ class Planner:
         new._owned.clear()
         return commands, new
 
+    def slot_offsets(self, X: FloatArray, state: PlannerState) -> FloatArray:
+        """Each drone's slot offset the next :meth:`step` from ``state`` at positions ``X``
+        will use (only the leaders' positions matter): the mission's, or narrowed
+        (``narrow_slots``)."""
+        if not self.switches.narrow_slots:
+            return self.offsets
+        return self._slot_offsets(X, state)[0]
+
     def _slot_offsets(self, X: FloatArray, state: PlannerState) -> tuple[FloatArray, FloatArray]:
         """``narrow_slots``: each follower's offset this step, its horizontal part pulled in
         as far as the way to it needs, and that share of it (the next state's
