@@ -22,6 +22,7 @@ same code serves a dense (drones × obstacles) pass and a pruned one (:class:`Pa
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -425,13 +426,13 @@ class PairIndex:
         hits = self._tree.query_ball_point(
             _shifted(points[:, :2], groups), reach + widest, return_sorted=False
         )
-        counts = np.fromiter((len(h) for h in hits), dtype=np.intp, count=n)
+        counts = np.fromiter(map(len, hits), dtype=np.intp, count=n)
         total = int(counts.sum())
         if total == 0:
             empty = np.zeros(0, dtype=np.intp)
             return empty, empty
         pi = np.repeat(np.arange(n), counts)
-        pj = np.fromiter((j for h in hits for j in h), dtype=np.intp, count=total)
+        pj = np.fromiter(itertools.chain.from_iterable(hits), dtype=np.intp, count=total)
         return pi, pj
 
 

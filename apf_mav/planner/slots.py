@@ -57,38 +57,39 @@ def clear_scales(
     out = np.full(f, SLOT_SCALES[0])
     if f == 0 or len(obstacles) == 0:
         return out
-    # Only a follower whose whole offset, from its leader, could come within the margin of
-    # an obstacle has its ways sampled (most of a flight is in the open).
-    # A way lies within |offset_xy| of its leader's axis and no lower than the offset's
-    # height: from there (a cone is widest at its lowest point) the cheap lower bound of
-    # near_pairs tells which could come within the margin.
+    # A way lies within |offset_xy| across from its leader and no lower than the offset's
+    # height, where an obstacle (a cone widens downwards) is widest: the cheap lower bound
+    # of near_pairs from the leader lowered there, with the offset added to the reach,
+    # finds every obstacle a way could come within the margin of. Only those followers'
+    # ways are sampled (most of a flight is in the open), and only against those obstacles.
     comfort = SLOT_MARGIN_RHO0 * rho_0
     flat = np.linalg.norm(offsets[:, :2], axis=1)
     low = leaders - np.column_stack((np.zeros(f), np.zeros(f), np.maximum(-offsets[:, 2], 0.0)))
     reach = float(flat.max()) + comfort
     pi, pj = index.pairs(low, reach * slant_max, groups)
-    near = np.zeros(f, dtype=bool)
-    if len(pi):
-        near[pi[geometry.near_pairs(low, obstacles, pi, pj, reach)]] = True
-    if not near.any():
+    hit = geometry.near_pairs(low, obstacles, pi, pj, reach) if len(pi) else np.zeros(0, bool)
+    if not hit.any():
         return out
-    out[near] = _clear(leaders[near], offsets[near], rho_0=rho_0, obstacles=obstacles,
-                       index=index, groups=None if groups is None else groups[near],
-                       slant_max=slant_max)  # fmt: skip
+    near = np.zeros(f, dtype=bool)
+    near[pi[hit]] = True
+    local = np.cumsum(near) - 1
+    out[near] = _clear(
+        leaders[near], offsets[near], local[pi[hit]], pj[hit], rho_0=rho_0, obstacles=obstacles
+    )
     return out
 
 
 def _clear(
     leaders: FloatArray,
     offsets: FloatArray,
+    fi: IntArray,
+    fj: IntArray,
     *,
     rho_0: float,
     obstacles: Obstacles,
-    index: PairIndex,
-    groups: IntArray | None,
-    slant_max: float,
 ) -> FloatArray:
-    """:func:`clear_scales` for followers with an obstacle within reach."""
+    """:func:`clear_scales` for the followers with an obstacle within reach, given as the
+    (follower, obstacle) pairs ``fi``, ``fj`` that may come within the margin."""
     f = len(leaders)
     out = np.full(f, SLOT_SCALES[-1])
     k = len(SLOT_SCALES)
@@ -101,16 +102,14 @@ def _clear(
     t = np.minimum(along[None, None, :] / np.maximum(length, 1e-12)[:, :, None], 1.0)
     way = leaders[:, None, None, :] + t[..., None] * cand[:, :, None, :]
     pts = way.reshape(-1, 3)
-    comfort = SLOT_MARGIN_RHO0 * rho_0
-    g = None if groups is None else np.repeat(groups, k * count)
-    qi, qj = index.pairs(pts, comfort * slant_max, g)
-    if len(qi) == 0:
-        return np.full(f, SLOT_SCALES[0])
+    per = k * count  # samples per follower, follower-major
+    qi = (fi[:, None] * per + np.arange(per)[None, :]).ravel()
+    qj = np.repeat(fj, per)
     rho, _ = geometry.paper_distance(pts, obstacles, qi, qj, cap=True)
     lowest = np.full(len(pts), np.inf)
     np.minimum.at(lowest, qi, rho / obstacles.slant[qj])
     bound = lowest.reshape(f, k, count)
-    need = np.minimum(comfort, bound[:, :, :1])  # the leader's own clearance, if less
+    need = np.minimum(SLOT_MARGIN_RHO0 * rho_0, bound[:, :, :1])  # the leader's own, if less
     clear = (bound >= need - 1e-9).all(axis=2)  # (F, k)
     found = clear.any(axis=1)
     out[found] = np.asarray(SLOT_SCALES)[np.argmax(clear, axis=1)[found]]

@@ -6,10 +6,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from apf_mav.core.geometry import Obstacles, PairIndex, min_clearance
+from apf_mav.core.geometry import Obstacles, PairIndex, min_clearance, paper_distance
 from apf_mav.planner import FleetState, Planner
 from apf_mav.planner.config import PlannerConfig
-from apf_mav.planner.slots import SLOT_MARGIN_RHO0, SLOT_SCALES, clear_scales, narrowed
+from apf_mav.planner.slots import (
+    SLOT_MARGIN_RHO0,
+    SLOT_SCALES,
+    SLOT_SPACING,
+    clear_scales,
+    narrowed,
+)
 
 RHO_0 = 3.0
 
@@ -62,6 +68,54 @@ def test_with_no_clear_way_the_slot_takes_the_narrowest_share() -> None:
 def test_narrowing_keeps_the_height_of_a_slot() -> None:
     out = narrowed(np.array([[-6.0, 2.0, 3.0]]), np.array([0.25]))
     np.testing.assert_allclose(out, [[-1.5, 0.5, 3.0]])
+
+
+def _clear_scale_oracle(obs: Obstacles, leader: np.ndarray, offset: np.ndarray) -> float:
+    """The rule of clear_scales for one follower, against every obstacle: the widest share
+    whose way's samples (SLOT_SPACING apart) all keep the margin, or the leader's own."""
+    comfort = SLOT_MARGIN_RHO0 * RHO_0
+    longest = max(float(np.linalg.norm(narrowed(offset[None], np.array([s]))[0]))
+                  for s in SLOT_SCALES)  # fmt: skip
+    count = max(2, int(np.ceil(longest / SLOT_SPACING)) + 1)
+    everyone = np.arange(len(obs))
+    for s in SLOT_SCALES:
+        cand = narrowed(offset[None], np.array([s]))[0]
+        length = max(float(np.linalg.norm(cand)), 1e-12)
+        t = np.minimum(np.arange(count) * SLOT_SPACING / length, 1.0)
+        way = leader + t[:, None] * cand
+        bounds = [
+            float(np.min(paper_distance(np.array([p]), obs, np.zeros(len(obs), np.intp),
+                                        everyone, cap=True)[0] / obs.slant))
+            for p in way
+        ]  # fmt: skip
+        if min(bounds) >= min(comfort, bounds[0]) - 1e-9:
+            return s
+    return SLOT_SCALES[-1]
+
+
+def test_clear_scales_pairs_ways_with_every_obstacle_that_matters() -> None:
+    """Random cylinders and cones, formations at random: the pruned pairing (the lowered
+    leader's near obstacles only, and whole batches of groups) gives the scales of the
+    rule applied against every obstacle."""
+    rng = np.random.default_rng(7)
+    narrowed_any = 0
+    for _ in range(30):
+        m = 12
+        obs = Obstacles.from_arrays(
+            rng.uniform(-15, 15, (m, 2)), rng.uniform(0.5, 3.0, m), rng.uniform(4.0, 20.0, m),
+            rng.random(m) < 0.4,
+        )  # fmt: skip
+        f = 6
+        leaders = np.column_stack((rng.uniform(-12, 12, (f, 2)), rng.uniform(2.0, 22.0, f)))
+        offsets = np.column_stack((rng.uniform(-8, 8, (f, 2)), rng.uniform(-3.0, 3.0, f)))
+        got = clear_scales(
+            leaders, offsets, rho_0=RHO_0, obstacles=obs, index=PairIndex(obs, dense_max=0),
+            groups=None, slant_max=float(obs.slant.max()),
+        )  # fmt: skip
+        want = [_clear_scale_oracle(obs, leaders[i], offsets[i]) for i in range(f)]
+        np.testing.assert_array_equal(got, want)
+        narrowed_any += int((got < 1.0).sum())
+    assert narrowed_any > 20  # the scenes do narrow slots, so the comparison means something
 
 
 def _planner(**fields: object) -> Planner:
