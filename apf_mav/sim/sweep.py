@@ -787,7 +787,10 @@ def client(scheduler: str | None, workers: int, dashboard: str | None = None) ->
             # metrics), by default on 8787: on a free loopback port instead, so that two
             # sweeps (or another cluster) do not meet there.
             scheduler_kwargs=None if dashboard else {"dashboard_address": "127.0.0.1:0"},
-            silence_logs=logging.ERROR,
+            # Its workers log at ERROR, with a traceback, a heartbeat that meets the
+            # scheduler closing at the end of a sweep; a sweep's real failures reach the
+            # client as the tasks' exceptions (one line each), not through these logs.
+            silence_logs=logging.CRITICAL,
         )
     try:
         c = dd.Client(cluster)
