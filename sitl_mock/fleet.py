@@ -1,10 +1,11 @@
 """N vehicles in one process, one thread, in real time.
 
 A single ``selectors`` loop owns every socket: it wakes for incoming datagrams and for the
-next tick (``physics_hz``, or twice the fastest requested stream rate), steps every vehicle by
-the elapsed wall time, lets the referee look, and sends what is due. No asyncio: the loop
-costs nothing while idle, and a test's event loop blocking for a moment cannot stall the
-vehicles when the fleet runs in its own thread (:mod:`sitl_mock.testing`).
+next tick (``physics_hz``, at least twice the fastest requested stream rate and a multiple
+of it), steps every vehicle by the elapsed wall time, lets the referee look, and sends what
+is due. No asyncio: the loop costs nothing while idle, and a test's event loop blocking for
+a moment cannot stall the vehicles when the fleet runs in its own thread
+(:mod:`sitl_mock.testing`).
 
 Everything that touches vehicle state holds :attr:`Fleet.lock`, so other threads may query
 and inject faults safely.
@@ -137,9 +138,16 @@ class Fleet:
 
     # ------------------------------------------------------------------ loop
     def _rates_changed(self) -> None:
+        """Tick at ``physics_hz``, at least twice the fastest stream, and a whole multiple of
+        it, so that the fastest streams go out exactly on their interval (see
+        :attr:`~sitl_mock.telemetry.Telemetry.slack`)."""
         top = max((link.telemetry.max_rate() for link in self.links), default=0.0)
-        hz = min(max(self.physics_hz, 2.0 * top), MAX_TICK_HZ)
-        self._tick_interval = 1.0 / hz
+        hz = max(self.physics_hz, 2.0 * top)
+        if top > 0:
+            hz = top * math.ceil(hz / top - 1e-9)
+        self._tick_interval = 1.0 / min(hz, MAX_TICK_HZ)
+        for link in self.links:
+            link.telemetry.slack = 0.5 * self._tick_interval
 
     def request_stop(self) -> None:
         """Ask the loop to return (safe from signal handlers and other threads)."""

@@ -82,6 +82,12 @@ class Telemetry:
         """Stream interval (s) per message id; a stopped stream has none."""
         self._due: dict[int, float] = dict.fromkeys(self.intervals, 0.0)
         self._next_due = 0.0
+        self.slack = 0.0
+        """Seconds early a stream may go out: half the fleet's tick, whose rate the fleet
+        picks to divide every fast stream's interval. A stream sent within it is due again
+        one interval after that tick, so it keeps to the tick grid (a 50 ms stream on a
+        20 ms tick would alternate 40 and 60 ms gaps). Stepped by hand (0), each stream keeps
+        its own phase."""
         self._sent_state: tuple[bool, int] | None = None
         self._sent_landed: int | None = None
         self._sent_home: int | None = None
@@ -239,17 +245,17 @@ class Telemetry:
     def due(self, now: float) -> list[Message]:
         """The stream messages due at fleet time ``now`` (each stream then waits its interval;
         one that fell behind restarts from now rather than bursting)."""
-        if now < self._next_due:
+        if now < self._next_due - self.slack:
             return []
         out: list[Message] = []
         nxt = math.inf
         for msgid, interval in self.intervals.items():
             due = self._due[msgid]
-            if now >= due:
+            if now >= due - self.slack:
                 msg = self.build(msgid)
                 if msg is not None:
                     out.append(msg)
-                due += interval
+                due = now + interval if self.slack > 0 else due + interval
                 if due <= now:
                     due = now + interval
                 self._due[msgid] = due

@@ -68,8 +68,10 @@ class RawClient:
             except TimeoutError:
                 continue
             self.peer = addr
+            now = time.monotonic()
             for m in self.rx.parse_buffer(data) or []:
                 if m.get_type() != "BAD_DATA":
+                    m._received = now  # monotonic s, for the streams' timing
                     out.append(m)
         self.received += out
         return out

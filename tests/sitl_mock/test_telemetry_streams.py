@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections import Counter
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -180,3 +181,24 @@ def test_stream_rates_intervals_requests_and_state_change_heartbeat(
     hb = c.wait_for("HEARTBEAT", lambda m: m.base_mode & armed, 0.3, since=mark)
     assert hb.base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4
+
+
+@pytest.mark.timeout(30)
+def test_a_stream_keeps_its_interval_on_the_fleet_tick(
+    mock_fleet: FleetFactory, raw_client: Client
+) -> None:
+    """GLOBAL_POSITION_INT at 20 Hz on a fleet whose physics runs at 50 Hz: 50 ms apart, not
+    the 40 / 60 ms of a 20 ms tick grid (which made a 20 Hz planner's positions up to 1.2
+    periods old)."""
+    fleet = mock_fleet(1, config=VehicleConfig.fast(), physics_hz=50.0)
+    c = raw_client(fleet.base_port)
+    c.connect()
+    gpi = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
+    assert c.command(1, 511, gpi, 50_000) == 0
+    c.poll(0.3)
+    c.received.clear()
+    c.poll(2.0)
+    at = [m._received for m in c.received if m.get_type() == "GLOBAL_POSITION_INT"]
+    gaps = np.diff(at)
+    assert len(gaps) >= 35, len(gaps)
+    assert np.percentile(gaps, 5) >= 0.044 and np.percentile(gaps, 95) <= 0.056, np.round(gaps, 3)
