@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import math
+import os
 import sys
 import tempfile
 import time
@@ -93,15 +94,19 @@ def run_one(n: int, rate: float, seconds: float, workdir: Path) -> dict[str, flo
     mock_log = workdir / f"mock{n}_{rate:g}.tlog"
     mock = MockFleetProcess.start(mission=path, fast=True, tlog=mock_log, timeout=60.0)
     window: dict[str, float] = {}
+    mock_pid = mock.proc.pid
 
     def on_tick(flight: Flight) -> None:
         if "start" not in window:
             window["start"] = time.time()
             window["cpu0"] = time.process_time()
             window["wall0"] = time.monotonic()
+            window["mock0"] = window["mock1"] = _cpu_seconds(mock_pid)
         window["end"] = time.time()
         window["cpu1"] = time.process_time()
         window["wall1"] = time.monotonic()
+        if flight.ticks % 25 == 0:  # /proc is read now and then: ~20 µs
+            window["mock1"], window["mock_wall1"] = _cpu_seconds(mock_pid), time.monotonic()
 
     try:
         result: FlightResult = asyncio.run(
@@ -113,12 +118,21 @@ def run_one(n: int, rate: float, seconds: float, workdir: Path) -> dict[str, flo
     # the mock's side: setpoints received per vehicle, in the ticking window
     t0, t1 = window["start"], window["end"]
     received: Counter[int] = Counter()
+    got_at: dict[int, list[float]] = {}
     for msg in _tlog(mock_log):
-        usec = round(msg._timestamp * 1e6)
-        t = usec * 1e-6
+        t = round(msg._timestamp * 1e6) * 1e-6
         if t0 <= t <= t1 and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
             received[msg.target_system] += 1
+            got_at.setdefault(msg.target_system, []).append(t)
+    # the controller's side: setpoints handed to MAVSDK, from the flight's own .tlog
+    sent_at: dict[int, list[float]] = {}
+    assert result.tlog is not None
+    for msg in _tlog(result.tlog):
+        t = round(msg._timestamp * 1e6) * 1e-6
+        if t0 <= t <= t1 and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            sent_at.setdefault(msg.target_system, []).append(t)
     span = t1 - t0
+    mock_cpu = (window["mock1"] - window["mock0"]) / (window.get("mock_wall1", 0) - window["wall0"])
     sent = result.setpoints / span  # per vehicle, per second
     got = np.array([received[v.system_id] for v in mission.vehicles]) / span
     cpu = (window["cpu1"] - window["cpu0"]) / (window["wall1"] - window["wall0"])
@@ -137,7 +151,41 @@ def run_one(n: int, rate: float, seconds: float, workdir: Path) -> dict[str, flo
         "sent_p99": float(np.percentile(result.tick_to_sent, 99)) * 1e3,
         "age_p99": float(np.percentile(result.position_age, 99)) * 1e3,
         "cpu": cpu * 100,
+        "mock_cpu": mock_cpu * 100,
+        "gap_sent_p99": _gap_p99(sent_at) * 1e3,
+        "gap_recv_p99": _gap_p99(got_at) * 1e3,
+        "slowest_sent": min(len(v) for v in sent_at.values()) / span,
+        # where the controller's time goes: ms per tick in each stage, and the telemetry
+        # callbacks' share of a core over the flight
+        **{f"ms {k}": v / max(result.ticks, 1) * 1e3 for k, v in result.stage_s.items()},
+        "telemetry_share": result.telemetry_s / result.duration_s * 100,
     }
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` (its threads included), from /proc."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _gap_p99(times: dict[int, list[float]]) -> float:
+    """p99 of the gaps between one vehicle's consecutive setpoints, all vehicles pooled."""
+    gaps = [np.diff(np.asarray(t)) for t in times.values() if len(t) > 1]
+    return float(np.percentile(np.concatenate(gaps), 99)) if gaps else math.nan
+
+
+def breakdown(r: dict[str, float]) -> str:
+    """The row's breakdown: ms per tick by stage, the telemetry callbacks' and the rest's
+    share of a core (the rest: MAVSDK's own threads, the event loop, the watchdog)."""
+    stages = {k[3:]: v for k, v in r.items() if k.startswith("ms ")}
+    tick_share = sum(stages.values()) * r["rate"] / 10  # ms per tick × ticks/s → % of a core
+    rest = r["cpu"] - tick_share - r["telemetry_share"]
+    parts = " | ".join(f"{k} {v:.2f}" for k, v in stages.items())
+    return (
+        f"    ms/tick: {parts} (sum {sum(stages.values()):.2f}, {tick_share:.0f} % of a core)"
+        f"\n    telemetry callbacks {r['telemetry_share']:.0f} % of a core | rest (MAVSDK's "
+        f"threads, event loop, watchdog) {rest:.0f} %"
+    )
 
 
 def _event_time(result: FlightResult, prefix: str) -> float:
@@ -219,9 +267,14 @@ def main(argv: list[str] | None = None) -> int:
                     f"{r['recv_mean']:.1f}/s of which MAVSDK re-sends {r['resend_mean']:.1f}/s"
                     f" | jitter p50 {r['jitter_p50']:.2f} ms p99 {r['jitter_p99']:.2f} ms | "
                     f"tick→sent p99 {r['sent_p99']:.2f} ms | position age p99 "
-                    f"{r['age_p99']:.1f} ms (period {1000 / rate:.0f}) | CPU {r['cpu']:.0f} %",
+                    f"{r['age_p99']:.1f} ms (period {1000 / rate:.0f}) | CPU {r['cpu']:.0f} %"
+                    f" (mock {r['mock_cpu']:.0f} %)\n    from the .tlogs: slowest vehicle "
+                    f"{r['slowest_sent']:.1f} setpoints/s sent, gap between a vehicle's "
+                    f"setpoints p99 {r['gap_sent_p99']:.1f} ms sent, {r['gap_recv_p99']:.1f} ms "
+                    "received",
                     flush=True,
                 )
+                print(breakdown(r), flush=True)
     return 0 if all(r["outcome_ok"] for r in rows) else 1
 
 

@@ -154,6 +154,8 @@ class VehicleLink(Protocol):
     state: VehicleState
     autopilot: Autopilot
     setpoints_sent: int
+    #: seconds spent in this link's telemetry callbacks (parsing, state, recording)
+    telemetry_s: float
 
     async def wait_ready(self, within: float) -> None: ...
     async def set_params(self, params: Sequence[Param]) -> None: ...

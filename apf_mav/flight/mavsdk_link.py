@@ -126,6 +126,7 @@ class MavsdkVehicleLink:
         self._lock = threading.Lock()
         self.offboard_started = False
         self.setpoints_sent = 0
+        self.telemetry_s = 0.0
         self.last_setpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._subs: list[Any] = []
         for name_ in RECORDED:
@@ -134,6 +135,13 @@ class MavsdkVehicleLink:
     # -- telemetry ---------------------------------------------------------------------------
     def _on_message(self, msg: Any, _user: Any) -> None:
         """MAVSDK thread: parse, update the state, hand the fields to the recorder."""
+        t0 = time.perf_counter()
+        try:
+            self._take(msg)
+        finally:
+            self.telemetry_s += time.perf_counter() - t0
+
+    def _take(self, msg: Any) -> None:
         if msg.system_id != self.system_id:
             return
         now = time.monotonic()

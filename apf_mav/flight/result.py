@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,10 +19,12 @@ __all__ = [
     "EXIT_OK",
     "EXIT_SIGINT",
     "EXIT_SIGTERM",
+    "TICK_STAGES",
     "Abort",
     "FlightLimits",
     "FlightOutcome",
     "FlightResult",
+    "Laps",
     "VehicleEnd",
 ]
 
@@ -30,6 +33,33 @@ EXIT_OK, EXIT_ERROR, EXIT_SIGINT, EXIT_SIGTERM = 0, 1, 130, 143
 
 #: How a flight ended: the formation arrived, a failsafe aborted it, a signal interrupted it.
 FlightOutcome = Literal["arrived", "aborted", "interrupted"]
+
+
+#: Where a tick's time goes, in order (:class:`Laps`): the positions read and converted to
+#: ENU, the failsafes, the planner, the setpoint law (the velocity barrier in it), the
+#: setpoints handed to MAVSDK, the statistics, the .tlog's controller records (setpoints,
+#: diagnostics) and the telemetry received since the last tick re-encoded into the .tlog.
+TICK_STAGES = (
+    "positions", "failsafes", "planner", "setpoint law", "setpoints out", "statistics",
+    "tlog records", "tlog telemetry",
+)  # fmt: skip
+
+
+class Laps:
+    """Seconds spent in each of ``names``, summed: :meth:`start`, then :meth:`lap` at the
+    end of each stage (two ``perf_counter`` calls a stage, ~0.1 µs each)."""
+
+    def __init__(self, names: Sequence[str] = TICK_STAGES) -> None:
+        self.total = dict.fromkeys(names, 0.0)
+        self._t = 0.0
+
+    def start(self) -> None:
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        t = time.perf_counter()
+        self.total[name] += t - self._t
+        self._t = t
 
 
 @dataclass(frozen=True)
@@ -82,6 +112,10 @@ class FlightResult:
     tick_to_sent: FloatArray = field(default_factory=lambda: np.zeros(0))
     position_age: FloatArray = field(default_factory=lambda: np.zeros(0))
     setpoints: FloatArray = field(default_factory=lambda: np.zeros(0))
+    # seconds spent in each of TICK_STAGES over all ticks, and in the links' telemetry
+    # callbacks (MAVSDK's threads) over the whole flight
+    stage_s: dict[str, float] = field(default_factory=dict)
+    telemetry_s: float = 0.0
 
 
 class Abort(Exception):  # noqa: N818 - a control-flow signal, not an error

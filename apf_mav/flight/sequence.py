@@ -46,6 +46,7 @@ from apf_mav.flight.result import (
     FlightLimits,
     FlightOutcome,
     FlightResult,
+    Laps,
     VehicleEnd,
 )
 from apf_mav.flight.watchdog import Watchdog
@@ -194,6 +195,7 @@ class Flight:
         self._to_sent: list[float] = []
         self._age: list[float] = []
         self._setpoint_counts = np.zeros(self.n)
+        self.laps = Laps()
 
     # -- bookkeeping ------------------------------------------------------------------------
     def event(self, text: str, severity: int = INFO) -> None:
@@ -568,8 +570,11 @@ class Flight:
             raise Abort(
                 f"watchdog: control loop stalled (tripped {stall:.2f} s after a missed tick)"
             )
+        laps = self.laps
+        laps.start()
         pos, fresh, age = self.positions()
         self._age.extend(age[self.commanded].tolist())
+        laps.lap("positions")
         fault = vehicle_faults(
             [link.state for link in self.links],
             [link.autopilot.commanded_mode for link in self.links],
@@ -584,6 +589,7 @@ class Flight:
         self.min_separation = min(self.min_separation, gap)
         if fault is not None:
             raise fault
+        laps.lap("failsafes")
         tick_targets = targets
         if targets is not None:
             tick_targets = np.where(self.commanded[:, None], targets, pos)
@@ -599,6 +605,7 @@ class Flight:
             raise Abort(f"planner output not finite (for {', '.join(bad) or 'the fleet'})")
         for ev in cmds.events:
             self.event(f"{log_events.PLANNER} {self.ids[ev.drone]} {ev.kind} {ev.detail}")
+        laps.lap("planner")
         self.targets = cmds.targets
         self.target_distance = cmds.goal_distance
         self._late = 0.0
@@ -623,11 +630,13 @@ class Flight:
         v[~self.commanded] = 0.0
         if not np.all(np.isfinite(v)):
             raise Abort("setpoint not finite")
+        laps.lap("setpoint law")
         for i in np.flatnonzero(self.commanded):
             self.yaw[i] = yaw_degrees(v[i], float(self.yaw[i]), self.flight)
             self.links[i].send_velocity(enu_to_ned(v[i]), float(self.yaw[i]))
         self._sent_at = time.monotonic()
         self._to_sent.append(self._sent_at - now)
+        laps.lap("setpoints out")
         if flying.any():  # statistics: after the setpoints are out
             clear = geometry.min_clearance(pos[flying], self.obstacles)
             self.min_clearance = min(self.min_clearance, float(clear.min()))
@@ -637,9 +646,12 @@ class Flight:
         self._setpoint_counts += self.commanded
         self.ticks += 1
         self.watchdog.beat()
+        laps.lap("statistics")
         if self.tlog is not None:
             self._log_tick(v, cmds)
+        laps.lap("tlog records")
         self.drain_log()
+        laps.lap("tlog telemetry")
         if self.on_tick is not None:
             self.on_tick(self)
         return state
@@ -883,6 +895,8 @@ class Flight:
             tick_to_sent=arr(self._to_sent),
             position_age=arr(self._age),
             setpoints=self._setpoint_counts.copy(),
+            stage_s=dict(self.laps.total),
+            telemetry_s=sum(link.telemetry_s for link in self.links),
         )
 
 

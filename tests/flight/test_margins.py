@@ -19,6 +19,7 @@ import pytest
 
 from apf_mav.control.barrier import TICK_LATENESS_S
 from apf_mav.flight import Flight, fly
+from apf_mav.flight.result import TICK_STAGES
 from apf_mav.logs import read_log
 from apf_mav.logs.tlog import LATE_TICK_DIAGNOSTIC
 from apf_mav.mission import Mission
@@ -105,6 +106,10 @@ async def test_the_return_lands_a_slow_airframe_at_its_home(
     urls = [fleet.url(v.system_id) for v in mission.vehicles]
     result = await fly(mission, urls, log_dir=tmp_path / "logs")
     assert result.outcome == "arrived", result.detail
+    # where the ticks' time went: every stage timed, none of them longer than the ticks
+    assert list(result.stage_s) == list(TICK_STAGES)
+    assert all(0 < s < result.duration_s for s in result.stage_s.values()), result.stage_s
+    assert 0 < result.telemetry_s < result.duration_s
     for v in mission.vehicles:
         s = fleet.state(v.system_id)
         off = math.hypot(s.world_enu[0] - v.home_xy[0], s.world_enu[1] - v.home_xy[1])
