@@ -37,26 +37,37 @@ def project_halfspaces(
     passes : at most this many sweeps over the constraints
     tolerance : a constraint short by no more than this counts as met
 
-    Within a sweep the constraints are visited in order, each against the vector as the
-    earlier corrections left it (a Gauss–Seidel sweep). A vectorised check first finds the
-    constraints that are violated; only those, and the ones whose vector an earlier
-    constraint of the same sweep corrected, can need a correction, so only they are visited.
+    Within a sweep each vector's constraints are visited in their order, each against the
+    vector as its earlier corrections left it (a Gauss–Seidel sweep). A constraint acts on
+    one vector only, so the vectors are independent: the sweep runs over all vectors at
+    once, the j-th constraint of every vector in one step, and only over the vectors with
+    a violated constraint at the start of the sweep (the others cannot change).
     """
     out: FloatArray = np.array(v, dtype=float, copy=True)
     if len(rows) == 0:
         return out
+    # rank[r]: the place of constraint r among its vector's (0 for its first)
+    order = np.argsort(rows, kind="stable")
+    by_row = rows[order]
+    rank = np.empty(len(rows), dtype=np.intp)
+    rank[order] = np.arange(len(rows)) - np.searchsorted(by_row, by_row, side="left")
     for _ in range(passes):
         dots = np.einsum("ij,ij->i", out[rows], normals)
         bad = dots < least - tolerance
         if not bad.any():
             break
-        touched = np.zeros(len(out), dtype=bool)
-        for r in range(int(np.argmax(bad)), len(rows)):
-            i = int(rows[r])
-            if not (bad[r] or touched[i]):
-                continue
-            dot = float(out[i] @ normals[r])
-            if dot < least[r] - tolerance:
-                out[i] += (least[r] - dot) * normals[r]
-                touched[i] = True
+        live = np.zeros(len(out), dtype=bool)
+        live[rows[bad]] = True
+        mine = np.flatnonzero(live[rows])  # the constraints of vectors with a violated one
+        by_rank = mine[np.argsort(rank[mine], kind="stable")]
+        counts = np.bincount(rank[mine])
+        start = 0
+        for count in counts:  # the j-th constraint of each live vector: distinct vectors
+            r = by_rank[start : start + count]
+            start += count
+            i = rows[r]
+            short = least[r] - np.einsum("ij,ij->i", out[i], normals[r])
+            fix = short > tolerance
+            if fix.any():
+                out[i[fix]] += short[fix, None] * normals[r[fix]]
     return out
