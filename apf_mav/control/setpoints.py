@@ -145,7 +145,7 @@ def enforce_limits(
     return v
 
 
-def yaw_degrees(v_enu: FloatArray, previous: float, flight: FlightConfig) -> float:
+def yaw_degrees(v_enu: Sequence[float], previous: float, flight: FlightConfig) -> float:
     """MAVLink yaw (degrees clockwise from north) for one setpoint: ``fixed`` keeps north;
     ``along_track`` faces the horizontal velocity (``yaw_ned = π/2 − ψ_enu``)."""
     if flight.yaw == "fixed":

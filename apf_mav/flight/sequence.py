@@ -631,9 +631,11 @@ class Flight:
         if not np.all(np.isfinite(v)):
             raise Abort("setpoint not finite")
         laps.lap("setpoint law")
-        for i in np.flatnonzero(self.commanded):
-            self.yaw[i] = yaw_degrees(v[i], float(self.yaw[i]), self.flight)
-            self.links[i].send_velocity(enu_to_ned(v[i]), float(self.yaw[i]))
+        rows, yaws = v.tolist(), self.yaw.tolist()  # Python floats: no numpy scalars a vehicle
+        for i in np.flatnonzero(self.commanded).tolist():
+            yaws[i] = yaw_degrees(rows[i], yaws[i], self.flight)
+            self.links[i].send_velocity(enu_to_ned(rows[i]), yaws[i])
+        self.yaw[:] = yaws
         self._sent_at = time.monotonic()
         self._to_sent.append(self._sent_at - now)
         laps.lap("setpoints out")
@@ -661,15 +663,13 @@ class Flight:
         assert tlog is not None
         # before the setpoints, every tick (0 when on time): replan reads it as this tick's
         tlog.named_value(LATE_TICK_DIAGNOSTIC, self._late)
-        for i in np.flatnonzero(self.commanded):
-            link = self.links[i]
-            tlog.setpoint(link.system_id, enu_to_ned(v[i]), math.radians(self.yaw[i]))
-            tlog.debug_vect(
-                f"apf{link.system_id}",
-                float(cmds.goal_distance[i]),
-                float(cmds.escape[i]),
-                float(np.linalg.norm(v[i])),
-            )
+        rows, yaws = v.tolist(), self.yaw.tolist()
+        goal, escape = cmds.goal_distance.tolist(), cmds.escape.astype(float).tolist()
+        speed = np.linalg.norm(v, axis=1).tolist()
+        for i in np.flatnonzero(self.commanded).tolist():
+            sid = self.links[i].system_id
+            tlog.setpoint(sid, enu_to_ned(rows[i]), math.radians(yaws[i]))
+            tlog.debug_vect(f"apf{sid}", goal[i], escape[i], speed[i])
         if math.isfinite(self.min_separation):
             tlog.named_value("min_sep", self.min_separation)
         tlog.named_value("form_err", self.max_formation_error)

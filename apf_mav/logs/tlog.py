@@ -12,13 +12,21 @@ QGroundControl write, so ``mavlogdump.py`` and MAVExplorer read it. What goes in
   (STATUSTEXT), under the controller's own system id.
 
 One pymavlink encoder per source system id keeps each source's sequence numbers its own.
-:meth:`TlogWriter.flush` is called every tick: a crash loses at most one tick.
+
+The encoding (pymavlink packs in Python: ~13 µs a message, 2 ms a tick at 50 vehicles) is
+done by a writer thread, off the control loop: the loop only hands over what to write,
+stamped when it happened, and :meth:`TlogWriter.flush` (called every tick) passes the tick's
+batch on, which the thread writes and flushes to the file. A crash loses at most the batch
+being written; :meth:`TlogWriter.close` writes everything handed over before it returns.
 """
 
 from __future__ import annotations
 
+import queue
 import struct
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO
@@ -43,8 +51,14 @@ def _usec() -> int:
     return time.time_ns() // 1000
 
 
+#: One thing to write: how to build the message (a pymavlink class, or a builder), its
+#: arguments, the source system and component, and the time (unix µs).
+_Item = tuple[Callable[..., Any], tuple[Any, ...], int, int, int]
+
+
 class TlogWriter:
-    """Append MAVLink 2 packets with timestamps to ``path`` (created with its folder)."""
+    """Append MAVLink 2 packets with timestamps to ``path`` (created with its folder), from
+    a writer thread (see the module's docstring)."""
 
     def __init__(self, path: str | Path, controller_system_id: int) -> None:
         self.path = Path(path)
@@ -55,61 +69,89 @@ class TlogWriter:
             raise TelemetryError(f"cannot write the flight log: {e.strerror}", file=path) from e
         self.controller_system_id = controller_system_id
         self._encoders: dict[tuple[int, int], Any] = {}
-        self.records = 0
+        self.records = 0  # handed over to be written
         self.boot = time.monotonic()
+        self._pending: list[_Item] = []
+        self._batches: queue.SimpleQueue[list[_Item] | None] = queue.SimpleQueue()
+        self._error: OSError | None = None
+        self._thread = threading.Thread(target=self._run, name="apf-mav-tlog", daemon=True)
+        self._thread.start()
 
-    def _encoder(self, system_id: int, component_id: int) -> Any:
-        key = (system_id, component_id)
-        enc = self._encoders.get(key)
-        if enc is None:
-            enc = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-            self._encoders[key] = enc
-        return enc
+    # -- the writer thread ---------------------------------------------------------------------
+    def _run(self) -> None:
+        while (batch := self._batches.get()) is not None:
+            if self._f is None or self._error is not None:
+                continue
+            try:
+                for build, args, system_id, component_id, usec in batch:
+                    self._write(build, args, system_id, component_id, usec)
+                self._f.flush()
+            except OSError as e:
+                self._error = e
 
-    def write(self, msg: Any, system_id: int, component_id: int, usec: int | None = None) -> None:
-        """Pack ``msg`` (a pymavlink message) as ``system_id/component_id`` and write it."""
-        if self._f is None:
-            return
-        enc = self._encoder(system_id, component_id)
-        packet: bytes = msg.pack(enc)
+    def _write(
+        self, build: Callable[..., Any], args: tuple[Any, ...], sid: int, comp: int, usec: int
+    ) -> None:
+        assert self._f is not None
+        try:
+            msg = build(*args)
+            if msg is None:
+                return
+            enc = self._encoders.get((sid, comp))
+            if enc is None:
+                enc = mavlink.MAVLink(None, srcSystem=sid, srcComponent=comp)
+                self._encoders[(sid, comp)] = enc
+            packet: bytes = msg.pack(enc)
+        except (TypeError, ValueError, struct.error):
+            return  # fields MAVSDK gave that do not encode: not logged
         enc.seq = (enc.seq + 1) & 0xFF
-        self._f.write(_STAMP.pack(_usec() if usec is None else usec) + packet)
+        self._f.write(_STAMP.pack(usec) + packet)
+
+    # -- what the loop hands over ------------------------------------------------------------
+    def _put(
+        self,
+        build: Callable[..., Any],
+        args: tuple[Any, ...],
+        system_id: int,
+        component_id: int,
+        usec: int | None = None,
+    ) -> None:
+        self._pending.append(
+            (build, args, system_id, component_id, _usec() if usec is None else usec)
+        )
         self.records += 1
 
     def write_fields(
         self, usec: int, system_id: int, component_id: int, name: str, fields: dict[str, Any]
     ) -> bool:
-        """Re-encode a message given as MAVSDK's field dict; False if it cannot be."""
+        """Re-encode a message given as MAVSDK's field dict; False if there is no such
+        message (fields that do not encode are left out when written)."""
         cls = _CLASSES.get(name)
         if cls is None:
             return False
-        try:
-            names, types = cls.fieldnames, cls.fieldtypes
-            args = [_field(fields.get(f), t) for f, t in zip(names, types, strict=True)]
-            msg = cls(*args)
-            self.write(msg, system_id, component_id, usec)
-        except (TypeError, ValueError, struct.error):
-            return False
+        self._put(_from_fields, (cls, fields), system_id, component_id, usec)
         return True
 
-    # -- controller records ------------------------------------------------------------------
+    def _ours(self, build: Callable[..., Any], *args: Any) -> None:
+        self._put(build, args, self.controller_system_id, CONTROLLER_COMPONENT)
+
     def _boot_ms(self) -> int:
         return int((time.monotonic() - self.boot) * 1000) & 0xFFFFFFFF
 
     def setpoint(self, target_system: int, ned: tuple[float, float, float], yaw_rad: float) -> None:
-        msg = mavlink.MAVLink_set_position_target_local_ned_message(
+        self._ours(
+            mavlink.MAVLink_set_position_target_local_ned_message,
             self._boot_ms(), target_system, 1, mavlink.MAV_FRAME_LOCAL_NED, VELOCITY_TYPE_MASK,
             0.0, 0.0, 0.0, ned[0], ned[1], ned[2], 0.0, 0.0, 0.0, yaw_rad, 0.0,
         )  # fmt: skip
-        self.write(msg, self.controller_system_id, CONTROLLER_COMPONENT)
 
     def debug_vect(self, name: str, x: float, y: float, z: float) -> None:
-        msg = mavlink.MAVLink_debug_vect_message(name.encode()[:10], _usec(), x, y, z)
-        self.write(msg, self.controller_system_id, CONTROLLER_COMPONENT)
+        self._ours(mavlink.MAVLink_debug_vect_message, name.encode()[:10], _usec(), x, y, z)
 
     def named_value(self, name: str, value: float) -> None:
-        msg = mavlink.MAVLink_named_value_float_message(self._boot_ms(), name.encode()[:10], value)
-        self.write(msg, self.controller_system_id, CONTROLLER_COMPONENT)
+        self._ours(
+            mavlink.MAVLink_named_value_float_message, self._boot_ms(), name.encode()[:10], value
+        )
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
         """An event; texts longer than 50 characters are split over several STATUSTEXTs."""
@@ -117,25 +159,34 @@ class TlogWriter:
         chunks = [data[i : i + 50] for i in range(0, len(data), 50)] or [b""]
         ident = (self.records & 0xFFFF) if len(chunks) > 1 else 0
         for k, chunk in enumerate(chunks):
-            msg = mavlink.MAVLink_statustext_message(severity, chunk, ident, k)
-            self.write(msg, self.controller_system_id, CONTROLLER_COMPONENT)
+            self._ours(mavlink.MAVLink_statustext_message, severity, chunk, ident, k)
 
     def heartbeat(self) -> None:
-        msg = mavlink.MAVLink_heartbeat_message(
-            MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+        self._ours(
+            mavlink.MAVLink_heartbeat_message, MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
             mavlink.MAV_STATE_ACTIVE, 3,
         )  # fmt: skip
-        self.write(msg, self.controller_system_id, CONTROLLER_COMPONENT)
 
     def flush(self) -> None:
-        if self._f is not None:
-            self._f.flush()
+        """Hand what was given since the last flush to the writer thread (every tick)."""
+        if self._error is not None:
+            e, self._error = self._error, None
+            raise TelemetryError(f"cannot write the flight log: {e.strerror}", file=self.path)
+        if self._pending:
+            batch, self._pending = self._pending, []
+            self._batches.put(batch)
 
     def close(self) -> None:
-        if self._f is not None:
-            self._f.flush()
-            self._f.close()
-            self._f = None
+        """Write everything handed over, then close the file."""
+        if self._f is None:
+            return
+        if self._pending:
+            self._batches.put(self._pending)
+            self._pending = []
+        self._batches.put(None)
+        self._thread.join()
+        self._f.close()
+        self._f = None
 
     def __enter__(self) -> TlogWriter:
         return self
@@ -147,6 +198,12 @@ class TlogWriter:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def _from_fields(cls: Any, fields: dict[str, Any]) -> Any:
+    """A pymavlink message of class ``cls`` from MAVSDK's field dict."""
+    names, types = cls.fieldnames, cls.fieldtypes
+    return cls(*[_field(fields.get(f), t) for f, t in zip(names, types, strict=True)])
 
 
 _CLASSES: dict[str, Any] = {cls.msgname: cls for cls in mavlink.mavlink_map.values()}

@@ -205,7 +205,7 @@ class _Cyl:
 def test_yaw_policy() -> None:
     fixed = FlightConfig(yaw="fixed")
     track = FlightConfig(yaw="along_track")
-    assert yaw_degrees(np.array([1.0, 0, 0]), 0.0, fixed) == 0.0
-    assert yaw_degrees(np.array([1.0, 0, 0]), 0.0, track) == pytest.approx(90.0)  # east
-    assert yaw_degrees(np.array([0.0, 1.0, 0]), 0.0, track) == pytest.approx(0.0)  # north
-    assert yaw_degrees(np.array([0.0, 0.0, 1]), 33.0, track) == 33.0  # climbing: keep
+    assert yaw_degrees([1.0, 0, 0], 0.0, fixed) == 0.0
+    assert yaw_degrees([1.0, 0, 0], 0.0, track) == pytest.approx(90.0)  # east
+    assert yaw_degrees([0.0, 1.0, 0], 0.0, track) == pytest.approx(0.0)  # north
+    assert yaw_degrees([0.0, 0.0, 1], 33.0, track) == 33.0  # climbing: keep

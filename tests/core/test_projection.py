@@ -13,7 +13,7 @@ def sequential(
 ) -> np.ndarray:
     """The rule as written down: sweeps over every constraint in order, each met against
     the vector as the earlier ones left it, until a sweep changes nothing."""
-    out = v.astype(float).copy()
+    out: np.ndarray = v.astype(float).copy()
     for _ in range(passes):
         changed = False
         for r in range(len(rows)):
@@ -29,7 +29,8 @@ def sequential(
 
 def unit(rng: np.random.Generator, c: int) -> np.ndarray:
     n = rng.normal(size=(c, 3))
-    return n / np.linalg.norm(n, axis=1)[:, None]
+    out: np.ndarray = n / np.linalg.norm(n, axis=1)[:, None]
+    return out
 
 
 @pytest.mark.parametrize("seed", range(5))
