@@ -157,7 +157,8 @@ class TlogWriter:
         """An event; texts longer than 50 characters are split over several STATUSTEXTs."""
         data = text.encode("utf-8", "replace")
         chunks = [data[i : i + 50] for i in range(0, len(data), 50)] or [b""]
-        ident = (self.records & 0xFFFF) if len(chunks) > 1 else 0
+        # a chunked text's id: 1…65535 (0 means "not chunked", and its parts would not join)
+        ident = (self.records % 0xFFFF) + 1 if len(chunks) > 1 else 0
         for k, chunk in enumerate(chunks):
             self._ours(mavlink.MAVLink_statustext_message, severity, chunk, ident, k)
 

@@ -40,3 +40,14 @@ def test_tlog_roundtrip_and_mavutil_reads_it(tmp_path: Path) -> None:
     finally:
         conn.close()
     assert seen.count("GLOBAL_POSITION_INT") == 1 and "DEBUG_VECT" in seen
+
+
+def test_a_chunked_statustext_never_has_id_0(tmp_path: Path) -> None:
+    """Id 0 means "not chunked": a long text written when the record count is a multiple
+    of 65536 must still be joinable."""
+    path = tmp_path / "ids.tlog"
+    with TlogWriter(path, 245) as log:
+        log.records = 65536 * 3
+        log.statustext("y" * 60)
+    ids = {m.id for _, m in tlog_messages(path) if m.get_type() == "STATUSTEXT"}
+    assert len(ids) == 1 and 0 not in ids, ids
