@@ -61,22 +61,31 @@ def clear_scales(
     # height, where an obstacle (a cone widens downwards) is widest: the cheap lower bound
     # of near_pairs from the leader lowered there, with the offset added to the reach,
     # finds every obstacle a way could come within the margin of. Only those followers'
-    # ways are sampled (most of a flight is in the open), and only against those obstacles.
+    # ways are sampled (most of a flight is in the open).
     comfort = SLOT_MARGIN_RHO0 * rho_0
     flat = np.linalg.norm(offsets[:, :2], axis=1)
     low = leaders - np.column_stack((np.zeros(f), np.zeros(f), np.maximum(-offsets[:, 2], 0.0)))
-    reach = float(flat.max()) + comfort
-    pi, pj = index.pairs(low, reach * slant_max, groups)
-    hit = geometry.near_pairs(low, obstacles, pi, pj, reach) if len(pi) else np.zeros(0, bool)
+    pi, pj = index.pairs(low, (float(flat.max()) + comfort) * slant_max, groups)
+    if len(pi) == 0:
+        return out
+    hit = geometry.near_pairs(low, obstacles, pi, pj, flat[pi] + comfort)
     if not hit.any():
         return out
     near = np.zeros(f, dtype=bool)
     near[pi[hit]] = True
     local = np.cumsum(near) - 1
     out[near] = _clear(
-        leaders[near], offsets[near], local[pi[hit]], pj[hit], rho_0=rho_0, obstacles=obstacles
-    )
+        leaders[near], offsets[near], local[pi[hit]], pj[hit], rho_0=rho_0,
+        obstacles=obstacles, index=index, groups=None if groups is None else groups[near],
+        slant_max=slant_max,
+    )  # fmt: skip
     return out
+
+
+#: A way's samples are paired with their follower's near obstacles directly while that
+#: makes at most this many pairs a sample; beyond (a wide formation in a dense field) a
+#: neighbour search over the samples finds fewer.
+DIRECT_PAIRS_PER_SAMPLE = 8
 
 
 def _clear(
@@ -87,9 +96,13 @@ def _clear(
     *,
     rho_0: float,
     obstacles: Obstacles,
+    index: PairIndex,
+    groups: IntArray | None,
+    slant_max: float,
 ) -> FloatArray:
     """:func:`clear_scales` for the followers with an obstacle within reach, given as the
-    (follower, obstacle) pairs ``fi``, ``fj`` that may come within the margin."""
+    (follower, obstacle) pairs ``fi``, ``fj`` that may come within the margin. Pairs the
+    search adds or leaves out beyond those are farther than the margin: the same scales."""
     f = len(leaders)
     out = np.full(f, SLOT_SCALES[-1])
     k = len(SLOT_SCALES)
@@ -103,13 +116,20 @@ def _clear(
     way = leaders[:, None, None, :] + t[..., None] * cand[:, :, None, :]
     pts = way.reshape(-1, 3)
     per = k * count  # samples per follower, follower-major
-    qi = (fi[:, None] * per + np.arange(per)[None, :]).ravel()
-    qj = np.repeat(fj, per)
+    comfort = SLOT_MARGIN_RHO0 * rho_0
+    if len(fi) <= DIRECT_PAIRS_PER_SAMPLE * f:
+        qi = (fi[:, None] * per + np.arange(per)[None, :]).ravel()
+        qj = np.repeat(fj, per)
+    else:
+        g = None if groups is None else np.repeat(groups, per)
+        qi, qj = index.pairs(pts, comfort * slant_max, g)
+        if len(qi) == 0:
+            return np.full(f, SLOT_SCALES[0])
     rho, _ = geometry.paper_distance(pts, obstacles, qi, qj, cap=True)
     lowest = np.full(len(pts), np.inf)
     np.minimum.at(lowest, qi, rho / obstacles.slant[qj])
     bound = lowest.reshape(f, k, count)
-    need = np.minimum(SLOT_MARGIN_RHO0 * rho_0, bound[:, :, :1])  # the leader's own, if less
+    need = np.minimum(comfort, bound[:, :, :1])  # the leader's own, if less
     clear = (bound >= need - 1e-9).all(axis=2)  # (F, k)
     found = clear.any(axis=1)
     out[found] = np.asarray(SLOT_SCALES)[np.argmax(clear, axis=1)[found]]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from apf_mav.core.geometry import Obstacles, PairIndex, min_clearance, paper_distance
-from apf_mav.planner import FleetState, Planner
+from apf_mav.planner import FleetState, Planner, slots
 from apf_mav.planner.config import PlannerConfig
 from apf_mav.planner.slots import (
     SLOT_MARGIN_RHO0,
@@ -93,10 +93,14 @@ def _clear_scale_oracle(obs: Obstacles, leader: np.ndarray, offset: np.ndarray) 
     return SLOT_SCALES[-1]
 
 
-def test_clear_scales_pairs_ways_with_every_obstacle_that_matters() -> None:
+@pytest.mark.parametrize("direct", [slots.DIRECT_PAIRS_PER_SAMPLE, 0], ids=["direct", "search"])
+def test_clear_scales_pairs_ways_with_every_obstacle_that_matters(
+    direct: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Random cylinders and cones, formations at random: the pruned pairing (the lowered
-    leader's near obstacles only, and whole batches of groups) gives the scales of the
-    rule applied against every obstacle."""
+    leader's near obstacles paired with the samples directly, or a neighbour search over
+    the samples) gives the scales of the rule applied against every obstacle."""
+    monkeypatch.setattr(slots, "DIRECT_PAIRS_PER_SAMPLE", direct)
     rng = np.random.default_rng(7)
     narrowed_any = 0
     for _ in range(30):
