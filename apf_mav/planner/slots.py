@@ -73,64 +73,57 @@ def clear_scales(
         return out
     near = np.zeros(f, dtype=bool)
     near[pi[hit]] = True
-    local = np.cumsum(near) - 1
-    out[near] = _clear(
-        leaders[near], offsets[near], local[pi[hit]], pj[hit], rho_0=rho_0,
-        obstacles=obstacles, index=index, groups=None if groups is None else groups[near],
-        slant_max=slant_max,
-    )  # fmt: skip
+    fi, fj = (np.cumsum(near) - 1)[pi[hit]], pj[hit]  # (follower among the near, obstacle)
+    pts, count = _ways(leaders[near], offsets[near])
+    per = len(pts) // int(near.sum())  # samples per follower, follower-major
+    if len(fi) <= DIRECT_PAIRS_PER_SAMPLE * int(near.sum()):
+        # each sample with its follower's near obstacles: every pair that can matter
+        qi = (fi[:, None] * per + np.arange(per)[None, :]).ravel()
+        qj = np.repeat(fj, per)
+    else:  # a wide formation in a dense field: the samples' own search finds fewer
+        g = None if groups is None else np.repeat(groups[near], per)
+        qi, qj = index.pairs(pts, comfort * slant_max, g)
+        if len(qi) == 0:
+            return out
+    out[near] = _widest_clear(pts, count, qi, qj, obstacles, comfort)
     return out
 
 
 #: A way's samples are paired with their follower's near obstacles directly while that
 #: makes at most this many pairs a sample; beyond (a wide formation in a dense field) a
-#: neighbour search over the samples finds fewer.
+#: neighbour search over the samples finds fewer. Pairs either way adds or leaves out
+#: beyond the other's are farther than the margin: the same scales.
 DIRECT_PAIRS_PER_SAMPLE = 8
 
 
-def _clear(
-    leaders: FloatArray,
-    offsets: FloatArray,
-    fi: IntArray,
-    fj: IntArray,
-    *,
-    rho_0: float,
-    obstacles: Obstacles,
-    index: PairIndex,
-    groups: IntArray | None,
-    slant_max: float,
-) -> FloatArray:
-    """:func:`clear_scales` for the followers with an obstacle within reach, given as the
-    (follower, obstacle) pairs ``fi``, ``fj`` that may come within the margin. Pairs the
-    search adds or leaves out beyond those are farther than the margin: the same scales."""
+def _ways(leaders: FloatArray, offsets: FloatArray) -> tuple[FloatArray, int]:
+    """The samples along each follower's ways to its slot at every share of
+    :data:`SLOT_SCALES`, ``count`` a way, SLOT_SPACING apart (the end repeated to pad), as
+    (F · k · count, 3) follower-major, and ``count``. Each way has its own samples: a
+    follower's scale does not depend on the other formations planned in the same batch."""
     f = len(leaders)
-    out = np.full(f, SLOT_SCALES[-1])
-    k = len(SLOT_SCALES)
     cand = np.stack([narrowed(offsets, np.full(f, s)) for s in SLOT_SCALES], axis=1)
-    # Samples SLOT_SPACING apart along each way, its own (the end repeated to pad): a
-    # follower's scale does not depend on the other formations planned in the same batch.
     length = np.linalg.norm(cand, axis=2)  # (F, k)
     count = max(2, int(np.ceil(float(length.max(initial=0.0)) / SLOT_SPACING)) + 1)
     along = np.arange(count) * SLOT_SPACING
     t = np.minimum(along[None, None, :] / np.maximum(length, 1e-12)[:, :, None], 1.0)
     way = leaders[:, None, None, :] + t[..., None] * cand[:, :, None, :]
-    pts = way.reshape(-1, 3)
-    per = k * count  # samples per follower, follower-major
-    comfort = SLOT_MARGIN_RHO0 * rho_0
-    if len(fi) <= DIRECT_PAIRS_PER_SAMPLE * f:
-        qi = (fi[:, None] * per + np.arange(per)[None, :]).ravel()
-        qj = np.repeat(fj, per)
-    else:
-        g = None if groups is None else np.repeat(groups, per)
-        qi, qj = index.pairs(pts, comfort * slant_max, g)
-        if len(qi) == 0:
-            return np.full(f, SLOT_SCALES[0])
+    return way.reshape(-1, 3), count
+
+
+def _widest_clear(
+    pts: FloatArray, count: int, qi: IntArray, qj: IntArray, obstacles: Obstacles, comfort: float
+) -> FloatArray:
+    """(F,) the widest share whose way's samples (:func:`_ways`) all keep ``comfort`` (or
+    the leader's own clearance, if less) by the pairs (sample, obstacle) ``qi``, ``qj``."""
+    k = len(SLOT_SCALES)
     rho, _ = geometry.paper_distance(pts, obstacles, qi, qj, cap=True)
     lowest = np.full(len(pts), np.inf)
     np.minimum.at(lowest, qi, rho / obstacles.slant[qj])
-    bound = lowest.reshape(f, k, count)
+    bound = lowest.reshape(-1, k, count)
     need = np.minimum(comfort, bound[:, :, :1])  # the leader's own, if less
     clear = (bound >= need - 1e-9).all(axis=2)  # (F, k)
+    out = np.full(len(bound), SLOT_SCALES[-1])
     found = clear.any(axis=1)
     out[found] = np.asarray(SLOT_SCALES)[np.argmax(clear, axis=1)[found]]
     return out
