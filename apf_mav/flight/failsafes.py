@@ -69,7 +69,16 @@ def vehicle_faults(
             why.append(f"{name}: GPS lost")
         elif pos_age > timeout:
             lost.append(i)
-            why.append(f"{name}: no position for {pos_age:.1f} s")
+            # Positions and the rest stop together when the link dies; the last message
+            # heard may trail the last position by a few streams' periods. Quiet for over
+            # half the timeout, the link is the cause, not the position source.
+            if age > timeout / 2:
+                why.append(
+                    f"{name}: link lost (no position for {pos_age:.1f} s, "
+                    f"no telemetry for {age:.1f} s)"
+                )
+            else:
+                why.append(f"{name}: no position for {pos_age:.1f} s")
         elif s.mode != commanded_modes[i]:
             left.append(i)
             said = f": {s.statustexts[-1]}" if s.statustexts else ""
