@@ -31,15 +31,19 @@ ALLOWED: dict[str, frozenset[str]] = {
     "flight": frozenset(
         {"logs", "control", "mavlink", "mission", "planner", "core", "errors"}
     ),
+    "onboard": frozenset(
+        {"flight", "logs", "control", "mavlink", "mission", "planner", "core", "errors"}
+    ),
     "cli": frozenset(
-        {"flight", "logs", "sim", "control", "mavlink", "mission", "planner", "core", "errors"}
+        {"onboard", "flight", "logs", "sim", "control", "mavlink", "mission", "planner",
+         "core", "errors"}
     ),
 }
 
 #: Third-party packages only some floors may use.
 RESTRICTED: dict[str, frozenset[str]] = {
     "mavsdk": frozenset({"flight"}),
-    "asyncio": frozenset({"flight", "cli"}),
+    "asyncio": frozenset({"flight", "onboard", "cli"}),
     "rich": frozenset({"cli"}),
     "matplotlib": frozenset({"cli"}),
     "sitl_mock": frozenset({"cli"}),

@@ -167,6 +167,8 @@ class Flight:
         self.phase = "connect"
         self.lost: set[int] = set()
         self.commanded = np.zeros(self.n, dtype=bool)  # in offboard under our control
+        # the vehicles this process sends setpoints to (all; onboard: its own only), for the log
+        self.flown = np.ones(self.n, dtype=bool)
         self.setpoint = np.zeros((self.n, 3))  # last ENU velocity commanded
         self.yaw = np.zeros(self.n)
         self.targets = mission.starts.copy()
@@ -359,7 +361,8 @@ class Flight:
         await self._start_offboard()
         self.phase = "form-up"
         self.event("forming up on the starts")
-        await self._fly_to(self.mission.starts, self.limits.form_up, "form-up")
+        starts = self.mission.starts
+        await self._fly_to(starts, self.limits.form_up, "form-up", gate=self._formed_up)
         self.phase = "mission"
         self.event(log_events.MISSION_START)
         await self._mission()
@@ -372,6 +375,31 @@ class Flight:
         policy = self.flight.on_arrival
         await self._finish(policy, range(self.n))
         return "arrived", f"on_arrival {policy}"
+
+    def _formed_up(self, at_starts: bool) -> bool:
+        """Form-up is complete: every vehicle at its start. (The onboard flight also asks
+        its peers.)"""
+        return at_starts
+
+    def _arrived(self, held: bool) -> bool:
+        """The mission is complete: leader and followers within their tolerances for
+        ``arrival_hold_s``. (The onboard flight's followers go by the leader's word.)"""
+        return held
+
+    def climbed(self, i: int, target: float) -> bool:
+        """Vehicle ``i``'s take-off is complete: in the air and climbed to ``target``, or
+        to the altitude floor where its autopilot ended its own climb lower (form-up climbs
+        the rest in offboard)."""
+        link = self.links[i]
+        s = link.state
+        z = s.sample.enu[2] if s.sample is not None else -math.inf
+        if s.landed_state != LANDED_STATE_IN_AIR:
+            return False
+        if z >= target - TAKEOFF_TOLERANCE:
+            return True
+        own = link.autopilot.takeoff_mode
+        floor = self.ground + self.flight.min_altitude
+        return own is not None and s.mode != own and z >= min(target, floor)
 
     async def _all(self, what: Callable[[int], Awaitable[None]], idx: Sequence[int]) -> None:
         """Run ``what(i)`` for every vehicle at once; the first failure (by vehicle order) is
@@ -435,26 +463,12 @@ class Flight:
         await asyncio.sleep(max(0.0, self._params_written + PARAM_SETTLE_S - time.monotonic()))
         starts = self.mission.starts
         pos, _, _ = self.positions()
-        floor = self.ground + self.flight.min_altitude
 
         async def up(i: int) -> None:
             link = self.links[i]
             target = float(pos[i, 2] + self._takeoff_alt[i])
             await link.takeoff(float(self._takeoff_alt[i]))
-
-            # Done when in the air and climbed: to the target, or to the floor where the
-            # autopilot ended its own climb lower (form-up climbs the rest in offboard).
-            def climbed() -> bool:
-                s = link.state
-                z = s.sample.enu[2] if s.sample is not None else -math.inf
-                if s.landed_state != LANDED_STATE_IN_AIR:
-                    return False
-                if z >= target - TAKEOFF_TOLERANCE:
-                    return True
-                own = link.autopilot.takeoff_mode
-                return own is not None and s.mode != own and z >= min(target, floor)
-
-            if not await poll_until(climbed, self.limits.takeoff):
+            if not await poll_until(lambda: self.climbed(i, target), self.limits.takeoff):
                 s = link.state
                 z = s.sample.enu[2] if s.sample is not None else -math.inf
                 raise FlightTimeoutError(
@@ -490,10 +504,10 @@ class Flight:
             ok = errs[self.leader] <= tol_goal and bool(np.all(errs[self.is_follower] <= tol_slot))
             if not ok:
                 inside_since = None
-                return False
-            if inside_since is None:
+            elif inside_since is None:
                 inside_since = now
-            if now - inside_since >= hold_s:
+            held = inside_since is not None and now - inside_since >= hold_s
+            if self._arrived(held):
                 self.arrival_errors = errs
                 return True
             return False
@@ -508,19 +522,20 @@ class Flight:
         who: Sequence[int] | None = None,
         *,
         settle: bool = False,
+        gate: Callable[[bool], bool] | None = None,
     ) -> None:
         """Every vehicle of ``who`` to its explicit target (the others keep theirs: where
-        they are); with ``settle``, also slowed to :data:`SETTLED_SPEED` there."""
+        they are); with ``settle``, also slowed to :data:`SETTLED_SPEED` there; with
+        ``gate``, done when ``gate(all there)`` says so."""
         active = np.zeros(self.n, dtype=bool)
         active[list(range(self.n) if who is None else who)] = True
 
         def done(pos: FloatArray, now: float) -> bool:
             d = np.linalg.norm(pos - targets, axis=1)
-            if not np.all(d[active] <= WAYPOINT_TOLERANCE):
-                return False
-            return not settle or all(
-                self._settled(int(i), targets[i]) for i in np.flatnonzero(active)
+            there = bool(np.all(d[active] <= WAYPOINT_TOLERANCE)) and (
+                not settle or all(self._settled(int(i), targets[i]) for i in np.flatnonzero(active))
             )
+            return there if gate is None else gate(there)
 
         await self._loop(targets, done, within, what)
 
@@ -649,7 +664,7 @@ class Flight:
         assert tlog is not None
         # before the setpoints, every tick (0 when on time): replan reads it as this tick's
         tlog.named_value(LATE_TICK_DIAGNOSTIC, self._late)
-        for i in np.flatnonzero(self.commanded):
+        for i in np.flatnonzero(self.commanded & self.flown):
             link = self.links[i]
             tlog.setpoint(link.system_id, enu_to_ned(v[i]), math.radians(self.yaw[i]))
             tlog.debug_vect(

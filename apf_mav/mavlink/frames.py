@@ -12,7 +12,7 @@ import pymap3d
 from apf_mav.core.geometry import FloatArray
 from apf_mav.mission import Origin
 
-__all__ = ["enu_to_ned", "geodetic_to_enu", "ned_to_enu", "point_to_enu"]
+__all__ = ["enu_to_ned", "geodetic_to_enu", "ned_to_enu", "offset_geodetic", "point_to_enu"]
 
 
 def enu_to_ned(v: Sequence[float]) -> tuple[float, float, float]:
@@ -41,3 +41,14 @@ def point_to_enu(origin: Origin, lat: float, lon: float, alt: float) -> tuple[fl
     """One geodetic point (°, °, m AMSL) in ENU metres at ``origin``."""
     e, n, u = pymap3d.geodetic2enu(lat, lon, alt, origin.lat, origin.lon, origin.alt)
     return (float(e), float(n), float(u))
+
+
+def offset_geodetic(
+    geodetic: tuple[float, float, float], ned: Sequence[float]
+) -> tuple[float, float, float]:
+    """The point ``ned`` metres (north, east, down) from ``geodetic`` (lat °, lon °, alt m
+    AMSL), geodetic again (pymap3d): a peer's position carried forward by its velocity."""
+    lat, lon, alt = pymap3d.ned2geodetic(
+        float(ned[0]), float(ned[1]), float(ned[2]), geodetic[0], geodetic[1], geodetic[2]
+    )
+    return (float(lat), float(lon), float(alt))

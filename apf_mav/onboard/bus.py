@@ -1,0 +1,417 @@
+"""The peer bus: what one companion computer tells the others, as standard MAVLink 2.
+
+Each companion publishes, under its vehicle's system id and component
+:data:`COMPANION_COMPONENT` (191, MAV_COMP_ID_ONBOARD_COMPUTER), once per publish period:
+
+- ``GLOBAL_POSITION_INT``: its vehicle's position (lat, lon, alt AMSL) and NED velocity, as
+  its autopilot last reported them. Global, not LOCAL_POSITION_NED: every autopilot has its
+  own local origin, and the flight never mixes local frames (docs/design.md §2);
+- ``HEARTBEAT``: type MAV_TYPE_ONBOARD_CONTROLLER (18), autopilot MAV_AUTOPILOT_INVALID
+  (8, so no reader takes it for a vehicle); ``base_mode`` CUSTOM_MODE_ENABLED, plus
+  SAFETY_ARMED while its vehicle is armed; ``custom_mode`` its flight :class:`Phase`;
+  ``system_status`` its health: BOOT before its autopilot is ready, STANDBY ready on the
+  ground, ACTIVE flying, CRITICAL aborting;
+- ``EXTENDED_SYS_STATE``: its vehicle's landed state (the take-off and landing barriers);
+- while aborting, ``STATUSTEXT`` (CRITICAL) with the reason, every period.
+
+Peers are recognised by (system id, :data:`COMPANION_COMPONENT`): the autopilots share the
+system ids, so their own traffic on the same network is not a peer's. Messages from system
+ids the mission does not name, from this vehicle itself, or of other kinds are ignored.
+
+The codec (:class:`PeerEncoder`, :class:`PeerDecoder`) and the table of what was heard
+(:class:`PeerTable`) are pure; :class:`PeerBus` is the asyncio UDP transport.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import socket
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from enum import IntEnum
+from types import TracebackType
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from apf_mav.errors import UsageError
+from apf_mav.flight.link import Sample, VehicleState
+from apf_mav.mavlink.frames import offset_geodetic
+from apf_mav.mavlink.protocol import (
+    MAV_AUTOPILOT_INVALID,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+)
+from apf_mav.mission import Origin
+
+__all__ = [
+    "COMPANION_COMPONENT",
+    "MAV_TYPE_ONBOARD_CONTROLLER",
+    "OwnReport",
+    "PeerBus",
+    "PeerDecoder",
+    "PeerEncoder",
+    "PeerTable",
+    "Phase",
+    "parse_bus_url",
+]
+
+#: MAV_COMP_ID_ONBOARD_COMPUTER: the component id every companion publishes under.
+COMPANION_COMPONENT = 191
+#: MAV_TYPE_ONBOARD_CONTROLLER: a companion's HEARTBEAT type.
+MAV_TYPE_ONBOARD_CONTROLLER = 18
+#: MAV_STATE values of the HEARTBEAT's ``system_status``.
+MAV_STATE_BOOT, MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 1, 3, 4, 5
+#: STATUSTEXT severity of an abort's reason (MAV_SEVERITY_CRITICAL).
+SEVERITY_CRITICAL = 2
+#: Bytes of a STATUSTEXT's text field.
+TEXT_BYTES = 50
+
+
+class Phase(IntEnum):
+    """A companion's flight phase, the HEARTBEAT's ``custom_mode`` on the peer bus.
+
+    In the order a flight passes them; :attr:`ABORTING` is sticky and comes after all."""
+
+    BOOT = 0  # connected, its autopilot not ready yet
+    READY = 1  # its autopilot ready, on the ground
+    ARMED = 2
+    AIRBORNE = 3  # taken off, at its take-off altitude
+    OFFBOARD = 4  # under its companion's setpoints, forming up
+    AT_START = 5  # at its mission start, waiting for the leader
+    MISSION = 6
+    ARRIVED = 7  # the formation arrived; on_arrival under way
+    ABORTING = 8  # on_abort under way
+
+    @property
+    def health(self) -> int:
+        """The HEARTBEAT's ``system_status`` (MAV_STATE) for this phase."""
+        if self is Phase.BOOT:
+            return MAV_STATE_BOOT
+        if self in (Phase.READY, Phase.ARMED):
+            return MAV_STATE_STANDBY
+        if self is Phase.ABORTING:
+            return MAV_STATE_CRITICAL
+        return MAV_STATE_ACTIVE
+
+
+@dataclass(frozen=True, slots=True)
+class OwnReport:
+    """What a companion publishes of itself, once per period."""
+
+    phase: Phase
+    armed: bool
+    landed_state: int
+    geodetic: tuple[float, float, float] | None  # lat °, lon °, alt m AMSL; None: no fix yet
+    velocity_ned: tuple[float, float, float]
+    reason: str | None = None  # why it aborts (sent while aborting)
+
+
+class PeerEncoder:
+    """Encodes one companion's reports (system id ``system_id``, component 191)."""
+
+    def __init__(self, system_id: int) -> None:
+        self.system_id = system_id
+        self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=COMPANION_COMPONENT)
+        self._boot = time.monotonic()
+
+    def _pack(self, msg: Any) -> bytes:
+        packet: bytes = msg.pack(self._mav)
+        self._mav.seq = (self._mav.seq + 1) & 0xFF
+        return packet
+
+    def encode(self, report: OwnReport) -> list[bytes]:
+        """The datagrams of one period: position (with a fix), heartbeat, landed state, and
+        the abort's reason while aborting."""
+        boot_ms = int((time.monotonic() - self._boot) * 1000) & 0xFFFFFFFF
+        out = []
+        if report.geodetic is not None:
+            lat, lon, alt = report.geodetic
+            vn, ve, vd = report.velocity_ned
+            position = mavlink.MAVLink_global_position_int_message(
+                boot_ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+                0, _cm_s(vn), _cm_s(ve), _cm_s(vd), 65535,
+            )  # fmt: skip
+            out.append(self._pack(position))
+        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED * report.armed)
+        heartbeat = mavlink.MAVLink_heartbeat_message(
+            MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, base,
+            int(report.phase), report.phase.health, 3,
+        )  # fmt: skip
+        out.append(self._pack(heartbeat))
+        out.append(self._pack(mavlink.MAVLink_extended_sys_state_message(0, report.landed_state)))
+        if report.phase is Phase.ABORTING and report.reason:
+            text = report.reason.encode("utf-8", "replace")[:TEXT_BYTES]
+            out.append(self._pack(mavlink.MAVLink_statustext_message(SEVERITY_CRITICAL, text)))
+        return out
+
+
+def _cm_s(v: float) -> int:
+    """m/s → cm/s, clipped to int16 (GLOBAL_POSITION_INT's velocity fields)."""
+    return int(max(-32767, min(32767, round(v * 100.0))))
+
+
+@dataclass(frozen=True, slots=True)
+class PeerMessage:
+    """One message a peer sent: its system id, the message's name and pymavlink object."""
+
+    system_id: int
+    name: str
+    msg: Any
+
+
+#: What the bus listens to; any other message type from a peer is ignored.
+PEER_MESSAGES = frozenset({"GLOBAL_POSITION_INT", "HEARTBEAT", "EXTENDED_SYS_STATE", "STATUSTEXT"})
+
+
+class PeerDecoder:
+    """Splits datagrams into the peer messages that matter: from a system id in
+    ``peers``, component :data:`COMPANION_COMPONENT`, of a kind in :data:`PEER_MESSAGES`.
+    Damaged bytes are skipped and counted (:attr:`bad`), as are ignored messages
+    (:attr:`ignored`)."""
+
+    def __init__(self, peers: Iterable[int]) -> None:
+        self.peers = frozenset(peers)
+        self._mav = mavlink.MAVLink(None)
+        self._mav.robust_parsing = True
+        self.bad = 0
+        self.ignored = 0
+
+    def feed(self, data: bytes) -> list[PeerMessage]:
+        try:
+            msgs = self._mav.parse_buffer(data) or []
+        except mavlink.MAVError:
+            self.bad += 1
+            return []
+        out = []
+        for m in msgs:
+            name = m.get_type()
+            if name == "BAD_DATA":
+                self.bad += 1
+                continue
+            sid, comp = m.get_srcSystem(), m.get_srcComponent()
+            if sid not in self.peers or comp != COMPANION_COMPONENT or name not in PEER_MESSAGES:
+                self.ignored += 1
+                continue
+            out.append(PeerMessage(sid, name, m))
+        return out
+
+
+#: The ``mode`` a peer's :class:`VehicleState` shows for each phase: the flight's
+#: failsafes see a peer in the mission as flown ("FLYING", :class:`PeerAutopilot`'s
+#: commanded mode) and an aborting one as having left it.
+PHASE_MODES = {
+    Phase.BOOT: "BOOT",
+    Phase.READY: "STANDBY",
+    Phase.ARMED: "ARMED",
+    Phase.AIRBORNE: "AIRBORNE",
+    Phase.OFFBOARD: "FLYING",
+    Phase.AT_START: "FLYING",
+    Phase.MISSION: "FLYING",
+    Phase.ARRIVED: "FLYING",
+    Phase.ABORTING: "ABORTING",
+}
+
+
+class PeerTable:
+    """What was heard of each peer: a :class:`VehicleState` per system id (its position
+    sample, armed, landed state, phase as ``mode``, last heard) and its :class:`Phase`.
+
+    :meth:`refresh` carries each position forward by its velocity for the time since it
+    arrived (at most ``horizon`` s): the flight plans against where a peer is now, not
+    where it was a period (plus the radio's latency) ago. The sample keeps its time of
+    arrival, so its age still says how old the news is.
+
+    ``clock`` is ``time.monotonic`` unless a test injects its own."""
+
+    def __init__(
+        self,
+        peers: Sequence[int],
+        origin: Origin,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.origin = origin
+        self.clock = clock
+        self.states = {sid: VehicleState(sid, gps_ok=True) for sid in peers}
+        self.phases = dict.fromkeys(peers, Phase.BOOT)
+        self.heard = dict.fromkeys(peers, False)  # any heartbeat at all
+        self._seq = dict.fromkeys(peers, 0)
+        self.raw: dict[int, Sample] = {}  # the last position as received
+
+    def refresh(self, horizon: float) -> None:
+        """Every peer's sample carried forward to now (see the class)."""
+        now = self.clock()
+        for sid, raw in self.raw.items():
+            dt = min(max(now - raw.received, 0.0), horizon)
+            self._seq[sid] += 1
+            vn, ve, vd = raw.velocity_ned
+            self.states[sid].sample = Sample(
+                seq=self._seq[sid],
+                geodetic=offset_geodetic(raw.geodetic, (vn * dt, ve * dt, vd * dt)),
+                velocity_ned=raw.velocity_ned,
+                received=raw.received,
+                origin=self.origin,
+            )
+
+    def apply(self, pm: PeerMessage) -> None:
+        s = self.states[pm.system_id]
+        now = self.clock()
+        m = pm.msg
+        s.last_heard = now
+        if pm.name == "GLOBAL_POSITION_INT":
+            self._seq[pm.system_id] += 1
+            s.sample = self.raw[pm.system_id] = Sample(
+                seq=self._seq[pm.system_id],
+                geodetic=(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3),
+                velocity_ned=(m.vx * 0.01, m.vy * 0.01, m.vz * 0.01),
+                received=now,
+                origin=self.origin,
+            )
+        elif pm.name == "HEARTBEAT":
+            try:
+                phase = Phase(m.custom_mode)
+            except ValueError:
+                return  # a phase this build does not know: not a state to act on
+            self.heard[pm.system_id] = True
+            if self.phases[pm.system_id] is Phase.ABORTING:
+                phase = Phase.ABORTING  # sticky: a late, reordered heartbeat does not undo it
+            self.phases[pm.system_id] = phase
+            s.mode = PHASE_MODES[phase]
+            s.armed = bool(m.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+            s.system_status = m.system_status
+            s.custom_mode = m.custom_mode
+        elif pm.name == "EXTENDED_SYS_STATE":
+            s.landed_state = m.landed_state
+        elif pm.name == "STATUSTEXT":
+            s.hear_text(m.text if isinstance(m.text, str) else m.text.decode("utf-8", "replace"))
+
+
+def parse_bus_url(url: str, what: str) -> tuple[str, str, int]:
+    """``udpin://HOST:PORT`` (listen), ``udpout://HOST:PORT`` (a peer) or
+    ``udpbcast://HOST:PORT`` (a broadcast address) as (scheme, host, port); ``what`` names
+    the option in the one-line :class:`UsageError`."""
+    scheme, sep, rest = url.partition("://")
+    host, colon, port_s = rest.rpartition(":")
+    if not sep or scheme not in ("udpin", "udpout", "udpbcast") or not colon or not host:
+        raise UsageError(f"{what} {url!r}: expected udpin://, udpout:// or udpbcast://HOST:PORT")
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise UsageError(f"{what} {url!r}: port {port_s!r} is not a number") from None
+    if not 0 < port < 65536:
+        raise UsageError(f"{what} {url!r}: port {port} out of 1..65535")
+    return scheme, host, port
+
+
+class _Protocol(asyncio.DatagramProtocol):
+    def __init__(self, bus: PeerBus) -> None:
+        self.bus = bus
+
+    def datagram_received(self, data: bytes, addr: tuple[str | Any, int]) -> None:
+        self.bus.received(data)
+
+    def error_received(self, exc: Exception) -> None:
+        self.bus.send_errors += 1  # a peer not listening yet (ICMP refused): UDP goes on
+
+
+class PeerBus:
+    """The peer bus over UDP: listens on ``listen`` (``udpin://HOST:PORT``), publishes to
+    every address of ``peers`` (``udpout://`` or ``udpbcast://``) every ``period`` s, and
+    each period carries the peers' positions forward (:meth:`PeerTable.refresh`, at most
+    ``horizon`` s).
+
+    ``async with PeerBus(...) as bus``; ``report()`` gives this companion's
+    :class:`OwnReport` for each period. ``table`` holds what the peers said."""
+
+    def __init__(
+        self,
+        system_id: int,
+        peer_ids: Sequence[int],
+        origin: Origin,
+        listen: str,
+        peers: Sequence[str],
+        period: float,
+        report: Callable[[], OwnReport],
+        horizon: float,
+    ) -> None:
+        if not peers:
+            raise UsageError("--peers: at least one peer address is needed")
+        scheme, self._host, self._port = parse_bus_url(listen, "--bus")
+        if scheme != "udpin":
+            raise UsageError(f"--bus {listen!r}: listen with udpin://HOST:PORT")
+        self._targets: list[tuple[str, int]] = []
+        self._broadcast = False
+        for url in peers:
+            scheme, host, port = parse_bus_url(url, "--peers")
+            if scheme == "udpin":
+                raise UsageError(f"--peers {url!r}: a peer is udpout:// or udpbcast://")
+            self._broadcast |= scheme == "udpbcast"
+            self._targets.append((host, port))
+        self.system_id = system_id
+        self.period = period
+        self.report = report
+        self.horizon = horizon
+        self.encoder = PeerEncoder(system_id)
+        self.decoder = PeerDecoder(peer_ids)
+        self.table = PeerTable(peer_ids, origin)
+        self.sent = 0
+        self.send_errors = 0
+        self._transport: asyncio.DatagramTransport | None = None
+        self._task: asyncio.Task[None] | None = None
+
+    def received(self, data: bytes) -> None:
+        for pm in self.decoder.feed(data):
+            self.table.apply(pm)
+
+    def publish(self) -> None:
+        """Send this period's report to every peer address now."""
+        if self._transport is None:
+            return
+        for packet in self.encoder.encode(self.report()):
+            for target in self._targets:
+                try:
+                    self._transport.sendto(packet, target)
+                    self.sent += 1
+                except OSError:
+                    self.send_errors += 1
+
+    async def _publisher(self) -> None:
+        start = time.monotonic()
+        k = 0
+        while True:
+            self.table.refresh(self.horizon)
+            self.publish()
+            k += 1
+            await asyncio.sleep(max(0.0, start + k * self.period - time.monotonic()))
+
+    async def __aenter__(self) -> PeerBus:
+        loop = asyncio.get_running_loop()
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if self._broadcast:  # every companion listens on the broadcast port
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_BROADCAST, 1)
+            sock.bind((self._host, self._port))
+        except OSError as e:
+            sock.close()
+            raise UsageError(f"--bus udpin://{self._host}:{self._port}: {e.strerror}") from None
+        transport, _ = await loop.create_datagram_endpoint(lambda: _Protocol(self), sock=sock)
+        self._transport = transport
+        self._task = asyncio.create_task(self._publisher())
+        return self
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
