@@ -18,6 +18,7 @@ from apf_mav.errors import FlightError, UsageError
 from apf_mav.flight import EXIT_ERROR, EXIT_OK, FlightResult, fly
 from apf_mav.mission import Mission, check_flyable
 from apf_mav.mission.shipped import resolve
+from apf_mav.onboard.fly import fly_onboard, vehicle_index
 from sitl_mock.ports import MockFleetError
 from sitl_mock.process import MockFleetProcess
 
@@ -27,6 +28,8 @@ __all__ = ["add_parser", "run"]
 #: threads parse every vehicle's telemetry in Python; with the default a tick waiting for
 #: the GIL behind a burst of 50 vehicles' positions waits up to 5 ms more.
 GIL_SWITCH_INTERVAL_S = 0.001
+#: The peer bus's default port (none is assigned; clear of MAVLink's 14540-14580 and 14550).
+PEER_BUS_PORT = 14600
 
 
 def add_parser(sub: Any) -> None:
@@ -63,6 +66,19 @@ def add_parser(sub: Any) -> None:
         "--rate", type=float_in(0.0, 100.0, " Hz"), metavar="HZ", help="override flight.rate_hz"
     )
     p.add_argument(
+        "--vehicle", metavar="ID", help="fly only this vehicle (its id or system id), on its "
+        "own companion computer: its own autopilot only, the others heard over --peers",
+    )  # fmt: skip
+    p.add_argument(
+        "--peers", nargs="+", default=[], metavar="URL",
+        help="with --vehicle: where the peer bus publishes (udpout://HOST:PORT each, or one "
+        "udpbcast://BROADCAST:PORT)",
+    )  # fmt: skip
+    p.add_argument(
+        "--bus", metavar="URL", default=f"udpin://0.0.0.0:{PEER_BUS_PORT}",
+        help=f"with --vehicle: where the peer bus listens (udpin://0.0.0.0:{PEER_BUS_PORT})",
+    )  # fmt: skip
+    p.add_argument(
         "--no-live",
         action="store_true",
         help="no live view: a progress line every few seconds, and the summary",
@@ -85,12 +101,33 @@ def _connections(mission: Mission, args: argparse.Namespace) -> dict[int, str]:
     return out
 
 
+def _onboard(mission: Mission, args: argparse.Namespace, conns: dict[int, str]) -> int | None:
+    """The mission index of the vehicle this companion flies (``--vehicle``), or None."""
+    if args.vehicle is None:
+        return None
+    own = vehicle_index(mission, args.vehicle)
+    v = mission.vehicles[own]
+    if conns[v.system_id] == "mock":
+        raise UsageError(
+            f"--vehicle {args.vehicle}: its connection is 'mock'; start the fleet "
+            f"(python -m sitl_mock --mission ...) and give --connect {v.id}=URL"
+        )
+    if not args.peers:
+        raise UsageError("--vehicle: the peer bus needs --peers URL ... (udpout:// or udpbcast://)")
+    return own
+
+
 def run(args: argparse.Namespace, out: Console) -> int:
     path = resolve(args.mission)
     mission = Mission.from_yaml(path)
     check_flyable(mission)
     check_directory(args.log, "--log")
     conns = _connections(mission, args)
+    onboard = _onboard(mission, args, conns)
+    if onboard is not None:
+        conns = {mission.vehicles[onboard].system_id: conns[mission.vehicles[onboard].system_id]}
+    elif args.peers:
+        raise UsageError("--peers: only with --vehicle (one companion computer per vehicle)")
     mock: MockFleetProcess | None = None
     if any(c == "mock" for c in conns.values()):
         try:
@@ -102,18 +139,23 @@ def run(args: argparse.Namespace, out: Console) -> int:
             raise FlightError(f"mock fleet: {exc}") from None
         out.print(f"mock fleet: {len(conns)} vehicle(s) on udpin://127.0.0.1:{mock.base_port}..")
         conns = {s: (mock.url(s) if c == "mock" else c) for s, c in conns.items()}
-    urls = [conns[v.system_id] for v in mission.vehicles]
+    urls = [conns[v.system_id] for v in mission.vehicles if v.system_id in conns]
     live = LiveView(out, live=not args.no_live)
     switch = sys.getswitchinterval()
     sys.setswitchinterval(min(switch, GIL_SWITCH_INTERVAL_S))
     try:
         with live:
-            result = asyncio.run(
-                fly(
-                    mission, urls, rate_hz=args.rate, log_dir=args.log, view=live.update,
-                    handle_signals=True,
+            options: dict[str, Any] = dict(
+                rate_hz=args.rate, log_dir=args.log, view=live.update, handle_signals=True
+            )
+            if onboard is None:
+                result = asyncio.run(fly(mission, urls, **options))
+            else:
+                result = asyncio.run(
+                    fly_onboard(
+                        mission, onboard, urls[0], listen=args.bus, peers=args.peers, **options
+                    )
                 )
-            )  # fmt: skip
     finally:
         sys.setswitchinterval(switch)
         summary = mock.stop(missing_ok=True) if mock is not None else None
