@@ -8,6 +8,7 @@ start)."""
 from __future__ import annotations
 
 import signal
+from collections.abc import Iterator
 import time
 from pathlib import Path
 
@@ -15,9 +16,8 @@ import numpy as np
 import pytest
 import yaml
 
-from apf_mav.mission import Mission
 from tests.flight.conftest import SHORT
-from tests.flight.helpers import TlogFlight, read_flight
+from tests.flight.helpers import TlogFlight
 from tests.onboard.harness import OnboardFleet
 from tests.support.paths import ROOT
 from tests.support.tlog import tlog_messages
@@ -101,9 +101,9 @@ def _all_down_unharmed(fleet: OnboardFleet) -> None:
 
 
 @pytest.fixture
-def fleets() -> list[OnboardFleet]:
+def fleets() -> Iterator[list[OnboardFleet]]:
     started: list[OnboardFleet] = []
-    yield started  # type: ignore[misc]
+    yield started
     for f in started:
         f.stop()
 
