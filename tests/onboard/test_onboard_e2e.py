@@ -8,8 +8,8 @@ start)."""
 from __future__ import annotations
 
 import signal
-from collections.abc import Iterator
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
