@@ -12,7 +12,8 @@ Each companion publishes, under its vehicle's system id and component
   ``system_status`` its health: BOOT before its autopilot is ready, STANDBY ready on the
   ground, ACTIVE flying, CRITICAL aborting;
 - ``EXTENDED_SYS_STATE``: its vehicle's landed state (the take-off and landing barriers);
-- while aborting, ``STATUSTEXT`` (CRITICAL) with the reason, every period.
+- while aborting, ``STATUSTEXT`` (CRITICAL) with the reason, every period (up to four
+  50-byte chunks sharing an ``id``, as MAVLink 2 chunks long texts).
 
 Peers are recognised by (system id, :data:`COMPANION_COMPONENT`): the autopilots share the
 system ids, so their own traffic on the same network is not a peer's. Messages from system
@@ -66,8 +67,9 @@ MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_STATE_BOOT, MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 1, 3, 4, 5
 #: STATUSTEXT severity of an abort's reason (MAV_SEVERITY_CRITICAL).
 SEVERITY_CRITICAL = 2
-#: Bytes of a STATUSTEXT's text field.
+#: Bytes of a STATUSTEXT's text field, and the most chunks an abort's reason is sent in.
 TEXT_BYTES = 50
+TEXT_CHUNKS = 4
 
 
 class Phase(IntEnum):
@@ -116,6 +118,7 @@ class PeerEncoder:
         self.system_id = system_id
         self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=COMPANION_COMPONENT)
         self._boot = time.monotonic()
+        self._texts = 0  # STATUSTEXTs sent: the ids of chunked ones
 
     def _pack(self, msg: Any) -> bytes:
         packet: bytes = msg.pack(self._mav)
@@ -143,8 +146,15 @@ class PeerEncoder:
         out.append(self._pack(heartbeat))
         out.append(self._pack(mavlink.MAVLink_extended_sys_state_message(0, report.landed_state)))
         if report.phase is Phase.ABORTING and report.reason:
-            text = report.reason.encode("utf-8", "replace")[:TEXT_BYTES]
-            out.append(self._pack(mavlink.MAVLink_statustext_message(SEVERITY_CRITICAL, text)))
+            data = report.reason.encode("utf-8", "replace")[: TEXT_BYTES * TEXT_CHUNKS]
+            chunks = [data[i : i + TEXT_BYTES] for i in range(0, len(data), TEXT_BYTES)]
+            if len(chunks[-1]) == TEXT_BYTES:
+                chunks.append(b"")  # a last chunk shorter than the field ends the text
+            ident = 1 + (self._texts % 0xFFFF) if len(chunks) > 1 else 0
+            self._texts += 1
+            for k, chunk in enumerate(chunks):
+                text = mavlink.MAVLink_statustext_message(SEVERITY_CRITICAL, chunk, ident, k)
+                out.append(self._pack(text))
         return out
 
 
@@ -285,7 +295,8 @@ class PeerTable:
         elif pm.name == "EXTENDED_SYS_STATE":
             s.landed_state = m.landed_state
         elif pm.name == "STATUSTEXT":
-            s.hear_text(m.text if isinstance(m.text, str) else m.text.decode("utf-8", "replace"))
+            text = m.text if isinstance(m.text, str) else m.text.decode("utf-8", "replace")
+            s.hear_text(text, m.id)
 
 
 def parse_bus_url(url: str, what: str) -> tuple[str, str, int]:

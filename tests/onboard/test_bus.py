@@ -89,11 +89,15 @@ def test_health_is_the_heartbeats_system_status(phase: Phase, status: int) -> No
 
 
 def test_an_abort_carries_its_reason_and_the_table_keeps_it() -> None:
-    report = OwnReport(Phase.ABORTING, True, 2, GEO, (0, 0, 0), reason="f3: link lost " * 6)
+    reason = "f3: link lost (no telemetry for 1.0 s); leader lost: followers hold"
+    report = OwnReport(Phase.ABORTING, True, 2, GEO, (0, 0, 0), reason=reason)
     packets = PeerEncoder(3).encode(report)
-    *_, text = _parse(packets)
-    assert text.get_type() == "STATUSTEXT"  # type: ignore[attr-defined]
-    assert text.severity == mavlink.MAV_SEVERITY_CRITICAL  # type: ignore[attr-defined]
+    *_, first, second = _parse(packets)
+    for text in (first, second):
+        assert text.get_type() == "STATUSTEXT"  # type: ignore[attr-defined]
+        assert text.severity == mavlink.MAV_SEVERITY_CRITICAL  # type: ignore[attr-defined]
+    assert first.id == second.id != 0  # type: ignore[attr-defined]
+    assert (first.chunk_seq, second.chunk_seq) == (0, 1)  # type: ignore[attr-defined]
     table = PeerTable([3], ORIGIN)
     dec = PeerDecoder([3])
     for p in packets:
@@ -101,7 +105,7 @@ def test_an_abort_carries_its_reason_and_the_table_keeps_it() -> None:
             table.apply(pm)
     assert table.phases[3] is Phase.ABORTING
     assert table.states[3].mode == "ABORTING"
-    assert table.states[3].statustexts[-1].startswith("f3: link lost f3: link lost")
+    assert table.states[3].statustexts[-1] == reason
 
 
 def test_round_trip_through_the_table() -> None:

@@ -52,9 +52,13 @@ def _events(tlog: Path) -> list[tuple[float, str]]:
 
 
 def _event_time(fleet: OnboardFleet, vehicle: str, prefix: str) -> float:
+    return _first(fleet, vehicle, prefix)[0]
+
+
+def _first(fleet: OnboardFleet, vehicle: str, prefix: str) -> tuple[float, str]:
     for t, text in _events(fleet.companion(vehicle).tlog()):
         if text.startswith(prefix):
-            return t
+            return t, text
     raise AssertionError(f"{vehicle}: no event {prefix!r}\n{fleet.outputs()}")
 
 
@@ -163,7 +167,9 @@ def test_a_companion_killed_mid_mission(tmp_path: Path, fleets: list[OnboardFlee
     _all_down_unharmed(fleet)
     timeout = fleet.mission.flight.link_timeout_s
     for who in ("leader", "f2"):
-        t = _event_time(fleet, who, "abort: f1: link lost")
+        # f1 lost, seen by itself or in the leader's abort heard in the same tick
+        t, reason = _first(fleet, who, "abort")
+        assert "f1: link lost" in reason, reason
         assert killed + timeout - 0.2 < t < killed + timeout + 1.0, (who, t - killed)
     truth = fleet.read_truth()
     # f1 came down where it was (no one flew it home), after its setpoints stopped
@@ -192,8 +198,9 @@ def test_a_partition_splitting_the_followers_from_the_leader(
     assert set(codes.values()) == {1}, fleet.outputs()
     _all_down_unharmed(fleet)
     for f in ("f1", "f2"):
-        reason = [x for _, x in _events(fleet.companion(f).tlog()) if x.startswith("abort")]
-        assert reason and "leader: link lost" in reason[0], reason
-        assert "leader lost: followers hold" in reason[0]
-    reason = [x for _, x in _events(fleet.companion("leader").tlog()) if x.startswith("abort")]
-    assert reason and "f1: link lost" in reason[0] and "f2: link lost" in reason[0], reason
+        _, reason = _first(fleet, f, "abort")
+        # seen itself, or in the other follower's abort heard first
+        assert "leader: link lost" in reason, reason
+    # both are lost at once; the tick that sees the first one aborts
+    _, reason = _first(fleet, "leader", "abort")
+    assert "f1: link lost" in reason or "f2: link lost" in reason, reason
