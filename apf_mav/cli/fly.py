@@ -18,6 +18,7 @@ from apf_mav.errors import FlightError, UsageError
 from apf_mav.flight import EXIT_ERROR, EXIT_OK, FlightResult, fly
 from apf_mav.mission import Mission, check_flyable
 from apf_mav.mission.shipped import resolve
+from apf_mav.onboard.bus import check_bus
 from apf_mav.onboard.fly import fly_onboard, vehicle_index
 from sitl_mock.ports import MockFleetError
 from sitl_mock.process import MockFleetProcess
@@ -114,6 +115,7 @@ def _onboard(mission: Mission, args: argparse.Namespace, conns: dict[int, str]) 
         )
     if not args.peers:
         raise UsageError("--vehicle: the peer bus needs --peers URL ... (udpout:// or udpbcast://)")
+    check_bus(args.bus, args.peers)  # before connecting: a typo is one line at once
     return own
 
 

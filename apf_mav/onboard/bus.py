@@ -56,6 +56,7 @@ __all__ = [
     "PeerEncoder",
     "PeerTable",
     "Phase",
+    "check_bus",
     "parse_bus_url",
 ]
 
@@ -316,6 +317,27 @@ def parse_bus_url(url: str, what: str) -> tuple[str, str, int]:
     return scheme, host, port
 
 
+def check_bus(
+    listen: str, peers: Sequence[str]
+) -> tuple[tuple[str, int], list[tuple[str, int]], bool]:
+    """The bus's listen address, its peers' addresses and whether one is a broadcast, or a
+    one-line :class:`UsageError` naming the option."""
+    if not peers:
+        raise UsageError("--peers: at least one peer address is needed")
+    scheme, host, port = parse_bus_url(listen, "--bus")
+    if scheme != "udpin":
+        raise UsageError(f"--bus {listen!r}: listen with udpin://HOST:PORT")
+    targets: list[tuple[str, int]] = []
+    broadcast = False
+    for url in peers:
+        scheme, peer_host, peer_port = parse_bus_url(url, "--peers")
+        if scheme == "udpin":
+            raise UsageError(f"--peers {url!r}: a peer is udpout:// or udpbcast://")
+        broadcast |= scheme == "udpbcast"
+        targets.append((peer_host, peer_port))
+    return (host, port), targets, broadcast
+
+
 class _Protocol(asyncio.DatagramProtocol):
     def __init__(self, bus: PeerBus) -> None:
         self.bus = bus
@@ -347,19 +369,7 @@ class PeerBus:
         report: Callable[[], OwnReport],
         horizon: float,
     ) -> None:
-        if not peers:
-            raise UsageError("--peers: at least one peer address is needed")
-        scheme, self._host, self._port = parse_bus_url(listen, "--bus")
-        if scheme != "udpin":
-            raise UsageError(f"--bus {listen!r}: listen with udpin://HOST:PORT")
-        self._targets: list[tuple[str, int]] = []
-        self._broadcast = False
-        for url in peers:
-            scheme, host, port = parse_bus_url(url, "--peers")
-            if scheme == "udpin":
-                raise UsageError(f"--peers {url!r}: a peer is udpout:// or udpbcast://")
-            self._broadcast |= scheme == "udpbcast"
-            self._targets.append((host, port))
+        (self._host, self._port), self._targets, self._broadcast = check_bus(listen, peers)
         self.system_id = system_id
         self.period = period
         self.report = report
