@@ -379,6 +379,7 @@ class PeerBus:
         self.table = PeerTable(peer_ids, origin)
         self.sent = 0
         self.send_errors = 0
+        self.error: str | None = None  # why publishing stopped, if it did
         self._transport: asyncio.DatagramTransport | None = None
         self._task: asyncio.Task[None] | None = None
 
@@ -401,11 +402,14 @@ class PeerBus:
     async def _publisher(self) -> None:
         start = time.monotonic()
         k = 0
-        while True:
-            self.table.refresh(self.horizon)
-            self.publish()
-            k += 1
-            await asyncio.sleep(max(0.0, start + k * self.period - time.monotonic()))
+        try:
+            while True:
+                self.table.refresh(self.horizon)
+                self.publish()
+                k += 1
+                await asyncio.sleep(max(0.0, start + k * self.period - time.monotonic()))
+        except Exception as e:  # a bug: the flight reads it and aborts (peers lose us)
+            self.error = f"{type(e).__name__}: {e}"
 
     async def __aenter__(self) -> PeerBus:
         loop = asyncio.get_running_loop()

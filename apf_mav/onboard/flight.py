@@ -54,9 +54,15 @@ class OnboardFlight(Flight):
     ``own`` and a :class:`PeerLink` everywhere else."""
 
     def __init__(
-        self, mission: Mission, links: Sequence[VehicleLink], own: int, **options: Any
+        self,
+        mission: Mission,
+        links: Sequence[VehicleLink],
+        own: int,
+        bus: PeerBus | None = None,
+        **options: Any,
     ) -> None:
         super().__init__(mission, links, **options)
+        self.bus = bus
         self.own = own
         self.flown[:] = False
         self.flown[own] = True
@@ -134,6 +140,8 @@ class OnboardFlight(Flight):
         return self._peer(self.leader).phase is Phase.ARRIVED
 
     def _tick(self, targets: Any, state: PlannerState, now: float) -> PlannerState:
+        if self.bus is not None and self.bus.error is not None:
+            raise Abort(f"peer bus stopped publishing: {self.bus.error}")
         # After this vehicle's own arrival or abort, a peer that has arrived or aborts too
         # is on its own ending: no longer watched (it may land and go silent).
         if self.arrival_errors is not None or self.abort_reason is not None:
@@ -216,7 +224,7 @@ async def onboard_flight(
             own_link if k == own else PeerLink(v.id, v.system_id, bus.table, lag)
             for k, v in enumerate(vehicles)
         ]
-        flight = OnboardFlight(mission, all_links, own, **options)
+        flight = OnboardFlight(mission, all_links, own, bus, **options)
         holder.append(flight)
         try:
             yield flight

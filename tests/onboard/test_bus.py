@@ -234,3 +234,16 @@ async def test_a_port_in_use_is_a_one_line_error() -> None:
         with pytest.raises(UsageError, match=f"--bus {url}"):
             async with b:
                 pass
+
+
+async def test_a_publisher_that_fails_says_why() -> None:
+    base = free_base_port(1)
+
+    def broken() -> OwnReport:
+        raise RuntimeError("no report")
+
+    bus = PeerBus(1, [2], ORIGIN, f"udpin://127.0.0.1:{base}", [f"udpout://127.0.0.1:{base}"],
+                  0.05, broken, horizon=1.0)  # fmt: skip
+    async with bus:
+        await asyncio.sleep(0.1)
+    assert bus.error == "RuntimeError: no report"

@@ -13,6 +13,7 @@ import pytest
 from apf_mav.errors import FlightError, FlightTimeoutError, NotReadyError
 from apf_mav.flight.failsafes import vehicle_faults
 from apf_mav.flight.link import Sample, VehicleState
+from apf_mav.flight.result import Abort
 from apf_mav.mavlink import PX4
 from apf_mav.mission import Mission, Origin
 from apf_mav.onboard.bus import OwnReport, PeerDecoder, PeerEncoder, PeerTable, Phase
@@ -167,3 +168,14 @@ def test_the_centralised_failsafes_see_an_aborting_peer_and_a_silent_one() -> No
     a = vehicle_faults(states, modes, flight.commanded, later, flight.watch)
     assert a is not None and 0 in a.lost
     assert "leader: link lost" in a.reason and "leader lost: followers hold" in a.reason
+
+
+def test_a_bus_that_stopped_publishing_aborts_the_flight() -> None:
+    flight, _, _ = _flight(0)
+
+    class Stopped:
+        error = "RuntimeError: no report"
+
+    flight.bus = Stopped()  # type: ignore[assignment]
+    with pytest.raises(Abort, match="peer bus stopped publishing: RuntimeError: no report"):
+        flight._tick(None, flight.planner.initial_state(), time.monotonic())
