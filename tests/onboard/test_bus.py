@@ -5,7 +5,11 @@ anything else is ignored; the transport carries reports over real UDP on loopbac
 from __future__ import annotations
 
 import asyncio
+import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,6 +29,7 @@ from apf_mav.onboard.bus import (
     parse_bus_url,
 )
 from sitl_mock.ports import free_base_port
+from tests.support.paths import ROOT
 
 ORIGIN = Origin(lat=47.397742, lon=8.545594, alt=488.0)
 GEO = (47.3978, 8.5457, 496.25)
@@ -247,3 +252,23 @@ async def test_a_publisher_that_fails_says_why() -> None:
     async with bus:
         await asyncio.sleep(0.1)
     assert bus.error == "RuntimeError: no report"
+
+
+def test_broadcast_addressing_inside_a_network_namespace_of_its_own() -> None:
+    """Two companions on a veth network in a namespace this test creates (nothing leaves
+    it): each publishes only to the broadcast address, hears the other, ignores itself."""
+    probe = Path(__file__).with_name("broadcast_probe.py")
+    try:
+        proc = subprocess.run(
+            ["unshare", "-n", sys.executable, str(probe)],
+            capture_output=True, text=True, timeout=60, cwd=ROOT,
+        )  # fmt: skip
+    except FileNotFoundError:
+        pytest.skip("no unshare(1)")
+    if proc.returncode != 0 and "unshare" in proc.stderr:
+        pytest.skip(f"cannot create a network namespace: {proc.stderr.strip()[:200]}")
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    assert got["a_heard"] == {"2": int(Phase.MISSION), "3": int(Phase.BOOT)}
+    assert got["b_heard"] == {"1": int(Phase.AT_START), "3": int(Phase.BOOT)}
+    assert got["a_ignored"] > 0 and got["b_ignored"] > 0  # its own, looped back
