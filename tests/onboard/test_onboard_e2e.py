@@ -204,3 +204,28 @@ def test_a_partition_splitting_the_followers_from_the_leader(
     # both are lost at once; the tick that sees the first one aborts
     _, reason = _first(fleet, "leader", "abort")
     assert "f1: link lost" in reason or "f2: link lost" in reason, reason
+
+
+@pytest.mark.timeout(400)
+def test_an_abort_reaches_every_peer_within_the_latency_and_three_periods(
+    tmp_path: Path, fleets: list[OnboardFleet]
+) -> None:
+    """Ctrl-C on f1's companion (200 ms radio): it aborts and says so; the leader and f2
+    abort on its word within the radio's latency plus three publish periods."""
+    latency = 0.2
+    fleet = OnboardFleet.start(_short(tmp_path), tmp_path, latency=latency)
+    fleets.append(fleet)
+    _wait_event(fleet, "leader", "mission", 200)
+    time.sleep(3.0)
+    fleet.companion("f1").proc.send_signal(signal.SIGINT)
+    codes = fleet.wait(300)
+    fleet.stop()
+    assert codes["f1"] == 130, fleet.outputs()
+    assert codes["leader"] == 1 and codes["f2"] == 1, fleet.outputs()
+    _all_down_unharmed(fleet)
+    t0, _ = _first(fleet, "f1", "abort: interrupted by SIGINT")
+    period = 1.0 / max(fleet.mission.flight.rate_hz, 10.0)
+    for who in ("leader", "f2"):
+        t, reason = _first(fleet, who, "abort")
+        assert "f1: left FLYING (now ABORTING): interrupted by SIGINT" in reason, reason
+        assert 0.0 < t - t0 <= latency + 3 * period, (who, t - t0)
