@@ -17,7 +17,7 @@ from rich.table import Table
 from apf_mav.cli.common import check_directory, check_image, escape
 from apf_mav.errors import MissionError, UsageError
 from apf_mav.logs.export import stream, stream_url_problem, write_csv
-from apf_mav.logs.reader import read_log
+from apf_mav.logs.reader import read_logs
 from apf_mav.logs.replan import replan
 from apf_mav.logs.replay import ReplaySummary, VehicleSummary, match_mission, summarise
 from apf_mav.logs.series import TelemetryLog
@@ -168,6 +168,8 @@ def _check_options(args: argparse.Namespace) -> None:
             raise UsageError(
                 f"--speed {args.speed:g}: must be > 0 and finite (a multiple of real time)"
             )
+    if args.stream and len(args.log) > 1:
+        raise UsageError("--stream re-sends one .tlog's records: give one LOG")
     if args.stream:
         problem = stream_url_problem(args.stream)
         if problem is not None:
@@ -190,9 +192,9 @@ def run(args: argparse.Namespace, out: Console) -> int:
     if mission is not None and mission.origin is not None:
         o = mission.origin
         origin = (o.lat, o.lon, o.alt)
-    log = read_log(args.log, origin=origin)
+    log = read_logs(args.log, origin=origin)
     if args.stream and log.format != "tlog":
-        raise UsageError(f"--stream re-sends .tlog records; {args.log} is a {log.format}")
+        raise UsageError(f"--stream re-sends .tlog records; {args.log[0]} is a {log.format}")
     if mission is not None:
         match = match_mission(log, mission)
         if match.fatal:
@@ -247,7 +249,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "events are taken at their word). With --mission, the log's vehicles must be the "
         "mission's. Every option is checked before any work.",
     )
-    p.add_argument("log", metavar="LOG", help="a MAVLink .tlog or a PX4 .ulg")
+    p.add_argument(
+        "log", metavar="LOG", nargs="+",
+        help="a MAVLink .tlog or a PX4 .ulg; or the .tlogs of one flight's companion "
+        "computers (fly --vehicle), read together: merged by time, vehicles by system id",
+    )  # fmt: skip
     p.add_argument(
         "--mission",
         metavar="FILE",

@@ -11,7 +11,7 @@ exported (docs/design.md §6).
 """
 
 from apf_mav.logs.export import stream, write_csv
-from apf_mav.logs.reader import read_log
+from apf_mav.logs.reader import read_log, read_logs
 from apf_mav.logs.replan import ReplanResult, replan
 from apf_mav.logs.replay import ReplaySummary, VehicleSummary, summarise
 from apf_mav.logs.series import TelemetryLog, VehicleLog
@@ -25,6 +25,7 @@ __all__ = [
     "VehicleLog",
     "VehicleSummary",
     "read_log",
+    "read_logs",
     "replan",
     "stream",
     "summarise",

@@ -114,12 +114,14 @@ def flight_ending(log: TelemetryLog, controller: int | None = None) -> Ending | 
 def mission_window(log: TelemetryLog, controller: int | None = None) -> tuple[float, float] | None:
     """(start, end) of ``apf-mav fly``'s mission phase from its events, if the log has them:
     from "mission: to the goal" to the next event of the controller that is not a planner
-    event (arrival, signal, abort, ...), or the end of the log."""
+    event (arrival, signal, abort, ...), or the end of the log. In the merged logs of
+    several companion computers each says "mission: to the goal": the window opens at the
+    first and goes on through the others."""
     texts = controller_texts(log, controller)
     for k, (t0, text) in enumerate(texts):
         if text.startswith(MISSION_START):
             for t1, later in texts[k + 1 :]:
-                if not later.startswith(PLANNER):
+                if not later.startswith((PLANNER, MISSION_START)):
                     return t0, t1
             return t0, log.duration
     return None

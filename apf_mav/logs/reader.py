@@ -6,11 +6,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 from apf_mav.errors import TelemetryError
 from apf_mav.logs.series import Diagnostic, StatusText, TelemetryLog, VehicleLog
-from apf_mav.logs.tlog_reader import read_tlog
+from apf_mav.logs.tlog_reader import read_tlog, read_tlogs
 from apf_mav.logs.ulog import ULOG_MAGIC, read_ulog
 
 __all__ = [
@@ -19,9 +20,30 @@ __all__ = [
     "TelemetryLog",
     "VehicleLog",
     "read_log",
+    "read_logs",
     "read_tlog",
+    "read_tlogs",
     "read_ulog",
 ]
+
+
+def read_logs(
+    paths: Sequence[str | Path], *, origin: tuple[float, float, float] | None = None
+) -> TelemetryLog:
+    """One log, or several .tlogs of one flight read as one (:func:`read_tlogs`: the logs
+    of its companion computers); a ULog holds one vehicle's own log and is read alone."""
+    if len(paths) == 1:
+        return read_log(paths[0], origin=origin)
+    for path in paths:
+        p = Path(path)
+        try:
+            with p.open("rb") as f:
+                head = f.read(len(ULOG_MAGIC))
+        except OSError as e:
+            raise TelemetryError(f"cannot read: {e.strerror or e}", file=p) from None
+        if head == ULOG_MAGIC:
+            raise TelemetryError("a ULog is read alone, not merged with other logs", file=p)
+    return read_tlogs(paths, origin=origin)
 
 
 def read_log(path: str | Path, *, origin: tuple[float, float, float] | None = None) -> TelemetryLog:

@@ -26,6 +26,7 @@ single valid record is fatal; those raise :class:`~apf_mav.errors.TelemetryError
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -52,7 +53,7 @@ from apf_mav.mavlink.protocol import (
     NOT_VEHICLE_TYPES,
 )
 
-__all__ = ["MAX_BACKSTEP_S", "MAX_GAP_S", "read_tlog"]
+__all__ = ["MAX_BACKSTEP_S", "MAX_GAP_S", "read_tlog", "read_tlogs"]
 
 #: A record more than this many seconds older than the one before it is taken as damage.
 MAX_BACKSTEP_S = 60.0
@@ -335,12 +336,51 @@ def read_tlog(
     """Read a MAVLink .tlog; see the module docs. Raises :class:`TelemetryError` for an
     empty or unreadable file and for one without a single valid record."""
     p = Path(path)
+    return _read(_bytes(p), p, origin)
+
+
+def read_tlogs(
+    paths: Sequence[str | Path], *, origin: tuple[float, float, float] | None = None
+) -> TelemetryLog:
+    """Several .tlogs of one flight read as one: the logs of its companion computers, one
+    per vehicle (``apf-mav fly --vehicle``). Their records are merged by time (a stable
+    sort: records of one file keep their order); vehicles are told apart by system id as
+    in one log, and the controllers' records (one system id, 245) tell vehicles apart by
+    their targets and names. Damage is skipped and counted per file, as for one."""
+    if len(paths) == 1:
+        return read_tlog(paths[0], origin=origin)
+    records: list[tuple[int, int, int, bytes]] = []
+    skipped = skipped_bytes = 0
+    for k, path in enumerate(paths):
+        data = _bytes(Path(path))
+        starts, s, sb = _walk(data)
+        skipped += s
+        skipped_bytes += sb
+        for i, st in enumerate(starts):
+            end = st + 8 + _frame_len(data, st + 8)
+            records.append((int.from_bytes(data[st : st + 8], "big"), k, i, data[st:end]))
+    if not records:
+        raise TelemetryError("not a MAVLink .tlog: no valid record", file=Path(paths[0]))
+    records.sort(key=lambda r: r[:3])
+    log = _read(b"".join(r[3] for r in records), Path(paths[0]), origin)
+    log.skipped += skipped
+    log.skipped_bytes += skipped_bytes
+    # offsets into the merged records, not into any one file: nothing to re-stream
+    log.record_offsets = log.record_lengths = log.record_usec = np.zeros(0, dtype=np.int64)
+    return log
+
+
+def _bytes(p: Path) -> bytes:
     try:
         data = p.read_bytes()
     except OSError as e:
         raise TelemetryError(f"cannot read: {e.strerror or e}", file=p) from None
     if not data:
         raise TelemetryError("empty file", file=p)
+    return data
+
+
+def _read(data: bytes, p: Path, origin: tuple[float, float, float] | None) -> TelemetryLog:
     starts_list, skipped, skipped_bytes = _walk(data)
     u8 = np.frombuffer(data, dtype=np.uint8)
     starts = np.asarray(starts_list, dtype=np.int64)
