@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 import yaml
 
+from apf_mav.logs.reader import read_logs
+from apf_mav.logs.replay import summarise
 from tests.flight.conftest import SHORT
 from tests.flight.helpers import TlogFlight
 from tests.onboard.harness import OnboardFleet
@@ -95,6 +97,16 @@ def _check_arrival(fleet: OnboardFleet, truth: TlogFlight) -> None:
         assert d.min() >= m.flight.min_separation, t
 
 
+def _replay_merged(fleet: OnboardFleet) -> None:
+    """``apf-mav replay`` of the companions' logs together: every vehicle, and the
+    centralised fleet summary's outcome."""
+    logs = [c.tlog() for c in fleet.companions]
+    summary = summarise(read_logs(logs), fleet.mission)
+    assert sorted(v.id for v in summary.vehicles) == sorted(fleet.mission.ids)
+    assert summary.outcome == "reached", summary.detail
+    assert summary.reported is not None and summary.reported.startswith("arrived")
+
+
 def _all_down_unharmed(fleet: OnboardFleet) -> None:
     summary = fleet.summary
     assert summary is not None, fleet.outputs()
@@ -125,6 +137,7 @@ def test_the_shipped_formation_flown_by_six_processes(
     _all_down_unharmed(fleet)
     truth = fleet.read_truth()
     _check_arrival(fleet, truth)
+    _replay_merged(fleet)
     # on_arrival return: each vehicle back on the ground at its own home
     for v in fleet.mission.vehicles:
         last = truth.positions[v.system_id][-1]
@@ -143,6 +156,7 @@ def test_the_formation_arrives_over_a_poor_radio(
     assert set(codes.values()) == {0}, fleet.outputs()
     _all_down_unharmed(fleet)
     _check_arrival(fleet, fleet.read_truth())
+    _replay_merged(fleet)
     stats = fleet.radio.stats
     assert stats is not None
     if loss:  # the radio did lose that share (the test is of a lossy radio)
