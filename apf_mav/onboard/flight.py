@@ -221,7 +221,11 @@ async def onboard_flight(
     async with bus:
         lag = own_link.autopilot.lag
         all_links: list[VehicleLink] = [
-            own_link if k == own else PeerLink(v.id, v.system_id, bus.table, lag)
+            own_link
+            if k == own
+            else PeerLink(
+                v.id, v.system_id, bus.table, lag, link_timeout_s=mission.flight.link_timeout_s
+            )
             for k, v in enumerate(vehicles)
         ]
         flight = OnboardFlight(mission, all_links, own, bus, **options)

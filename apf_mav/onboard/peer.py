@@ -62,7 +62,14 @@ class PeerLink:
     """Peer ``name`` (system id ``system_id``) as heard in ``table``."""
 
     def __init__(
-        self, name: str, system_id: int, table: PeerTable, lag: Lag, barrier_s: float = BARRIER_S
+        self,
+        name: str,
+        system_id: int,
+        table: PeerTable,
+        lag: Lag,
+        *,
+        link_timeout_s: float,
+        barrier_s: float = BARRIER_S,
     ) -> None:
         self.name = name
         self.system_id = system_id
@@ -71,6 +78,7 @@ class PeerLink:
         self.autopilot: Autopilot = PeerAutopilot(lag)
         self.setpoints_sent = 0
         self.barrier_s = barrier_s
+        self.link_timeout_s = link_timeout_s
 
     @property
     def phase(self) -> Phase:
@@ -78,18 +86,26 @@ class PeerLink:
 
     async def _until(self, phase: Phase, what: str, within: float) -> None:
         """Wait until the peer announces ``phase`` or later; a peer that aborts instead
-        fails the wait at once, naming its reason."""
+        fails the wait at once, naming its reason, and so does one silent for
+        ``link_timeout_s`` (lost: its companion died, or the radio)."""
 
         def done() -> bool:
-            return self.phase >= phase
+            return self.phase >= phase or self._silent()
 
         if not await poll_until(done, within):
             raise FlightTimeoutError(
                 what, within, vehicle=self.name, detail=f"the peer says {self.phase.name}"
             )
+        if self._silent() and self.phase < phase:
+            age = self.state.link_age()
+            problem = f"peer lost during {what} (silent for {age:.1f} s)"
+            raise FlightError(problem, vehicle=self.name)
         if self.phase is Phase.ABORTING:
             said = self.state.statustexts[-1] if self.state.statustexts else "no reason heard"
             raise FlightError(f"the peer aborts ({said})", vehicle=self.name)
+
+    def _silent(self) -> bool:
+        return self.table.heard[self.system_id] and self.state.link_age() > self.link_timeout_s
 
     async def wait_ready(self, within: float) -> None:
         def done() -> bool:

@@ -60,7 +60,9 @@ def _flight(own: int) -> tuple[OnboardFlight, PeerTable, OwnLink]:
     link = OwnLink(SIDS[own])
     lag = PX4.lag
     links: list[Any] = [
-        link if k == own else PeerLink(v.id, v.system_id, table, lag, barrier_s=0.5)
+        link
+        if k == own
+        else PeerLink(v.id, v.system_id, table, lag, link_timeout_s=1.0, barrier_s=0.5)
         for k, v in enumerate(MISSION.vehicles)
     ]
     return OnboardFlight(MISSION, links, own), table, link
@@ -179,3 +181,16 @@ def test_a_bus_that_stopped_publishing_aborts_the_flight() -> None:
     flight.bus = Stopped()  # type: ignore[assignment]
     with pytest.raises(Abort, match="peer bus stopped publishing: RuntimeError: no report"):
         flight._tick(None, flight.planner.initial_state(), time.monotonic())
+
+
+async def test_a_peer_that_falls_silent_fails_a_barrier_before_its_timeout() -> None:
+    flight, table, _ = _flight(0)
+    peer = flight.links[1]
+    assert isinstance(peer, PeerLink)
+    peer.barrier_s = 30.0
+    _hear(table, 2, Phase.ARMED)
+    table.states[2].last_heard = time.monotonic() - 1.5  # silent longer than link_timeout_s
+    started = time.monotonic()
+    with pytest.raises(FlightError, match=r"vehicle f1: peer lost during peer take-off"):
+        await peer.takeoff(4.0)
+    assert time.monotonic() - started < 1.0
