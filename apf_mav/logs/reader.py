@@ -35,15 +35,18 @@ def read_logs(
     if len(paths) == 1:
         return read_log(paths[0], origin=origin)
     for path in paths:
-        p = Path(path)
-        try:
-            with p.open("rb") as f:
-                head = f.read(len(ULOG_MAGIC))
-        except OSError as e:
-            raise TelemetryError(f"cannot read: {e.strerror or e}", file=p) from None
-        if head == ULOG_MAGIC:
-            raise TelemetryError("a ULog is read alone, not merged with other logs", file=p)
+        if _is_ulog(Path(path)):
+            raise TelemetryError("a ULog is read alone, not merged with other logs", file=path)
     return read_tlogs(paths, origin=origin)
+
+
+def _is_ulog(p: Path) -> bool:
+    """The file starts as a ULog does (a .tlog otherwise: told apart by content)."""
+    try:
+        with p.open("rb") as f:
+            return f.read(len(ULOG_MAGIC)) == ULOG_MAGIC
+    except OSError as e:
+        raise TelemetryError(f"cannot read: {e.strerror or e}", file=p) from None
 
 
 def read_log(path: str | Path, *, origin: tuple[float, float, float] | None = None) -> TelemetryLog:
@@ -55,11 +58,6 @@ def read_log(path: str | Path, *, origin: tuple[float, float, float] | None = No
     origin : (lat°, lon°, alt m AMSL) of the ENU frame, normally the mission's
     """
     p = Path(path)
-    try:
-        with p.open("rb") as f:
-            head = f.read(len(ULOG_MAGIC))
-    except OSError as e:
-        raise TelemetryError(f"cannot read: {e.strerror or e}", file=p) from None
-    if head == ULOG_MAGIC:
+    if _is_ulog(p):
         return read_ulog(p, origin=origin)
     return read_tlog(p, origin=origin)
