@@ -25,7 +25,6 @@ flight's phases become the fleet's barriers, with the peers' announced phases
 from __future__ import annotations
 
 import asyncio
-import contextlib
 from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
 from typing import Any
@@ -233,9 +232,9 @@ async def onboard_flight(
         try:
             yield flight
         finally:
-            # The peers hear how this vehicle ended before the bus goes quiet.
-            with contextlib.suppress(asyncio.CancelledError):
-                await asyncio.sleep(LINGER_S)
+            # The peers hear how this vehicle ended before the bus goes quiet (a
+            # cancellation here goes on to the link, which leaves the vehicle safe).
+            await asyncio.sleep(LINGER_S)
 
 
 def _origin(mission: Mission) -> Origin:
