@@ -173,6 +173,8 @@ class PeerMessage:
     msg: Any
 
 
+#: A sequence number this far ahead of the last one (mod 256) or more is behind it.
+SEQ_WINDOW = 128
 #: What the bus listens to; any other message type from a peer is ignored.
 PEER_MESSAGES = frozenset({"GLOBAL_POSITION_INT", "HEARTBEAT", "EXTENDED_SYS_STATE", "STATUSTEXT"})
 
@@ -181,7 +183,11 @@ class PeerDecoder:
     """Splits datagrams into the peer messages that matter: from a system id in
     ``peers``, component :data:`COMPANION_COMPONENT`, of a kind in :data:`PEER_MESSAGES`.
     Damaged bytes are skipped and counted (:attr:`bad`), as are ignored messages
-    (:attr:`ignored`)."""
+    (:attr:`ignored`).
+
+    A message older than the last one heard from its peer (its MAVLink sequence number
+    behind, within half the 8-bit circle) came late, overtaken on the network: it is dropped
+    (:attr:`late`), so that a late heartbeat never moves a peer back a phase."""
 
     def __init__(self, peers: Iterable[int]) -> None:
         self.peers = frozenset(peers)
@@ -189,6 +195,8 @@ class PeerDecoder:
         self._mav.robust_parsing = True
         self.bad = 0
         self.ignored = 0
+        self.late = 0
+        self._seq: dict[int, int] = {}
 
     def feed(self, data: bytes) -> list[PeerMessage]:
         try:
@@ -206,6 +214,11 @@ class PeerDecoder:
             if sid not in self.peers or comp != COMPANION_COMPONENT or name not in PEER_MESSAGES:
                 self.ignored += 1
                 continue
+            seq, last = m.get_seq(), self._seq.get(sid)
+            if last is not None and (seq - last) % 256 >= SEQ_WINDOW:
+                self.late += 1
+                continue
+            self._seq[sid] = seq
             out.append(PeerMessage(sid, name, m))
         return out
 

@@ -59,6 +59,7 @@ class OnboardFleet:
         tmp: Path,
         *,
         latency: float = 0.0,
+        jitter: float = 0.0,
         loss: float = 0.0,
         seed: int = 1,
         fast: bool = True,
@@ -69,7 +70,7 @@ class OnboardFleet:
         mock = MockFleetProcess.start(mission=path, fast=fast, tlog=truth, new_session=True)
         base = free_base_port(2 * n)
         nodes = [(base + k, base + n + k) for k in range(n)]
-        radio = RadioProcess.start(nodes, latency=latency, loss=loss, seed=seed)
+        radio = RadioProcess.start(nodes, latency=latency, jitter=jitter, loss=loss, seed=seed)
         companions = []
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         for k, v in enumerate(mission.vehicles):

@@ -272,3 +272,22 @@ def test_broadcast_addressing_inside_a_network_namespace_of_its_own() -> None:
     assert got["a_heard"] == {"2": int(Phase.MISSION), "3": int(Phase.BOOT)}
     assert got["b_heard"] == {"1": int(Phase.AT_START), "3": int(Phase.BOOT)}
     assert got["a_ignored"] > 0 and got["b_ignored"] > 0  # its own, looped back
+
+
+def test_a_message_overtaken_on_the_network_is_dropped() -> None:
+    enc = PeerEncoder(2)
+    early = enc.encode(OwnReport(Phase.AIRBORNE, True, 2, GEO, (0, 0, 0)))
+    later = enc.encode(OwnReport(Phase.OFFBOARD, True, 2, GEO, (0, 0, 0)))
+    table = PeerTable([2], ORIGIN)
+    dec = PeerDecoder([2])
+    for p in later + early:  # the earlier period arrives last
+        for pm in dec.feed(p):
+            table.apply(pm)
+    assert table.phases.get(2) is Phase.OFFBOARD
+    assert dec.late == len(early)
+    for _ in range(100):  # the 8-bit sequence wraps: still in order
+        for p in enc.encode(OwnReport(Phase.AT_START, True, 2, GEO, (0, 0, 0))):
+            for pm in dec.feed(p):
+                table.apply(pm)
+    assert table.phases.get(2) is Phase.AT_START
+    assert dec.late == len(early)

@@ -145,11 +145,18 @@ def test_the_shipped_formation_flown_by_six_processes(
 
 
 @pytest.mark.timeout(400)
-@pytest.mark.parametrize(("latency", "loss"), [(0.0, 0.2), (0.2, 0.0)], ids=["loss20", "lat200ms"])
+@pytest.mark.parametrize(
+    ("latency", "jitter", "loss"),
+    [(0.0, 0.0, 0.2), (0.2, 0.0, 0.0), (0.1, 0.1, 0.0)],
+    ids=["loss20", "lat200ms", "reordered"],
+)
 def test_the_formation_arrives_over_a_poor_radio(
-    tmp_path: Path, fleets: list[OnboardFleet], latency: float, loss: float
+    tmp_path: Path, fleets: list[OnboardFleet], latency: float, jitter: float, loss: float
 ) -> None:
-    fleet = OnboardFleet.start(_short(tmp_path), tmp_path, latency=latency, loss=loss)
+    """20 % of the copies lost; 200 ms late; 0–200 ms late (overtaking each other)."""
+    fleet = OnboardFleet.start(
+        _short(tmp_path), tmp_path, latency=latency, jitter=jitter, loss=loss
+    )
     fleets.append(fleet)
     codes = fleet.wait(300)
     fleet.stop()
