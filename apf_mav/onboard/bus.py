@@ -185,9 +185,12 @@ class PeerDecoder:
     Damaged bytes are skipped and counted (:attr:`bad`), as are ignored messages
     (:attr:`ignored`).
 
-    A message older than the last one heard from its peer (its MAVLink sequence number
-    behind, within half the 8-bit circle) came late, overtaken on the network: it is dropped
-    (:attr:`late`), so that a late heartbeat never moves a peer back a phase."""
+    A message older than the last one of its kind heard from its peer (its MAVLink
+    sequence number behind, within half the 8-bit circle) came late, overtaken on the
+    network: it is dropped (:attr:`late`), so that a late heartbeat never moves a peer back
+    a phase, nor a late position a peer back in space. By kind: a period's messages travel
+    in separate datagrams, and one overtaking another of the same period is no reason to
+    drop it."""
 
     def __init__(self, peers: Iterable[int]) -> None:
         self.peers = frozenset(peers)
@@ -196,7 +199,7 @@ class PeerDecoder:
         self.bad = 0
         self.ignored = 0
         self.late = 0
-        self._seq: dict[int, int] = {}
+        self._seq: dict[tuple[int, str], int] = {}  # (peer, message) -> last sequence
 
     def feed(self, data: bytes) -> list[PeerMessage]:
         try:
@@ -214,11 +217,11 @@ class PeerDecoder:
             if sid not in self.peers or comp != COMPANION_COMPONENT or name not in PEER_MESSAGES:
                 self.ignored += 1
                 continue
-            seq, last = m.get_seq(), self._seq.get(sid)
+            seq, last = m.get_seq(), self._seq.get((sid, name))
             if last is not None and (seq - last) % 256 >= SEQ_WINDOW:
                 self.late += 1
                 continue
-            self._seq[sid] = seq
+            self._seq[(sid, name)] = seq
             out.append(PeerMessage(sid, name, m))
         return out
 

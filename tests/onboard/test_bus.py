@@ -291,3 +291,12 @@ def test_a_message_overtaken_on_the_network_is_dropped() -> None:
                 table.apply(pm)
     assert table.phases.get(2) is Phase.AT_START
     assert dec.late == len(early)
+
+
+def test_messages_of_one_period_overtaking_each_other_are_all_kept() -> None:
+    enc = PeerEncoder(2)
+    position, heartbeat, landed = enc.encode(OwnReport(Phase.MISSION, True, 2, GEO, (0, 0, 0)))
+    dec = PeerDecoder([2])
+    got = [pm.name for p in (landed, heartbeat, position) for pm in dec.feed(p)]
+    assert got == ["EXTENDED_SYS_STATE", "HEARTBEAT", "GLOBAL_POSITION_INT"]
+    assert dec.late == 0
