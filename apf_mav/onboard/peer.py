@@ -77,6 +77,7 @@ class PeerLink:
         self.state: VehicleState = table.states[system_id]
         self.autopilot: Autopilot = PeerAutopilot(lag)
         self.setpoints_sent = 0
+        self.telemetry_s = 0.0  # peers come over the bus, not through MAVSDK callbacks
         self.barrier_s = barrier_s
         self.link_timeout_s = link_timeout_s
 

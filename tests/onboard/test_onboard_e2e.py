@@ -144,6 +144,7 @@ def test_the_shipped_formation_flown_by_six_processes(
         assert np.hypot(*(last[:2] - np.array(v.home_xy))) < 1.0, (v.id, last)
 
 
+@pytest.mark.slow  # ~35 s each: with the six-process flight, in CI's slow stage
 @pytest.mark.timeout(400)
 @pytest.mark.parametrize(
     ("latency", "jitter", "loss"),
@@ -203,6 +204,7 @@ def test_a_companion_killed_mid_mission(tmp_path: Path, fleets: list[OnboardFlee
     assert any((c >> 16) & 0xFF == 4 and (c >> 24) & 0xFF == 6 for c in modes)  # AUTO.LAND
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(400)
 def test_a_partition_splitting_the_followers_from_the_leader(
     tmp_path: Path, fleets: list[OnboardFleet]
