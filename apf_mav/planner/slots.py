@@ -52,78 +52,105 @@ def clear_scales(
 ) -> FloatArray:
     """(F,) for each follower (its leader's position, its offset) the widest of
     :data:`SLOT_SCALES` whose way from the leader is clear (a lower bound of the true
-    clearance: the paper distance, capped above the top, over the slant)."""
+    clearance: the paper distance, capped above the top, over the slant).
+
+    Only the samples that can come within the margin of an obstacle are evaluated: a
+    sample farther across from an obstacle's axis than its widest radius along the way plus
+    the margin (× its slant) keeps the margin (the paper distance is at least the horizontal
+    gap to that radius, capped or not), so each (way, obstacle) pair keeps the run of its
+    samples inside that circle, and most of a flight, in the open, evaluates none."""
     f = len(leaders)
     out = np.full(f, SLOT_SCALES[0])
     if f == 0 or len(obstacles) == 0:
         return out
-    # A way lies within |offset_xy| across from its leader and no lower than the offset's
-    # height, where an obstacle (a cone widens downwards) is widest: the cheap lower bound
-    # of near_pairs from the leader lowered there, with the offset added to the reach,
-    # finds every obstacle a way could come within the margin of. Only those followers'
-    # ways are sampled (most of a flight is in the open).
     comfort = SLOT_MARGIN_RHO0 * rho_0
-    flat = np.linalg.norm(offsets[:, :2], axis=1)
-    low = leaders - np.column_stack((np.zeros(f), np.zeros(f), np.maximum(-offsets[:, 2], 0.0)))
-    pi, pj = index.pairs(low, (float(flat.max()) + comfort) * slant_max, groups)
-    if len(pi) == 0:
+    fi, fj = _near_ways(leaders, offsets, comfort * slant_max, index, groups)
+    if len(fi) == 0:
         return out
-    hit = geometry.near_pairs(low, obstacles, pi, pj, flat[pi] + comfort)
-    if not hit.any():
-        return out
-    near = np.zeros(f, dtype=bool)
-    near[pi[hit]] = True
-    fi, fj = (np.cumsum(near) - 1)[pi[hit]], pj[hit]  # (follower among the near, obstacle)
-    pts, count = _ways(leaders[near], offsets[near])
-    per = len(pts) // int(near.sum())  # samples per follower, follower-major
-    if len(fi) <= DIRECT_PAIRS_PER_SAMPLE * int(near.sum()):
-        # each sample with its follower's near obstacles: every pair that can matter
-        qi = (fi[:, None] * per + np.arange(per)[None, :]).ravel()
-        qj = np.repeat(fj, per)
-    else:  # a wide formation in a dense field: the samples' own search finds fewer
-        g = None if groups is None else np.repeat(groups[near], per)
-        qi, qj = index.pairs(pts, comfort * slant_max, g)
-        if len(qi) == 0:
-            return out
-    out[near] = _widest_clear(pts, count, qi, qj, obstacles, comfort)
-    return out
-
-
-#: A way's samples are paired with their follower's near obstacles directly while that
-#: makes at most this many pairs a sample; beyond (a wide formation in a dense field) a
-#: neighbour search over the samples finds fewer. Pairs either way adds or leaves out
-#: beyond the other's are farther than the margin: the same scales.
-DIRECT_PAIRS_PER_SAMPLE = 8
-
-
-def _ways(leaders: FloatArray, offsets: FloatArray) -> tuple[FloatArray, int]:
-    """The samples along each follower's ways to its slot at every share of
-    :data:`SLOT_SCALES`, ``count`` a way, SLOT_SPACING apart (the end repeated to pad), as
-    (F · k · count, 3) follower-major, and ``count``. Each way has its own samples: a
-    follower's scale does not depend on the other formations planned in the same batch."""
-    f = len(leaders)
-    cand = np.stack([narrowed(offsets, np.full(f, s)) for s in SLOT_SCALES], axis=1)
-    length = np.linalg.norm(cand, axis=2)  # (F, k)
-    count = max(2, int(np.ceil(float(length.max(initial=0.0)) / SLOT_SPACING)) + 1)
-    along = np.arange(count) * SLOT_SPACING
-    t = np.minimum(along[None, None, :] / np.maximum(length, 1e-12)[:, :, None], 1.0)
-    way = leaders[:, None, None, :] + t[..., None] * cand[:, :, None, :]
-    return way.reshape(-1, 3), count
-
-
-def _widest_clear(
-    pts: FloatArray, count: int, qi: IntArray, qj: IntArray, obstacles: Obstacles, comfort: float
-) -> FloatArray:
-    """(F,) the widest share whose way's samples (:func:`_ways`) all keep ``comfort`` (or
-    the leader's own clearance, if less) by the pairs (sample, obstacle) ``qi``, ``qj``."""
     k = len(SLOT_SCALES)
-    rho, _ = geometry.paper_distance(pts, obstacles, qi, qj, cap=True)
-    lowest = np.full(len(pts), np.inf)
-    np.minimum.at(lowest, qi, rho / obstacles.slant[qj])
-    bound = lowest.reshape(-1, k, count)
-    need = np.minimum(comfort, bound[:, :, :1])  # the leader's own, if less
-    clear = (bound >= need - 1e-9).all(axis=2)  # (F, k)
-    out = np.full(len(bound), SLOT_SCALES[-1])
+    cand = np.stack([narrowed(offsets, np.full(f, s)) for s in SLOT_SCALES], axis=1)  # (F, k, 3)
+    length = np.maximum(np.linalg.norm(cand, axis=2), 1e-12)  # (F, k)
+    # every (follower, obstacle) pair once per share: the way of share s is the segment from
+    # the leader to the leader + cand[f, s]; the circle its samples must stay out of
+    wf, wj = np.repeat(fi, k), np.repeat(fj, k)
+    ws = np.tile(np.arange(k), len(fi))
+    zlow = leaders[wf, 2] + np.minimum(offsets[wf, 2], 0.0)
+    widest = obstacles.rim[wj] + obstacles.slope[wj] * np.minimum(zlow - obstacles.height[wj], 0)
+    r = widest + (comfort + SLOT_PAD) * obstacles.slant[wj]
+    d = leaders[wf, :2] - obstacles.center[wj]
+    c = cand[wf, ws, :2]
+    a = np.einsum("ij,ij->i", c, c)
+    b = np.einsum("ij,ij->i", d, c)
+    e = np.einsum("ij,ij->i", d, d) - r * r
+    disc = b * b - a * e
+    flat = a < 1e-18  # a straight-up way: every sample at the leader's xy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = np.sqrt(np.maximum(disc, 0.0))
+        t1 = np.where(flat, 0.0, (-b - root) / a)
+        t2 = np.where(flat, 1.0, (-b + root) / a)
+    inside = np.where(flat, e < 0, disc > 0) & (t2 >= 0.0) & (t1 <= 1.0)
+    if not inside.any():
+        return out
+    wf, wj, ws = wf[inside], wj[inside], ws[inside]
+    span = length[wf, ws] / SLOT_SPACING  # the way's samples: t = min(k / span, 1)
+    last = np.ceil(span).astype(np.intp)  # the first sample at the slot itself
+    k0 = np.clip(np.floor(np.clip(t1[inside], 0.0, 1.0) * span).astype(np.intp) - 1, 0, last)
+    k1 = np.clip(np.ceil(np.clip(t2[inside], 0.0, 1.0) * span).astype(np.intp) + 1, 0, last)
+    runs = k1 - k0 + 1
+    pair = np.repeat(np.arange(len(runs)), runs)
+    ks = k0[pair] + np.arange(int(runs.sum())) - np.repeat(np.cumsum(runs) - runs, runs)
+    pf, ps, pj = wf[pair], ws[pair], wj[pair]
+    # the samples exactly as a whole way's would be: leader + min(k · spacing / |cand|, 1) · cand
+    t = np.minimum(ks * SLOT_SPACING / length[pf, ps], 1.0)
+    pts = leaders[pf] + t[:, None] * cand[pf, ps]
+    every = np.arange(len(pts))
+    rho, _ = geometry.paper_distance(pts, obstacles, every, pj, cap=True)
+    bound = rho / obstacles.slant[pj]
+    way = pf * k + ps
+    # the leader's own clearance (sample 0 of every way) where it is less than the margin
+    need = np.full(f * k, comfort)
+    at_leader = ks == 0
+    np.minimum.at(need, way[at_leader], bound[at_leader])
+    lowest = np.full(f * k, np.inf)
+    np.minimum.at(lowest, way, bound)
+    clear = (lowest >= need - 1e-9).reshape(f, k)
     found = clear.any(axis=1)
+    out[:] = SLOT_SCALES[-1]
     out[found] = np.asarray(SLOT_SCALES)[np.argmax(clear, axis=1)[found]]
     return out
+
+
+#: The run of a way's samples paired with an obstacle reaches this much (m, × the slant)
+#: beyond the margin, and one sample beyond at each end: slack against rounding only.
+SLOT_PAD = 0.25
+#: The ways are found near obstacles from points this far apart (m) along each follower's
+#: widest way (the narrower ones lie on it, horizontally).
+WAY_PROBE_SPACING = 4.0
+
+
+def _near_ways(
+    leaders: FloatArray, offsets: FloatArray, reach: float, index: PairIndex,
+    groups: IntArray | None,
+) -> tuple[IntArray, IntArray]:  # fmt: skip
+    """(follower, obstacle) pairs, each once, whose widest way (the horizontal segment from
+    the leader to its whole offset, at its lowest height) may pass within ``reach`` plus
+    the pad of the obstacle (a superset: every share's way lies on it)."""
+    f, m = len(leaders), len(index.obs)
+    if index.dense:
+        return geometry.dense_pairs(f, m)
+    flat = np.linalg.norm(offsets[:, :2], axis=1)
+    probes = np.ceil(flat / WAY_PROBE_SPACING).astype(np.intp) + 1  # ends included
+    who = np.repeat(np.arange(f), probes)
+    u = (np.arange(int(probes.sum())) - np.repeat(np.cumsum(probes) - probes, probes)) / (
+        np.maximum(probes[who] - 1, 1)
+    )
+    low = leaders[who].copy()
+    low[:, :2] += u[:, None] * offsets[who, :2]
+    low[:, 2] += np.minimum(offsets[who, 2], 0.0)
+    step = flat[who] / np.maximum(probes[who] - 1, 1)  # ≤ WAY_PROBE_SPACING
+    qi, qj = index.pairs(
+        low, reach + SLOT_PAD * float(index.obs.slant.max()) + 0.5 * float(step.max(initial=0)),
+        None if groups is None else groups[who],
+    )  # fmt: skip
+    key = np.unique(who[qi] * m + qj)
+    return key // m, key % m

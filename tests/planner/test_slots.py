@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from apf_mav.core.geometry import Obstacles, PairIndex, min_clearance, paper_distance
-from apf_mav.planner import FleetState, Planner, slots
+from apf_mav.planner import FleetState, Planner
 from apf_mav.planner.config import PlannerConfig
 from apf_mav.planner.slots import (
     SLOT_MARGIN_RHO0,
@@ -93,14 +93,12 @@ def _clear_scale_oracle(obs: Obstacles, leader: np.ndarray, offset: np.ndarray) 
     return SLOT_SCALES[-1]
 
 
-@pytest.mark.parametrize("direct", [slots.DIRECT_PAIRS_PER_SAMPLE, 0], ids=["direct", "search"])
-def test_clear_scales_pairs_ways_with_every_obstacle_that_matters(
-    direct: int, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Random cylinders and cones, formations at random: the pruned pairing (the lowered
-    leader's near obstacles paired with the samples directly, or a neighbour search over
-    the samples) gives the scales of the rule applied against every obstacle."""
-    monkeypatch.setattr(slots, "DIRECT_PAIRS_PER_SAMPLE", direct)
+@pytest.mark.parametrize("dense_max", [0, 64], ids=["tree", "dense"])
+def test_clear_scales_pairs_ways_with_every_obstacle_that_matters(dense_max: int) -> None:
+    """Random cylinders and cones, formations at random (some slots straight above or below
+    the leader): the pruned pairing (only the samples of each way that can come within the
+    margin of an obstacle, the obstacles found by a neighbour search or all of them) gives
+    the scales of the rule applied to every sample against every obstacle."""
     rng = np.random.default_rng(7)
     narrowed_any = 0
     for _ in range(30):
@@ -112,9 +110,11 @@ def test_clear_scales_pairs_ways_with_every_obstacle_that_matters(
         f = 6
         leaders = np.column_stack((rng.uniform(-12, 12, (f, 2)), rng.uniform(2.0, 22.0, f)))
         offsets = np.column_stack((rng.uniform(-8, 8, (f, 2)), rng.uniform(-3.0, 3.0, f)))
+        offsets[0, :2] = 0.0  # straight above or below
         got = clear_scales(
-            leaders, offsets, rho_0=RHO_0, obstacles=obs, index=PairIndex(obs, dense_max=0),
-            groups=None, slant_max=float(obs.slant.max()),
+            leaders, offsets, rho_0=RHO_0, obstacles=obs,
+            index=PairIndex(obs, dense_max=dense_max), groups=None,
+            slant_max=float(obs.slant.max()),
         )  # fmt: skip
         want = [_clear_scale_oracle(obs, leaders[i], offsets[i]) for i in range(f)]
         np.testing.assert_array_equal(got, want)
