@@ -46,6 +46,40 @@ def project_halfspaces(
     out: FloatArray = np.array(v, dtype=float, copy=True)
     if len(rows) == 0:
         return out
+    slack = np.einsum("ij,ij->i", out[rows], normals) - least
+    worst = float(-slack.min())
+    if worst <= tolerance:
+        return out  # nothing violated: the first sweep would stop at once
+    # Screening, exact: a constraint with slack s is never violated while its vector has
+    # moved less than s (unit normals), and one never violated is never applied and never
+    # makes its vector live. So sweep the constraints within SCREEN × the worst shortfall
+    # first; if no vector moved (path length) as far as its nearest one left out, that is
+    # the whole sweep's result, else sweep them all.
+    near = slack <= SCREEN * worst
+    if near.all():
+        return _sweep(out, rows, normals, least, passes, tolerance)[0]
+    got, path = _sweep(out.copy(), rows[near], normals[near], least[near], passes, tolerance)
+    nearest_out = np.full(len(out), np.inf)
+    np.minimum.at(nearest_out, rows[~near], slack[~near])
+    if (path + SCREEN_SLACK < nearest_out).all():
+        return got
+    return _sweep(out, rows, normals, least, passes, tolerance)[0]
+
+
+#: Constraints with a slack within this many times the worst shortfall are swept first.
+SCREEN = 4.0
+#: Rounding room (in the units of ``least``) kept between a vector's path and the slack of
+#: the constraints left out.
+SCREEN_SLACK = 1e-9
+
+
+def _sweep(
+    out: FloatArray, rows: IntArray, normals: FloatArray, least: FloatArray, passes: int,
+    tolerance: float,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """The sweeps of :func:`project_halfspaces` on ``out`` in place; also each vector's
+    path length (the sum of its corrections' lengths)."""
+    path = np.zeros(len(out))
     # rank[r]: the place of constraint r among its vector's (0 for its first)
     order = np.argsort(rows, kind="stable")
     by_row = rows[order]
@@ -70,4 +104,5 @@ def project_halfspaces(
             fix = short > tolerance
             if fix.any():
                 out[i[fix]] += short[fix, None] * normals[r[fix]]
-    return out
+                path[i[fix]] += short[fix]  # distinct vectors: no repeats
+    return out, path

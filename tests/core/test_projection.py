@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from apf_mav.core import projection
 from apf_mav.core.projection import project_halfspaces
 
 
@@ -33,8 +34,14 @@ def unit(rng: np.random.Generator, c: int) -> np.ndarray:
     return out
 
 
+@pytest.mark.parametrize("screen", [0.0, 1.0, projection.SCREEN, np.inf])
 @pytest.mark.parametrize("seed", range(5))
-def test_the_vectorised_sweep_is_the_sequential_one(seed: int) -> None:
+def test_the_vectorised_sweep_is_the_sequential_one(
+    seed: int, screen: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Whatever the screen (0: only the violated constraints first, so the full sweep is
+    needed often; inf: no screening), the result is the rule's."""
+    monkeypatch.setattr(projection, "SCREEN", screen)
     rng = np.random.default_rng(seed)
     for _ in range(40):
         n, c = int(rng.integers(1, 40)), int(rng.integers(0, 300))
@@ -63,3 +70,19 @@ def test_a_crevice_is_met_after_several_sweeps() -> None:
     many = project_halfspaces(v, rows, normals, least, passes=50, tolerance=1e-9)
     assert (normals @ one[0]).min() < -1e-6, "one sweep is not enough here"
     assert (normals @ many[0]).min() >= -1e-6
+
+
+def test_a_constraint_screened_out_is_swept_when_its_vector_moves_that_far() -> None:
+    """A point 1 below the apex of a narrow wedge (y ≥ |x| cot 0.05) falls short of each
+    side by only 0.05, yet fifty sweeps carry it 0.4 up toward the apex, across a third
+    half-space (y ≤ −0.75) whose slack, 0.25, was beyond 4 × 0.05 at the start: it must
+    be swept all the same."""
+    phi = 0.05
+    v = np.array([[0.0, -1.0, 0.0]])
+    normals = np.array([[np.cos(phi), np.sin(phi), 0.0], [-np.cos(phi), np.sin(phi), 0.0],
+                        [0.0, -1.0, 0.0]])  # fmt: skip
+    rows, least = np.array([0, 0, 0]), np.array([0.0, 0.0, 0.75])
+    got = project_halfspaces(v, rows, normals, least, passes=50, tolerance=1e-9)
+    want = sequential(v, rows, normals, least, 50)
+    assert want[0, 1] == pytest.approx(-0.75)  # the third one binds in the end
+    np.testing.assert_allclose(got, want, atol=1e-12)
