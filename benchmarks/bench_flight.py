@@ -61,6 +61,7 @@ def _tlog(path: Path) -> Iterator[Any]:
     finally:
         log.close()
 
+
 def formation(n: int, seconds: float, cruise: float = 3.0) -> dict[str, Any]:
     """A leader and n − 1 followers on a grid behind it, 3 m apart, homes below the starts."""
     cols = max(1, math.ceil(math.sqrt(n - 1)))

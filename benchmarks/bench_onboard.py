@@ -2,6 +2,7 @@
 
     python benchmarks/bench_onboard.py [--mission missions/formation.yaml]
         [--loss 0,10,20,40] [--latency 0,100,300] [--grid] [--seed 1] [--timeout 600]
+        [--keep DIR]
 
 First the mission is flown centralised (one ``apf-mav fly`` process commanding every
 vehicle), then once per cell with one ``apf-mav fly --vehicle ID`` process
@@ -17,7 +18,8 @@ hardware, is not starved on a 2-core machine.
 Read back from the flights' own logs with ``apf-mav replay``'s summary (the companions'
 .tlogs merged), the same way for both architectures:
 
-- the outcome (reached, aborted, ...) and the least separation between two vehicles;
+- the outcome (reached, aborted, ...), the least separation between two vehicles while
+  either is airborne (take-off to landing), and the mock referee's count of contacts;
 - formation error (followers' distance to their slots, leader + offset), mean / p95 / max,
   pooled over the followers' samples in the mission window (mission start to arrival);
 - time to arrival: mission start to the first arrival event;
@@ -39,6 +41,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -130,11 +133,13 @@ class Row:
     share: tuple[float, float]  # mean, max share of one core per process
     delivered: float  # the radio's delivered share (1 for the centralised flight)
     codes: list[int]
+    contacts: int  # the mock's referee: vehicle-vehicle and vehicle-obstacle contacts
 
 
 def _measure(
-    label: str, logs: list[Path], mission: Mission, procs: list[Watched], delivered: float
-) -> Row:
+    label: str, logs: list[Path], mission: Mission, procs: list[Watched], delivered: float,
+    referee: dict[str, Any] | None,
+) -> Row:  # fmt: skip
     summary: ReplaySummary = summarise(read_logs(logs), mission)
     followers = [v.id for v in mission.vehicles if not v.is_leader]
     errs = np.concatenate([summary.formation_t.get(f, np.array([])) for f in followers])
@@ -159,6 +164,7 @@ def _measure(
         share=(float(share.mean()), float(share.max())),
         delivered=delivered,
         codes=[int(p.proc.returncode) for p in procs],
+        contacts=-1 if referee is None else int(referee["collisions"]),
     )
 
 
@@ -172,9 +178,10 @@ def centralised(path: Path, mission: Mission, work: Path, timeout: float) -> Row
         p = _launch("controller", cmd, work / "controller.out")
         _watch([p], timeout)
     finally:
-        mock.stop(missing_ok=True)
+        referee = mock.stop(missing_ok=True)
     _check_exit([p], work)
-    return _measure("centralised", sorted((work / "logs").glob("*.tlog")), mission, [p], 1.0)
+    logs = sorted((work / "logs").glob("*.tlog"))
+    return _measure("centralised", logs, mission, [p], 1.0, referee)
 
 
 def onboard(
@@ -205,7 +212,7 @@ def onboard(
                 p.proc.kill()
                 p.proc.wait()
         stats = radio.stop()
-        mock.stop(missing_ok=True)
+        referee = mock.stop(missing_ok=True)
     _check_exit(procs, work)
     delivered = math.nan
     if stats is not None:
@@ -213,7 +220,7 @@ def onboard(
         delivered = got / max(lost + got, 1)
     logs = [log for v in mission.vehicles for log in sorted((work / v.id).glob("*.tlog"))]
     label = f"onboard, loss {loss * 100:.0f} %, latency {latency * 1e3:.0f} ms"
-    return _measure(label, logs, mission, procs, delivered)
+    return _measure(label, logs, mission, procs, delivered, referee)
 
 
 def _check_exit(procs: list[Watched], work: Path) -> None:
@@ -228,8 +235,9 @@ def _fmt(r: Row, base: Row) -> str:
     ratio = r.arrival_s / base.arrival_s if math.isfinite(r.arrival_s) else math.nan
     mean, p95, mx = r.err
     return (
-        f"| {r.label} | {r.outcome} | {r.arrival_s:.1f} s ({ratio:.2f}×) | {mean:.2f} / "
-        f"{p95:.2f} / {mx:.2f} m | {r.min_sep:.2f} m | {r.cpu_s[0]:.1f} / {r.cpu_s[1]:.1f} s "
+        f"| {r.label} | {r.outcome} | {r.contacts} | {r.arrival_s:.1f} s ({ratio:.2f}×) | "
+        f"{mean:.2f} / {p95:.2f} / {mx:.2f} m | {r.min_sep:.2f} m | "
+        f"{r.cpu_s[0]:.1f} / {r.cpu_s[1]:.1f} s "
         f"({r.share[0] * 100:.0f} / {r.share[1] * 100:.0f} %) | {r.delivered * 100:.0f} % |"
     )
 
@@ -255,6 +263,7 @@ def main() -> None:
     ap.add_argument("--grid", action="store_true", help="every (loss, latency) pair")
     ap.add_argument("--seed", type=int, default=1, help="the radio's RNG seed")
     ap.add_argument("--timeout", type=float, default=600.0, help="per flight (s)")
+    ap.add_argument("--keep", type=Path, help="keep every flight's logs and output here")
     args = ap.parse_args()
     path = args.mission.resolve()
     mission = Mission.from_yaml(path)
@@ -267,13 +276,14 @@ def main() -> None:
         flush=True,
     )
     print(
-        "| flight | outcome | mission start → arrival (× centralised) | formation error "
+        "| flight | outcome | contacts | mission start → arrival (× centralised) | formation error "
         "mean / p95 / max | least separation | CPU per process mean / max (share of a "
         "core) | peer messages delivered |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory(prefix="bench_onboard_") as tmp:
-        work = Path(tmp)
+        work = Path(tmp) if args.keep is None else args.keep
+        work.mkdir(parents=True, exist_ok=True)
         t0 = time.monotonic()
         base = centralised(path, mission, work / "central", args.timeout)
         print(_fmt(base, base), flush=True)
