@@ -129,6 +129,7 @@ class Row:
     arrival_s: float
     err: tuple[float, float, float]  # mean, p95, max (m)
     min_sep: float
+    closest: str  # who came closest to whom, and when
     cpu_s: tuple[float, float]  # mean, max CPU seconds per process
     share: tuple[float, float]  # mean, max share of one core per process
     delivered: float  # the radio's delivered share (1 for the centralised flight)
@@ -152,6 +153,7 @@ def _measure(
     window = summary.window
     arrival = window[1] - window[0] if window and summary.outcome == "reached" else math.nan
     seps = [min(v.separation.values(), default=math.inf) for v in summary.vehicles]
+    closest = _closest(summary)
     cpu = np.array([p.cpu for p in procs])
     share = np.array([p.share for p in procs])
     return Row(
@@ -160,12 +162,39 @@ def _measure(
         arrival_s=arrival,
         err=err,
         min_sep=min(seps, default=math.inf),
+        closest=closest,
         cpu_s=(float(cpu.mean()), float(cpu.max())),
         share=(float(share.mean()), float(share.max())),
         delivered=delivered,
         codes=[int(p.proc.returncode) for p in procs],
         contacts=-1 if referee is None else int(referee["collisions"]),
     )
+
+
+def _closest(summary: ReplaySummary) -> str:
+    """Where the least separation happened: the two vehicles and the moment, against the
+    mission window (the separation is measured from take-off to landing)."""
+    t = summary.track.t
+    best, who, at = math.inf, "", math.nan
+    for vid, series in summary.separation_t.items():
+        if np.isfinite(series).any():
+            k = int(np.nanargmin(series))
+            if series[k] < best:
+                best, who, at = float(series[k]), vid, float(t[k])
+    if not who:
+        return ""
+    others = {v.id: v for v in summary.vehicles}[who].separation
+    other = min(others, key=lambda o: others[o])
+    w = summary.window
+    if w is None:
+        when = f"at {at:.0f} s"
+    elif at < w[0]:
+        when = f"{w[0] - at:.0f} s before the mission"
+    elif at <= w[1]:
+        when = f"{at - w[0]:.0f} s into the mission"
+    else:
+        when = f"{at - w[1]:.0f} s after arrival"
+    return f"{who}–{other}, {when}"
 
 
 def centralised(path: Path, mission: Mission, work: Path, timeout: float) -> Row:
@@ -236,7 +265,7 @@ def _fmt(r: Row, base: Row) -> str:
     mean, p95, mx = r.err
     return (
         f"| {r.label} | {r.outcome} | {r.contacts} | {r.arrival_s:.1f} s ({ratio:.2f}×) | "
-        f"{mean:.2f} / {p95:.2f} / {mx:.2f} m | {r.min_sep:.2f} m | "
+        f"{mean:.2f} / {p95:.2f} / {mx:.2f} m | {r.min_sep:.2f} m ({r.closest}) | "
         f"{r.cpu_s[0]:.1f} / {r.cpu_s[1]:.1f} s "
         f"({r.share[0] * 100:.0f} / {r.share[1] * 100:.0f} %) | {r.delivered * 100:.0f} % |"
     )
