@@ -802,13 +802,17 @@ class Flight:
         self.commanded[i] = False
         await self.links[i].hold()
 
+    def _layer_order(self, pos: FloatArray, who: Sequence[int]) -> list[int]:
+        """The returning vehicles, highest first: the order of their layers."""
+        return sorted(who, key=lambda i: -pos[i, 2])
+
     async def _return(self, who: Sequence[int]) -> None:
         """Each vehicle to its own altitude layer, over to above its home, on the planner."""
         pos, _, _ = self.positions()
         fence = self.flight.geofence
         fence_top = fence.max[2] - LAYER_MARGIN if fence is not None else math.inf
         floor = self.ground + self.flight.min_altitude + LAYER_MARGIN
-        order = sorted(who, key=lambda i: -pos[i, 2])
+        order = self._layer_order(pos, who)
         top = min(float(max(pos[i, 2] for i in who)), fence_top)
         layers = {i: top - r * LAYER_SPACING for r, i in enumerate(order)}
         lowest = min(layers.values())

@@ -159,6 +159,14 @@ class OnboardFlight(Flight):
             self.abort_reason = "error before the mission"
         await super()._land_airborne()
 
+    def _layer_order(self, pos: Any, who: Sequence[int]) -> list[int]:
+        """Highest first, by height rounded to the metre, ties in mission order: every
+        vehicle orders the layers on its own view of the fleet, and views differ by
+        decimetres (a flat formation, ordered on the raw heights, would be ordered
+        differently on two vehicles, and two could take one layer). Vehicles 1.5 m or
+        more apart in height keep their order."""
+        return sorted(who, key=lambda i: (-round(float(pos[i, 2])), i))
+
     async def _fly_to(
         self,
         targets: Any,
@@ -167,12 +175,31 @@ class OnboardFlight(Flight):
         who: Sequence[int] | None = None,
         **kw: Any,
     ) -> None:
-        # Return legs: each vehicle flies its own and goes on when it is there (the layers
-        # were chosen on the whole fleet's positions, alike on every vehicle).
+        # Return legs: each vehicle flies its own, and each leg is still the fleet's barrier
+        # as in the centralised return: the next leg starts when every returning peer is
+        # there too, as the bus tells it (on its layer; then above its home on its layer).
+        # Without it a vehicle over its home would descend through the layers of peers
+        # still crossing its column (bench_onboard: 1.44 m at 20 % loss).
         if what.startswith("return"):
-            who = [self.own] if who is None or self.own in who else []
-            if not who:
+            if who is not None and self.own not in who:
                 return
+            fleet = range(self.n) if who is None else who
+            peers = [i for i in fleet if i != self.own]
+            home_leg = what == "return (home)"
+            # Latched: a peer seen there may go on (down its column) while this one settles.
+            seen = dict.fromkeys(peers, False)
+
+            def all_there(there: bool) -> bool:
+                pos = self._last_pos
+                for i in peers:
+                    d = pos[i] - targets[i]
+                    # on the layer leg a peer keeps the xy it had: only its height is known
+                    off = float(np.linalg.norm(d)) if home_leg else abs(float(d[2]))
+                    seen[i] = seen[i] or off <= WAYPOINT_TOLERANCE
+                return there and all(seen.values())
+
+            await super()._fly_to(targets, within, what, [self.own], gate=all_there, **kw)
+            return
         await super()._fly_to(targets, within, what, who, **kw)
 
     async def _land(self, who: Sequence[int]) -> None:

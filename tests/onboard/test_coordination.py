@@ -14,6 +14,7 @@ from apf_mav.errors import FlightError, FlightTimeoutError, NotReadyError
 from apf_mav.flight.failsafes import vehicle_faults
 from apf_mav.flight.link import Sample, VehicleState
 from apf_mav.flight.result import Abort
+from apf_mav.flight.sequence import Flight
 from apf_mav.mavlink import PX4
 from apf_mav.mission import Mission, Origin
 from apf_mav.onboard.bus import OwnReport, PeerDecoder, PeerEncoder, PeerTable, Phase
@@ -194,3 +195,48 @@ async def test_a_peer_that_falls_silent_fails_a_barrier_before_its_timeout() -> 
     with pytest.raises(FlightError, match=r"vehicle f1: peer lost during peer take-off"):
         await peer.takeoff(4.0)
     assert time.monotonic() - started < 1.0
+
+
+async def test_a_return_leg_waits_for_every_returning_peer(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each vehicle flies only its own return, but each leg ends when the bus has shown
+    every returning peer there too (on its layer, its xy its own; then above its home),
+    even if a peer has gone on since, while this vehicle settled."""
+    flight, _, _ = _flight(1)  # f1's companion
+    legs: list[dict[str, Any]] = []
+
+    async def fly_to(self: Flight, targets: Any, within: float, what: str,
+                     who: Any = None, **kw: Any) -> None:  # fmt: skip
+        legs.append({"who": who, **kw})
+
+    monkeypatch.setattr(Flight, "_fly_to", fly_to)
+    targets = np.array([[0.0, 0.0, 20.0], [5.0, 5.0, 17.0], [9.0, 9.0, 14.0]])
+    await flight._fly_to(targets, 10.0, "return (layers)", [0, 1, 2])
+    assert legs[-1]["who"] == [1]  # only its own vehicle is flown
+    gate = legs[-1]["gate"]
+    flight._last_pos = np.array([[3.0, 3.0, 20.2], [5.0, 5.0, 17.0], [1.0, 1.0, 12.0]])
+    assert not gate(True)  # f2 is still climbing to its layer
+    flight._last_pos[2, 2] = 14.3
+    assert gate(True) and not gate(False)
+    await flight._fly_to(targets, 10.0, "return (home)", [0, 1, 2], settle=True)
+    gate = legs[-1]["gate"]
+    assert legs[-1]["settle"] and not gate(True)  # the leader is not above its home yet
+    flight._last_pos[0] = [0.2, 0.1, 20.0]
+    flight._last_pos[2] = [9.0, 9.3, 14.1]
+    assert not gate(False)  # its own vehicle still settling
+    flight._last_pos[0, 2] = 15.0  # the leader, seen there, went on down its column
+    assert gate(True)
+    legs.clear()
+    await flight._fly_to(targets, 10.0, "return (home)", [0, 2])  # f1 is not returning
+    assert legs == []
+
+
+def test_every_companion_orders_the_layers_alike_on_its_own_view() -> None:
+    """A flat formation seen by two companions whose views differ by decimetres: one order
+    (mission order) on both; a stack keeps its order, highest first."""
+    flight, _, _ = _flight(0)
+    mine = np.array([[0.0, 0.0, 10.2], [4.0, 0.0, 9.9], [8.0, 0.0, 10.1]])
+    theirs = mine + np.array([[0.0, 0.0, -0.25], [0.0, 0.0, 0.2], [0.0, 0.0, 0.1]])
+    assert flight._layer_order(mine, [0, 1, 2]) == flight._layer_order(theirs, [0, 1, 2])
+    assert flight._layer_order(mine, [0, 1, 2]) == [0, 1, 2]
+    stack = np.array([[0.0, 0.0, 10.0], [0.0, 0.0, 11.5], [0.0, 0.0, 13.0]])
+    assert flight._layer_order(stack, [0, 1, 2]) == [2, 1, 0]
