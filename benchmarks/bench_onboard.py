@@ -263,8 +263,9 @@ def _check_exit(procs: list[Watched], work: Path) -> None:
 def _fmt(r: Row, base: Row) -> str:
     ratio = r.arrival_s / base.arrival_s if math.isfinite(r.arrival_s) else math.nan
     mean, p95, mx = r.err
+    arrival = f"{r.arrival_s:.1f} s ({ratio:.2f}×)" if math.isfinite(ratio) else "—"
     return (
-        f"| {r.label} | {r.outcome} | {r.contacts} | {r.arrival_s:.1f} s ({ratio:.2f}×) | "
+        f"| {r.label} | {r.outcome} | {r.contacts} | {arrival} | "
         f"{mean:.2f} / {p95:.2f} / {mx:.2f} m | {r.min_sep:.2f} m ({r.closest}) | "
         f"{r.cpu_s[0]:.1f} / {r.cpu_s[1]:.1f} s "
         f"({r.share[0] * 100:.0f} / {r.share[1] * 100:.0f} %) | {r.delivered * 100:.0f} % |"
