@@ -102,12 +102,12 @@ def run_one(n: int, rate: float, seconds: float, workdir: Path) -> dict[str, flo
             window["start"] = time.time()
             window["cpu0"] = time.process_time()
             window["wall0"] = time.monotonic()
-            window["mock0"] = window["mock1"] = _cpu_seconds(mock_pid)
+            window["mock0"] = window["mock1"] = cpu_seconds(mock_pid)
         window["end"] = time.time()
         window["cpu1"] = time.process_time()
         window["wall1"] = time.monotonic()
         if flight.ticks % 25 == 0:  # /proc is read now and then: ~20 µs
-            window["mock1"], window["mock_wall1"] = _cpu_seconds(mock_pid), time.monotonic()
+            window["mock1"], window["mock_wall1"] = cpu_seconds(mock_pid), time.monotonic()
 
     try:
         result: FlightResult = asyncio.run(
@@ -163,7 +163,7 @@ def run_one(n: int, rate: float, seconds: float, workdir: Path) -> dict[str, flo
     }
 
 
-def _cpu_seconds(pid: int) -> float:
+def cpu_seconds(pid: int) -> float:
     """User + system CPU seconds of process ``pid`` (its threads included), from /proc."""
     fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")

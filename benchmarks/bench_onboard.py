@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from bench_flight import cpu_seconds
 
 from apf_mav.logs.reader import read_logs
 from apf_mav.logs.replay import ReplaySummary, summarise
@@ -71,7 +72,7 @@ class Watched:
         if self.proc.poll() is None:
             # it may end between the poll and the read: then the last sample stands
             with contextlib.suppress(FileNotFoundError, ProcessLookupError, IndexError):
-                self.cpu = _cpu_seconds(self.proc.pid)
+                self.cpu = cpu_seconds(self.proc.pid)
         elif math.isnan(self.ended):
             self.ended = time.monotonic()
 
@@ -80,12 +81,6 @@ class Watched:
         """CPU seconds per second of its life (the last sample's)."""
         end = self.ended if math.isfinite(self.ended) else time.monotonic()
         return self.cpu / max(end - self.started, 1e-9)
-
-
-def _cpu_seconds(pid: int) -> float:
-    """User + system CPU seconds of process ``pid`` (its threads included), from /proc."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _watch(procs: list[Watched], timeout: float) -> None:
