@@ -141,8 +141,8 @@ def enforce_limits(
     room_lo = (lo - positions) / LIMIT_LOOKAHEAD_S  # ≤ 0 inside: the most negative velocity
     room_hi = (hi - positions) / LIMIT_LOOKAHEAD_S  # ≥ 0 inside
     v = np.maximum(v, room_lo)
-    v = np.minimum(v, np.maximum(room_hi, room_lo))
-    return v
+    out: FloatArray = np.minimum(v, np.maximum(room_hi, room_lo))
+    return out
 
 
 def yaw_degrees(v_enu: Sequence[float], previous: float, flight: FlightConfig) -> float:

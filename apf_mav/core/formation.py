@@ -20,9 +20,10 @@ from apf_mav.core.geometry import FloatArray
 def slot_offset(distance: float, azimuth: float, elevation: float) -> FloatArray:
     """X_g − X_0 for one follower; angles in radians. Shape (3,)."""
     cb = np.cos(elevation)
-    return -distance * np.array(
+    out: FloatArray = -distance * np.array(
         [np.cos(azimuth) * cb, np.sin(azimuth) * cb, np.sin(elevation)], dtype=float
     )
+    return out
 
 
 def slot_polar(offset: FloatArray) -> tuple[float, float, float]:
