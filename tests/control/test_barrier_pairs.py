@@ -1,0 +1,165 @@
+"""The separation barrier between two commanded vehicles, closed loop: reciprocal in the
+pair's mean frame, so a column at one speed is not slowed, and it still keeps
+min_separation when one of them brakes hard, when they meet head-on, and when the one
+ahead is stopped by a cylinder."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from apf_mav.control.barrier import SEPARATION_MARGIN, Lag, Motion, safety_barrier
+from apf_mav.core.geometry import FloatArray, Obstacles
+
+PX4 = Lag(0.1, 0.75, 2.5)
+COPTER = Lag(0.33, 0.45, 2.5)
+MOCK = Lag(0.0, 0.35, 3.0)
+LAGS = {"px4": PX4, "arducopter": COPTER, "mock": MOCK}
+MIN_SEPARATION = 1.5
+RADIUS = 0.2
+
+#: The nominal setpoints of each 20 Hz tick, from the tick's time (s) and the positions.
+Nominal = Callable[[float, FloatArray], FloatArray]
+
+
+def _fly(
+    lags: list[Lag],
+    start: FloatArray,
+    nominal: Nominal,
+    seconds: float,
+    obstacles: Obstacles | None = None,
+    active: np.ndarray | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """Vehicles with the ``lags`` response (dead time, first-order lag, acceleration limit,
+    simulated at 100 Hz, the barrier planning with the same lags at 20 Hz); the least
+    distance between each pair over the flight (n, n) and each vehicle's path (n,)."""
+    obs = Obstacles.from_specs([]) if obstacles is None else obstacles
+    period, dt = 0.05, 0.01
+    n = len(lags)
+    x = np.array(start, dtype=float)
+    v = np.zeros((n, 3))
+    queues: list[list[FloatArray]] = [[] for _ in range(n)]
+    motion = Motion.start(lags, period)
+    cmd = np.zeros((n, 3))
+    least = np.full((n, n), np.inf)
+    path = np.zeros(n)
+    per_tick = round(period / dt)
+    for k in range(round(seconds / dt)):
+        if k % per_tick == 0:
+            want = nominal(k * dt, x)
+            cmd = safety_barrier(want, x, obs, RADIUS, MIN_SEPARATION, motion, active)
+            motion = motion.sent(cmd)
+        for i, lag in enumerate(lags):
+            queues[i].append(cmd[i])
+            delay = round(lag.dead_time / dt)
+            target = queues[i].pop(0) if len(queues[i]) > delay else np.zeros(3)
+            dv = (target - v[i]) / lag.tau * dt
+            mag = float(np.linalg.norm(dv))
+            cap = lag.accel * dt
+            v[i] = v[i] + (dv * cap / mag if mag > cap else dv)
+        step = v * dt
+        x = x + step
+        path += np.linalg.norm(step, axis=1)
+        d = np.linalg.norm(x[:, None] - x[None], axis=2)
+        np.fill_diagonal(d, np.inf)
+        least = np.minimum(least, d)
+    return least, path
+
+
+def _column(speed: float, spacing: float) -> FloatArray:
+    return np.array([[spacing, 0.0, 5.0], [0.0, 0.0, 5.0]])
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("lag", list(LAGS.values()), ids=list(LAGS))
+def test_a_column_at_one_speed_is_not_slowed(lag: Lag) -> None:
+    """Two vehicles 3 m apart in a column, both asked for 5 m/s along it: the one behind
+    flies as fast as the one ahead (a barrier taking the one ahead as standing still holds
+    it back to its stopping distance within half the gap)."""
+    def along(t: float, x: FloatArray) -> FloatArray:
+        return np.tile([5.0, 0.0, 0.0], (2, 1))
+
+    least, path = _fly([lag, lag], _column(5.0, 3.0), along, 10.0)
+    assert path[1] > 0.97 * path[0], path
+    assert least[0, 1] > 2.9
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize(
+    "lead,behind",
+    [(PX4, PX4), (COPTER, COPTER), (MOCK, MOCK), (MOCK, COPTER), (COPTER, MOCK),
+     (COPTER, Lag(0.33, 0.35, 3.0))],
+    ids=["px4", "arducopter", "mock", "mock-ahead-arducopter-behind",
+         "arducopter-ahead-mock-behind", "unlike-lags-one-dead-time"],
+)  # fmt: skip
+def test_the_one_ahead_stopping_dead_does_not_bring_the_one_behind_in(
+    lead: Lag, behind: Lag
+) -> None:
+    """At 5 m/s in a column 3 m apart, the one ahead is asked to stop dead while the one
+    behind is still asked for 5 m/s: the barrier brakes it, and the two keep min_separation
+    (the one ahead's braking is bounded by the pair too, as much as it needs). Vehicles
+    whose setpoints take effect after unlike dead times keep half the gap each as if the
+    other stood still: the reciprocal bound, with the one whose setpoint acts first
+    already moving, let an ArduCopter ahead and the mock behind come to 1.13 m at the
+    start."""
+    def stop_ahead(t: float, x: FloatArray) -> FloatArray:
+        out = np.tile([5.0, 0.0, 0.0], (2, 1))
+        if t >= 4.0:
+            out[0] = 0.0
+        return out
+
+    least, path = _fly([lead, behind], _column(5.0, 3.0), stop_ahead, 12.0)
+    assert least[0, 1] >= MIN_SEPARATION + SEPARATION_MARGIN - 0.05, least[0, 1]
+    if lead.dead_time == behind.dead_time:
+        assert path[1] > 25.0  # the column flew at speed before
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("lag", list(LAGS.values()), ids=list(LAGS))
+def test_head_on_both_stop_at_the_keep_out_distance(lag: Lag) -> None:
+    """Face to face 20 m apart, each asked for 5 m/s at the other: they stop at
+    min_separation + SEPARATION_MARGIN, within centimetres."""
+    start = np.array([[0.0, 0.0, 5.0], [20.0, 0.0, 5.0]])
+
+    def at_each_other(t: float, x: FloatArray) -> FloatArray:
+        return np.array([[5.0, 0.0, 0.0], [-5.0, 0.0, 0.0]])
+
+    least, _ = _fly([lag, lag], start, at_each_other, 10.0)
+    keep = MIN_SEPARATION + SEPARATION_MARGIN
+    assert keep - 0.05 < least[0, 1] < keep + 0.2, least[0, 1]
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("lag", [PX4, COPTER], ids=["px4", "arducopter"])
+def test_a_cylinder_stopping_the_one_ahead_keeps_both_margins(lag: Lag) -> None:
+    """The column at 5 m/s straight at a cylinder, both still asked for 5 m/s: the one
+    ahead stops at the cylinder's keep-out, the one behind at the pair's."""
+    obstacles = Obstacles.from_specs([_Cyl()])
+
+    def onward(t: float, x: FloatArray) -> FloatArray:
+        return np.tile([5.0, 0.0, 0.0], (2, 1))
+
+    start = _column(5.0, 3.0) - np.array([40.0, 0.0, 0.0])
+    least, _ = _fly([lag, lag], start, onward, 14.0, obstacles)
+    assert least[0, 1] >= MIN_SEPARATION + SEPARATION_MARGIN - 0.1, least[0, 1]
+
+
+@pytest.mark.timeout(30)
+def test_a_vehicle_not_commanded_is_kept_off_as_if_standing_still() -> None:
+    """The one ahead is not commanded (holding, another companion's): the one behind, at
+    5 m/s, keeps all of the gap to it, though it flies away."""
+    def along(t: float, x: FloatArray) -> FloatArray:
+        return np.tile([5.0, 0.0, 0.0], (2, 1))
+
+    active = np.array([False, True])
+    _, path = _fly([PX4, PX4], _column(5.0, 3.0), along, 6.0, active=active)
+    assert path[0] > 20.0 and path[1] < 0.7 * path[0], path
+
+
+class _Cyl:
+    type = "cylinder"
+    center = (0.0, 0.0)
+    radius = 1.0
+    height = 20.0
