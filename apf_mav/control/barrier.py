@@ -141,12 +141,7 @@ class Motion:
     ) -> FloatArray:
         """One tick (or ``dt`` s) of the lag toward ``target`` (n, 3), acceleration-limited."""
         dt = self.period if dt is None else dt
-        dv = (target - velocity) * np.minimum(dt / self.tau, 1.0)[:, None]
-        mag = np.linalg.norm(dv, axis=1)
-        cap = self.accel * dt
-        scale = np.where(mag > cap, cap / np.maximum(mag, SAME_POINT), 1.0)
-        out: FloatArray = velocity + dv * scale[:, None]
-        return out
+        return _lag_step(velocity, target, np.minimum(dt / self.tau, 1.0)[:, None], self.accel * dt)
 
     def _effective(self, age: int) -> FloatArray:
         """(n, 3) the setpoint in effect ``age`` ticks from now: the one sent delay − age
@@ -183,12 +178,39 @@ class Motion:
         displacement from now and (n, 3) velocity then."""
         velocity = self.velocity
         moved = np.zeros_like(velocity)
-        for age in range(1, int(self.delay.max(initial=0)) + 1):
-            still = (age <= self.delay)[:, None]
-            nxt = self._step(velocity, self._effective(age))
-            velocity = np.where(still, nxt, velocity)
-            moved = moved + np.where(still, velocity * self.period, 0.0)
+        longest = int(self.delay.max(initial=0))
+        if longest == 0:
+            return moved, velocity
+        # every tick's gain and cap, and the setpoint each vehicle will be following then
+        gain = np.minimum(self.period / self.tau, 1.0)[:, None]
+        cap = self.accel * self.period
+        k = len(self.pending)
+        ages = np.arange(1, longest + 1)[:, None]
+        rows = np.clip(k - 1 - self.delay[None, :] + ages, 0, k - 1)
+        targets = self.pending[rows, np.arange(len(velocity))[None, :]]  # (longest, n, 3)
+        alike = bool((self.delay == longest).all())
+        for age in range(longest):
+            nxt = _lag_step(velocity, targets[age], gain, cap)
+            if alike:
+                velocity = nxt
+                moved += velocity
+            else:  # a vehicle past its own dead time is where its setpoint takes effect
+                still = (age < self.delay)[:, None]
+                velocity = np.where(still, nxt, velocity)
+                moved += np.where(still, velocity, 0.0)
+        moved *= self.period
         return moved, velocity
+
+
+def _lag_step(velocity: FloatArray, target: FloatArray, gain: FloatArray, cap: FloatArray
+              ) -> FloatArray:  # fmt: skip
+    """One step of the first-order lag toward ``target`` (n, 3): the change is ``gain``
+    (n, 1) of the way there, at most ``cap`` (n,) long."""
+    dv = (target - velocity) * gain
+    mag = np.sqrt(np.einsum("ij,ij->i", dv, dv))
+    scale = np.minimum(cap / np.maximum(mag, SAME_POINT), 1.0)
+    out: FloatArray = velocity + dv * scale[:, None]
+    return out
 
 
 def approach_bound(

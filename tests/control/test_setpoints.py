@@ -112,6 +112,26 @@ def test_the_motion_model_follows_the_lag_and_its_dead_time() -> None:
     assert ahead[0, 0] > m.velocity[0, 0] and moved[0, 0] > 0
 
 
+@pytest.mark.timeout(10)
+def test_the_fleet_is_predicted_as_each_vehicle_alone() -> None:
+    """Unlike dead times in one fleet: each vehicle's prediction to when its setpoint takes
+    effect is the one a model of that vehicle alone makes, from the same setpoints."""
+    lags = [Lag(0.33, 0.45, 2.5), Lag(0.0, 0.35, 3.0), Lag(0.1, 0.75, 2.5)]
+    rng = np.random.default_rng(3)
+    fleet = Motion.start(lags, 0.05)
+    alone = [Motion.start([g], 0.05) for g in lags]
+    for _ in range(12):
+        sent = rng.normal(0.0, 3.0, (3, 3))
+        fleet = fleet.sent(sent)
+        alone = [m.sent(sent[i : i + 1]) for i, m in enumerate(alone)]
+    moved, ahead = fleet.ahead()
+    for i, m in enumerate(alone):
+        own_moved, own_ahead = m.ahead()
+        assert moved[i] == pytest.approx(own_moved[0], abs=1e-12)
+        assert ahead[i] == pytest.approx(own_ahead[0], abs=1e-12)
+    assert np.abs(moved[0]).sum() > 0 and not np.any(moved[1])  # no dead time: here now
+
+
 def _fly(
     truth: Lag,
     model: Lag,
