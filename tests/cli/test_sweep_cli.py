@@ -189,6 +189,7 @@ def test_a_worker_killed_mid_sweep_loses_no_cell(
     assert cells(tmp_path / "out") == reference(spec)
 
 
+@pytest.mark.slow  # ~25 s: in CI's slow stage
 @pytest.mark.timeout(240)
 def test_ctrl_c_keeps_what_finished_and_resume_completes_the_same_table(tmp_path: Path) -> None:
     spec = tmp_path / "slow.yaml"

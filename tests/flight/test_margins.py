@@ -49,6 +49,7 @@ CROSSING = [
 ]  # fmt: skip
 
 
+@pytest.mark.slow  # 30-40 s: in CI's slow stage
 @pytest.mark.timeout(120)
 async def test_late_ticks_and_a_slow_airframe_keep_the_margins(
     short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
@@ -93,6 +94,7 @@ async def test_late_ticks_and_a_slow_airframe_keep_the_margins(
     assert_replanned(log, mission, far=1e-3, near=1e-2, ticks=100)
 
 
+@pytest.mark.slow  # 30-40 s: in CI's slow stage
 @pytest.mark.timeout(120)
 async def test_the_return_lands_a_slow_airframe_at_its_home(
     short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
