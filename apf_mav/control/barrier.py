@@ -232,21 +232,15 @@ def safety_barrier(
     min_separation: float,
     motion: Motion,
     active: np.ndarray | None = None,
-    decided: np.ndarray | None = None,
 ) -> FloatArray:
     """The least change to ENU velocity setpoints (n, 3) that keeps every vehicle able to
     stop before its keep-out distance to every obstacle and every other vehicle.
 
     ``motion`` is the model of where each vehicle's velocity is going; ``active`` (n,)
-    marks the vehicles commanded, the others are only kept away from. ``decided`` (n,)
-    marks those whose setpoints are the ones computed here (all, if not given): only two of
-    them share their separation reciprocally, since the split holds only when both halves
-    come from one view (a companion computing its peers' rows from positions a radio
-    delayed takes each peer as standing still, with half the gap).
+    marks the vehicles commanded, the others are only kept away from.
     """
     n = len(positions)
     on = np.ones(n, dtype=bool) if active is None else active
-    mine = np.ones(n, dtype=bool) if decided is None else decided
     moved, ahead = motion.ahead()
     there = positions + moved
     speed = float(np.max(np.linalg.norm(np.vstack([v, ahead]), axis=1), initial=0.0))
@@ -283,7 +277,7 @@ def safety_barrier(
             gap = d[ii, kk] - keep_s
             both = on[ii] & on[kk]
             # reciprocal where both are commanded and their setpoints take effect together
-            mutual = both & mine[ii] & mine[kk] & (motion.delay[ii] == motion.delay[kk])
+            mutual = both & (motion.delay[ii] == motion.delay[kk])
             # else the other is kept off as if it stood still: all the gap to a vehicle not
             # commanded, half of it to one that is (with a dead time of its own)
             share = np.where(both, 0.5, 1.0) * gap

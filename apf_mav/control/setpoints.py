@@ -74,7 +74,6 @@ def velocity_commands(
     vehicle_radius: float = 0.2,
     active: np.ndarray | None = None,
     motion: Motion | None = None,
-    decided: np.ndarray | None = None,
 ) -> FloatArray:
     """ENU velocity setpoints (n, 3) from one planner tick.
 
@@ -87,11 +86,10 @@ def velocity_commands(
         explicit target on its own, as in form-up and return)
     formation_error : (n,) followers' distance to their slots; the leader slows down while
         a follower is out of ``slot_tolerance``
-    obstacles, vehicle_radius, active, motion, decided : for :func:`safety_barrier`
-        (``active``: the vehicles commanded, the others are only kept away from;
-        ``motion``: the model of where their velocities are going, vehicles at rest with
-        :data:`DEFAULT_LAG` if not given; ``decided``: those whose setpoints are sent from
-        here, all if not given)
+    obstacles, vehicle_radius, active, motion : for :func:`safety_barrier` (``active``:
+        the vehicles commanded, the others are only kept away from; ``motion``: the model
+        of where their velocities are going, vehicles at rest with :data:`DEFAULT_LAG` if
+        not given)
     """
     rho = commands.goal_distance
     speed = np.minimum(flight.cruise_speed, np.sqrt(2.0 * DECEL * rho))
@@ -117,9 +115,8 @@ def velocity_commands(
         if motion is None:
             motion = Motion.start([DEFAULT_LAG] * len(v), dt)
         v = safety_barrier(
-            v, positions, obstacles, vehicle_radius, flight.min_separation, motion, active,
-            decided,
-        )  # fmt: skip
+            v, positions, obstacles, vehicle_radius, flight.min_separation, motion, active
+        )
     v = enforce_limits(v, positions, flight, ground)
     # no setpoint faster than max_speed
     mag = np.linalg.norm(v, axis=1)
@@ -177,19 +174,11 @@ class SetpointLaw:
     is_follower: np.ndarray
     offsets: FloatArray
     lags: tuple[Lag, ...]
-    #: (n,) the vehicles whose setpoints are sent from here (:func:`safety_barrier`)
-    decided: np.ndarray | None = None
 
     @classmethod
-    def for_mission(
-        cls,
-        mission: Mission,
-        lags: Sequence[Lag] | None = None,
-        decided: np.ndarray | None = None,
-    ) -> SetpointLaw:
+    def for_mission(cls, mission: Mission, lags: Sequence[Lag] | None = None) -> SetpointLaw:
         """The law of ``mission``, each vehicle following setpoints as its ``lags`` say
-        (:data:`DEFAULT_LAG` for every vehicle if not given); ``decided``: the vehicles
-        whose setpoints are sent from here (all if not given: one controller)."""
+        (:data:`DEFAULT_LAG` for every vehicle if not given)."""
         n = len(mission.vehicles)
         lags = tuple(lags) if lags is not None else (DEFAULT_LAG,) * n
         if len(lags) != n:
@@ -203,7 +192,6 @@ class SetpointLaw:
             is_follower=np.array([not v.is_leader for v in mission.vehicles]),
             offsets=mission.slot_offsets,
             lags=lags,
-            decided=None if decided is None else np.array(decided, dtype=bool),
         )
 
     def start_motion(self, period: float) -> Motion:
@@ -263,5 +251,4 @@ class SetpointLaw:
             vehicle_radius=self.vehicle_radius,
             active=active,
             motion=motion,
-            decided=self.decided,
         )

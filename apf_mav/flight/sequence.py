@@ -169,7 +169,6 @@ class Flight:
         self.lost: set[int] = set()
         self.commanded = np.zeros(self.n, dtype=bool)  # in offboard under our control
         # the vehicles this process sends setpoints to (all; onboard: its own only), for the log
-        # and the barrier (only two of them share their separation reciprocally)
         self.flown = np.ones(self.n, dtype=bool)
         self.setpoint = np.zeros((self.n, 3))  # last ENU velocity commanded
         self.yaw = np.zeros(self.n)
@@ -418,7 +417,7 @@ class Flight:
         await self._all(lambda i: self.links[i].wait_ready(ready), range(self.n))
         # Each vehicle's barrier plans with its own autopilot's response, known by now.
         self.law = SetpointLaw.for_mission(
-            self.mission, [link.autopilot.lag for link in self.links], decided=self.flown
+            self.mission, [link.autopilot.lag for link in self.links]
         )
         self.motion = self.law.start_motion(self.period)
         pos, _, _ = self.positions()

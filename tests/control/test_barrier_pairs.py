@@ -31,7 +31,6 @@ def _fly(
     seconds: float,
     obstacles: Obstacles | None = None,
     active: np.ndarray | None = None,
-    decided: np.ndarray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Vehicles with the ``lags`` response (dead time, first-order lag, acceleration limit,
     simulated at 100 Hz, the barrier planning with the same lags at 20 Hz); the least
@@ -50,7 +49,7 @@ def _fly(
     for k in range(round(seconds / dt)):
         if k % per_tick == 0:
             want = nominal(k * dt, x)
-            cmd = safety_barrier(want, x, obs, RADIUS, MIN_SEPARATION, motion, active, decided)
+            cmd = safety_barrier(want, x, obs, RADIUS, MIN_SEPARATION, motion, active)
             motion = motion.sent(cmd)
         for i, lag in enumerate(lags):
             queues[i].append(cmd[i])
@@ -164,17 +163,3 @@ class _Cyl:
     center = (0.0, 0.0)
     radius = 1.0
     height = 20.0
-
-
-@pytest.mark.timeout(30)
-def test_a_peer_whose_setpoints_are_not_decided_here_is_shared_with_as_standing_still() -> None:
-    """One companion per vehicle: the one ahead is commanded but its setpoint is its own
-    companion's, computed from another view. The one behind does not count on the split
-    and keeps its stopping distance within half the gap, as before the reciprocal rule."""
-    def along(t: float, x: FloatArray) -> FloatArray:
-        return np.tile([5.0, 0.0, 0.0], (2, 1))
-
-    decided = np.array([False, True])
-    least, path = _fly([PX4, PX4], _column(5.0, 3.0), along, 10.0, decided=decided)
-    assert path[1] < 0.8 * path[0], path
-    assert least[0, 1] > MIN_SEPARATION + SEPARATION_MARGIN
