@@ -17,20 +17,10 @@ on the lag dynamics v̇ = (c − v) / τ):
 
     c ≤ v + τ (h / τ − v) / (τ + v / a)
 
-which is negative — back off — once h is. Obstacles keep vehicle_radius + OBSTACLE_MARGIN.
-
-Two vehicles keep min_separation + SEPARATION_MARGIN. When both are commanded and their
-setpoints take effect together (one dead time), they share it reciprocally
-(:func:`_reciprocal`): the bound is the barrier of their relative motion, braking with
-both, and its budget is split between the two so that each keeps half of the pair's slack
-— a column flying at one speed has no approach at all and is not slowed, where a rule
-that took the vehicle ahead as standing still made the one behind keep its whole stopping
-distance within half the gap (2–3 m/s at 3 m spacing). Otherwise the other is taken as
-standing still: a vehicle not commanded (holding, landed, another companion's) leaves the
-commanded one all of the gap; two commanded with unlike dead times take half each (the
-reciprocal bound, with the quicker one already moving while the other's setpoint waits,
-let them come too close). The constraints are met by the least change to the setpoints
-(:func:`~apf_mav.core.projection.project_halfspaces`).
+which is negative — back off — once h is. Obstacles keep vehicle_radius + OBSTACLE_MARGIN;
+two vehicles keep min_separation + SEPARATION_MARGIN, each taking half of the gap (all of
+it when the other is not commanded). The constraints are met by the least change to the
+setpoints (:func:`~apf_mav.core.projection.project_halfspaces`).
 """
 
 from __future__ import annotations
@@ -251,9 +241,8 @@ def safety_barrier(
     units: list[FloatArray] = []
     least: list[FloatArray] = []
 
-    def add(who: np.ndarray, normal: FloatArray, gap: FloatArray, velocity: FloatArray) -> None:
-        """Keep-outs that stand still: ``who`` approaches along −``normal``."""
-        approach = -np.einsum("ij,ij->i", velocity[who], normal)
+    def add(who: np.ndarray, normal: FloatArray, gap: FloatArray) -> None:
+        approach = -np.einsum("ij,ij->i", ahead[who], normal)
         # A late tick holds the setpoint longer: the gap that travel may take is not there.
         gap = gap - np.maximum(approach, 0.0) * TICK_LATENESS_S
         bound = approach_bound(gap, approach, motion.tau[who], motion.accel[who])
@@ -266,32 +255,18 @@ def safety_barrier(
         pi, pj = geometry.dense_pairs(n, len(obstacles))
         dist, normal = geometry.clearance(there, obstacles, pi, pj)
         near = (dist < keep_o + stop + REACH_MARGIN) & on[pi]
-        add(pi[near], normal[near], dist[near] - keep_o, ahead)
+        add(pi[near], normal[near], dist[near] - keep_o)
     keep_s = min_separation + SEPARATION_MARGIN
     if n > 1:
         diff = there[:, None, :] - there[None, :, :]
         d = np.linalg.norm(diff, axis=2)
         ii, kk = np.nonzero(np.triu(d < keep_s + 2.0 * stop + REACH_MARGIN, 1))
         if len(ii):
-            u = diff[ii, kk] / np.maximum(d[ii, kk], SAME_POINT)[:, None]  # from kk to ii
-            gap = d[ii, kk] - keep_s
-            both = on[ii] & on[kk]
-            # reciprocal where both are commanded and their setpoints take effect together
-            mutual = both & (motion.delay[ii] == motion.delay[kk])
-            # else the other is kept off as if it stood still: all the gap to a vehicle not
-            # commanded, half of it to one that is (with a dead time of its own)
-            share = np.where(both, 0.5, 1.0) * gap
-            for a, sign in ((ii, 1.0), (kk, -1.0)):
-                alone = on[a] & ~mutual
-                add(a[alone], sign * u[alone], share[alone], ahead)
-            if mutual.any():
-                pair = _reciprocal(
-                    ii[mutual], kk[mutual], u[mutual], gap[mutual], v, ahead, motion
-                )
-                for who, normal, bound in pair:
-                    idx.append(who)
-                    units.append(normal)
-                    least.append(bound)
+            u = diff[ii, kk] / np.maximum(d[ii, kk], SAME_POINT)[:, None]
+            share = np.where(on[ii] & on[kk], 0.5, 1.0)  # each takes half if both fly
+            gap = share * (d[ii, kk] - keep_s)
+            for a, sign, mask in ((ii, 1.0, on[ii]), (kk, -1.0, on[kk])):
+                add(a[mask], sign * u[mask], gap[mask])
     if not idx:
         return v
     rows = np.concatenate(idx)
@@ -305,50 +280,3 @@ def safety_barrier(
         passes=BARRIER_PASSES,
         tolerance=BARRIER_TOLERANCE,
     )
-
-
-def _reciprocal(
-    ii: np.ndarray,
-    kk: np.ndarray,
-    u: FloatArray,
-    gap: FloatArray,
-    v: FloatArray,
-    ahead: FloatArray,
-    motion: Motion,
-) -> list[tuple[np.ndarray, FloatArray, FloatArray]]:
-    """The constraints keeping pairs of commanded vehicles ``ii``, ``kk`` apart, ``gap`` m
-    beyond the keep-out, ``u`` the unit vector from kk to ii: (vehicle, normal, least v·n)
-    for each of the two.
-
-    The barrier of the pair's relative motion: its approach a = −(v_i − v_k)·u, stopping
-    distance S(a) = a τ + a² / (4 a_max) with both braking, τ the slower lag of the two and
-    a_max the lower deceleration, and h = gap − S(a) ≥ 0 decaying no faster than h / τ:
-
-        ȧ ≤ A = (h / τ − a) / S'(a),   ȧ = ȧ_i + ȧ_k,  ȧ_i = −(c_i − v_i)·u / τ_i
-
-    each vehicle's share of ȧ following its own lag. The budget A is split so that each
-    keeps half of the pair's slack (or takes half of its shortfall) measured from the
-    setpoints asked for: ȧ_i ≤ A/2 + σ and ȧ_k ≤ A/2 − σ with σ = (ȧ_i° − ȧ_k°) / 2,
-    ȧ° what each would do, within its acceleration limit.
-    The two add up to the pair's, so the pair holds whatever else moves either one.
-    """
-    tau = np.maximum(motion.tau[ii], motion.tau[kk])
-    accel = np.minimum(motion.accel[ii], motion.accel[kk])
-    approach = -np.einsum("ij,ij->i", ahead[ii] - ahead[kk], u)
-    closing = np.maximum(approach, 0.0)
-    h = gap - closing * TICK_LATENESS_S - (closing * tau + closing * closing / (4.0 * accel))
-    budget = (h / tau - approach) / (tau + closing / (2.0 * accel))
-    tau_i, tau_k = motion.tau[ii], motion.tau[kk]
-    along_i = np.einsum("ij,ij->i", ahead[ii], u)
-    along_k = np.einsum("ij,ij->i", ahead[kk], u)
-    # what each would do asked for its setpoint: no more than its acceleration limit, so
-    # that neither is credited with a push away it cannot make
-    acc_i, acc_k = motion.accel[ii], motion.accel[kk]
-    asked_i = np.clip(-(np.einsum("ij,ij->i", v[ii], u) - along_i) / tau_i, -acc_i, acc_i)
-    asked_k = np.clip((np.einsum("ij,ij->i", v[kk], u) - along_k) / tau_k, -acc_k, acc_k)
-    sigma = 0.5 * (asked_i - asked_k)
-    # ȧ_i ≤ A/2 + σ  ⇔  c_i·u ≥ v_i·u − τ_i (A/2 + σ); ȧ_k ≤ A/2 − σ likewise along −u
-    return [
-        (ii, u, along_i - tau_i * (0.5 * budget + sigma)),
-        (kk, -u, -along_k - tau_k * (0.5 * budget - sigma)),
-    ]

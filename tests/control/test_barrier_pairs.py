@@ -1,7 +1,13 @@
-"""The separation barrier between two commanded vehicles, closed loop: reciprocal in the
-pair's mean frame, so a column at one speed is not slowed, and it still keeps
-min_separation when one of them brakes hard, when they meet head-on, and when the one
-ahead is stopped by a cylinder."""
+"""The separation barrier between vehicles, closed loop: each keeps its stopping distance
+within half the gap as if the other stood still, so min_separation holds when the one
+ahead brakes hard, when two meet head-on, when the one ahead is stopped by a cylinder, and
+in a crowd crossing at random.
+
+A reciprocal rule (the barrier of the pair's relative motion, its budget split between
+the two) let a column fly at one speed unslowed and halved the mock flight's formation
+error, but in the crowd crossing below it brought two vehicles with PX4's lag to 0.65 m:
+a vehicle pushed by one neighbour and held by another gets constraints no setpoint meets.
+The crowd test is what rejected it."""
 
 from __future__ import annotations
 
@@ -73,20 +79,6 @@ def _column(speed: float, spacing: float) -> FloatArray:
 
 
 @pytest.mark.timeout(30)
-@pytest.mark.parametrize("lag", list(LAGS.values()), ids=list(LAGS))
-def test_a_column_at_one_speed_is_not_slowed(lag: Lag) -> None:
-    """Two vehicles 3 m apart in a column, both asked for 5 m/s along it: the one behind
-    flies as fast as the one ahead (a barrier taking the one ahead as standing still holds
-    it back to its stopping distance within half the gap)."""
-    def along(t: float, x: FloatArray) -> FloatArray:
-        return np.tile([5.0, 0.0, 0.0], (2, 1))
-
-    least, path = _fly([lag, lag], _column(5.0, 3.0), along, 10.0)
-    assert path[1] > 0.97 * path[0], path
-    assert least[0, 1] > 2.9
-
-
-@pytest.mark.timeout(30)
 @pytest.mark.parametrize(
     "lead,behind",
     [(PX4, PX4), (COPTER, COPTER), (MOCK, MOCK), (MOCK, COPTER), (COPTER, MOCK),
@@ -97,13 +89,9 @@ def test_a_column_at_one_speed_is_not_slowed(lag: Lag) -> None:
 def test_the_one_ahead_stopping_dead_does_not_bring_the_one_behind_in(
     lead: Lag, behind: Lag
 ) -> None:
-    """At 5 m/s in a column 3 m apart, the one ahead is asked to stop dead while the one
-    behind is still asked for 5 m/s: the barrier brakes it, and the two keep min_separation
-    (the one ahead's braking is bounded by the pair too, as much as it needs). Vehicles
-    whose setpoints take effect after unlike dead times keep half the gap each as if the
-    other stood still: the reciprocal bound, with the one whose setpoint acts first
-    already moving, let an ArduCopter ahead and the mock behind come to 1.13 m at the
-    start."""
+    """Both asked for 5 m/s in a column 3 m apart, then the one ahead to stop dead while
+    the one behind is still asked for 5 m/s: the barrier brakes it short of the keep-out
+    distance, with like and unlike airframes."""
     def stop_ahead(t: float, x: FloatArray) -> FloatArray:
         out = np.tile([5.0, 0.0, 0.0], (2, 1))
         if t >= 4.0:
@@ -112,8 +100,7 @@ def test_the_one_ahead_stopping_dead_does_not_bring_the_one_behind_in(
 
     least, path = _fly([lead, behind], _column(5.0, 3.0), stop_ahead, 12.0)
     assert least[0, 1] >= MIN_SEPARATION + SEPARATION_MARGIN - 0.05, least[0, 1]
-    if lead.dead_time == behind.dead_time:
-        assert path[1] > 25.0  # the column flew at speed before
+    assert path[1] > 10.0  # it flew
 
 
 @pytest.mark.timeout(30)
@@ -156,6 +143,29 @@ def test_a_vehicle_not_commanded_is_kept_off_as_if_standing_still() -> None:
     active = np.array([False, True])
     _, path = _fly([PX4, PX4], _column(5.0, 3.0), along, 6.0, active=active)
     assert path[0] > 20.0 and path[1] < 0.7 * path[0], path
+
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("seed", [6, 21, 23])
+def test_a_crowd_crossing_at_random_keeps_min_separation(seed: int) -> None:
+    """Ten vehicles with PX4's lag, scattered over 30 m × 30 m, each asked for 5 m/s
+    straight at another one's start: paths cross everywhere at once, and nobody comes
+    within the keep-out distance (these seeds took a reciprocal rule to 0.65–1.34 m)."""
+    rng = np.random.default_rng(seed)
+    n = 10
+    start = np.column_stack([rng.uniform(-15.0, 15.0, (n, 2)), np.full(n, 5.0)])
+    targets = start[rng.permutation(n)] + rng.normal(0.0, 1.0, (n, 3)) * [1.0, 1.0, 0.0]
+
+    def crossing(t: float, x: FloatArray) -> FloatArray:
+        d = targets - x
+        r = np.linalg.norm(d, axis=1, keepdims=True)
+        out: FloatArray = d / np.maximum(r, 1e-9) * np.minimum(5.0, r)
+        return out
+
+    least, path = _fly([PX4] * n, start, crossing, 15.0)
+    assert least.min() >= MIN_SEPARATION + SEPARATION_MARGIN - 0.05, least.min()
+    assert path.sum() > 5.0 * n  # they flew
 
 
 class _Cyl:
