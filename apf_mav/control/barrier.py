@@ -133,12 +133,13 @@ class Motion:
         dt = self.period if dt is None else dt
         return _lag_step(velocity, target, np.minimum(dt / self.tau, 1.0)[:, None], self.accel * dt)
 
-    def _effective(self, age: int) -> FloatArray:
+    def _effective(self, age: int | np.ndarray) -> FloatArray:
         """(n, 3) the setpoint in effect ``age`` ticks from now: the one sent delay − age
-        ticks ago (``age`` ≤ delay), taken from the pending ones."""
+        ticks ago (``age`` ≤ delay), taken from the pending ones; for ``age`` an array of
+        m ages, (m, n, 3)."""
         k = len(self.pending)
-        rows = np.clip(k - 1 - self.delay + age, 0, k - 1)
-        out: FloatArray = self.pending[rows, np.arange(len(rows))]
+        rows = np.clip(k - 1 - self.delay + np.asarray(age)[..., None], 0, k - 1)
+        out: FloatArray = self.pending[rows, np.arange(len(self.delay))]
         return out
 
     def sent(self, setpoints: FloatArray) -> Motion:
@@ -174,10 +175,7 @@ class Motion:
         # every tick's gain and cap, and the setpoint each vehicle will be following then
         gain = np.minimum(self.period / self.tau, 1.0)[:, None]
         cap = self.accel * self.period
-        k = len(self.pending)
-        ages = np.arange(1, longest + 1)[:, None]
-        rows = np.clip(k - 1 - self.delay[None, :] + ages, 0, k - 1)
-        targets = self.pending[rows, np.arange(len(velocity))[None, :]]  # (longest, n, 3)
+        targets = self._effective(np.arange(1, longest + 1))  # (longest, n, 3)
         alike = bool((self.delay == longest).all())
         for age in range(longest):
             nxt = _lag_step(velocity, targets[age], gain, cap)
