@@ -18,10 +18,8 @@ import pytest
 
 from apf_mav.control.barrier import SEPARATION_MARGIN, Lag, Motion, safety_barrier
 from apf_mav.core.geometry import FloatArray, Obstacles
+from tests.control.airframes import COPTER, MOCK, PX4, Cylinder
 
-PX4 = Lag(0.1, 0.75, 2.5)
-COPTER = Lag(0.33, 0.45, 2.5)
-MOCK = Lag(0.0, 0.35, 3.0)
 LAGS = {"px4": PX4, "arducopter": COPTER, "mock": MOCK}
 MIN_SEPARATION = 1.5
 RADIUS = 0.2
@@ -74,7 +72,8 @@ def _fly(
     return least, path
 
 
-def _column(speed: float, spacing: float) -> FloatArray:
+def _column(spacing: float) -> FloatArray:
+    """Two vehicles in a column along east, ``spacing`` m apart, the first one ahead."""
     return np.array([[spacing, 0.0, 5.0], [0.0, 0.0, 5.0]])
 
 
@@ -98,7 +97,7 @@ def test_the_one_ahead_stopping_dead_does_not_bring_the_one_behind_in(
             out[0] = 0.0
         return out
 
-    least, path = _fly([lead, behind], _column(5.0, 3.0), stop_ahead, 12.0)
+    least, path = _fly([lead, behind], _column(3.0), stop_ahead, 12.0)
     assert least[0, 1] >= MIN_SEPARATION + SEPARATION_MARGIN - 0.05, least[0, 1]
     assert path[1] > 10.0  # it flew
 
@@ -123,12 +122,12 @@ def test_head_on_both_stop_at_the_keep_out_distance(lag: Lag) -> None:
 def test_a_cylinder_stopping_the_one_ahead_keeps_both_margins(lag: Lag) -> None:
     """The column at 5 m/s straight at a cylinder, both still asked for 5 m/s: the one
     ahead stops at the cylinder's keep-out, the one behind at the pair's."""
-    obstacles = Obstacles.from_specs([_Cyl()])
+    obstacles = Obstacles.from_specs([Cylinder()])
 
     def onward(t: float, x: FloatArray) -> FloatArray:
         return np.tile([5.0, 0.0, 0.0], (2, 1))
 
-    start = _column(5.0, 3.0) - np.array([40.0, 0.0, 0.0])
+    start = _column(3.0) - np.array([40.0, 0.0, 0.0])
     least, _ = _fly([lag, lag], start, onward, 14.0, obstacles)
     assert least[0, 1] >= MIN_SEPARATION + SEPARATION_MARGIN - 0.1, least[0, 1]
 
@@ -141,9 +140,8 @@ def test_a_vehicle_not_commanded_is_kept_off_as_if_standing_still() -> None:
         return np.tile([5.0, 0.0, 0.0], (2, 1))
 
     active = np.array([False, True])
-    _, path = _fly([PX4, PX4], _column(5.0, 3.0), along, 6.0, active=active)
+    _, path = _fly([PX4, PX4], _column(3.0), along, 6.0, active=active)
     assert path[0] > 20.0 and path[1] < 0.7 * path[0], path
-
 
 
 @pytest.mark.timeout(60)
@@ -166,10 +164,3 @@ def test_a_crowd_crossing_at_random_keeps_min_separation(seed: int) -> None:
     least, path = _fly([PX4] * n, start, crossing, 15.0)
     assert least.min() >= MIN_SEPARATION + SEPARATION_MARGIN - 0.05, least.min()
     assert path.sum() > 5.0 * n  # they flew
-
-
-class _Cyl:
-    type = "cylinder"
-    center = (0.0, 0.0)
-    radius = 1.0
-    height = 20.0

@@ -18,6 +18,7 @@ from apf_mav.control.setpoints import ACCEL_LIMIT, enforce_limits, velocity_comm
 from apf_mav.core.geometry import Obstacles
 from apf_mav.mission import FlightConfig
 from apf_mav.planner import Commands
+from tests.control.airframes import COPTER, MOCK, PX4, Cylinder
 
 
 def _cmds(direction: np.ndarray, rho: np.ndarray) -> Commands:
@@ -69,7 +70,7 @@ def test_barrier_backs_off_inside_the_keep_out_and_lets_the_rest_be() -> None:
     """At rest: 0.4 m from the cylinder (keep 0.5) the setpoint turns outward at
     0.1 m / τ; two vehicles 1.5 m apart (keep 1.8) each back off by half of that gap; a
     vehicle far from everything keeps its setpoint."""
-    obs = Obstacles.from_specs([_Cyl()])
+    obs = Obstacles.from_specs([Cylinder()])
     pos = np.array([[-1.4, 0.0, 5.0], [-1.4, 5.0, 5.0], [-1.4, 6.5, 5.0], [30.0, 30.0, 5.0]])
     v = np.array([[3.0, 0, 0], [0, 3.0, 0], [0, -3.0, 0], [1.0, 2.0, 0.5]])
     lag = Lag(0.0, 0.5, 3.0)
@@ -145,7 +146,7 @@ def _fly(
     barrier planning with ``model`` at 20 Hz; its least clearance. Every ``late_every``-th
     tick comes ``late_s`` late (a busy machine), the model run on for it as the flight
     does."""
-    obs = Obstacles.from_specs([_Cyl()])
+    obs = Obstacles.from_specs([Cylinder()])
     period, dt = 0.05, 0.01
     x = np.array([[-1.0 - start, 0.0, 5.0]])
     v = np.zeros((1, 3))
@@ -169,11 +170,6 @@ def _fly(
         x = x + v * dt
         least = min(least, float(-x[0, 0] - 1.0))
     return least
-
-
-PX4 = Lag(0.1, 0.75, 2.5)
-COPTER = Lag(0.33, 0.45, 2.5)
-MOCK = Lag(0.0, 0.35, 3.0)
 
 
 @pytest.mark.timeout(30)
@@ -212,13 +208,6 @@ def test_planning_with_the_wrong_lag_goes_deeper() -> None:
     """What the per-autopilot response buys: planned with the mock's quick response,
     ArduCopter's lag takes the vehicle well inside the keep-out distance."""
     assert _fly(COPTER, Lag(0.0, 0.1, 6.0)) < 0.5 - 0.2
-
-
-class _Cyl:
-    type = "cylinder"
-    center = (0.0, 0.0)
-    radius = 1.0
-    height = 20.0
 
 
 @pytest.mark.timeout(10)
