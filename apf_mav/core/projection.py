@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from apf_mav.core.geometry import FloatArray, IntArray
+from apf_mav.core.jit import kernel
 
 __all__ = ["project_halfspaces"]
 
@@ -38,71 +39,54 @@ def project_halfspaces(
     tolerance : a constraint short by no more than this counts as met
 
     Within a sweep each vector's constraints are visited in their order, each against the
-    vector as its earlier corrections left it (a Gauss–Seidel sweep). A constraint acts on
-    one vector only, so the vectors are independent: the sweep runs over all vectors at
-    once, the j-th constraint of every vector in one step, and only over the vectors with
-    a violated constraint at the start of the sweep (the others cannot change).
+    vector as its earlier corrections left it (a Gauss–Seidel sweep); the sweeps stop when
+    one starts with every constraint met.
     """
-    out: FloatArray = np.array(v, dtype=float, copy=True)
+    out = np.array(v, dtype=np.float64, order="C", copy=True)
     if len(rows) == 0:
         return out
-    slack = np.einsum("ij,ij->i", out[rows], normals) - least
-    worst = float(-slack.min())
-    if worst <= tolerance:
-        return out  # nothing violated: the first sweep would stop at once
-    # Screening, exact: a constraint with slack s is never violated while its vector has
-    # moved less than s (unit normals), and one never violated is never applied and never
-    # makes its vector live. So sweep the constraints within SCREEN × the worst shortfall
-    # first; if no vector moved (path length) as far as its nearest one left out, that is
-    # the whole sweep's result, else sweep them all.
-    near = slack <= SCREEN * worst
-    if near.all():
-        return _sweep(out, rows, normals, least, passes, tolerance)[0]
-    got, path = _sweep(out.copy(), rows[near], normals[near], least[near], passes, tolerance)
-    nearest_out = np.full(len(out), np.inf)
-    np.minimum.at(nearest_out, rows[~near], slack[~near])
-    if (path + SCREEN_SLACK < nearest_out).all():
-        return got
-    return _sweep(out, rows, normals, least, passes, tolerance)[0]
+    _sweeps(
+        out,
+        np.ascontiguousarray(rows, dtype=np.intp),
+        np.ascontiguousarray(normals, dtype=np.float64),
+        np.ascontiguousarray(least, dtype=np.float64),
+        int(passes),
+        float(tolerance),
+    )
+    return out
 
 
-#: Constraints with a slack within this many times the worst shortfall are swept first.
-SCREEN = 4.0
-#: Rounding room (in the units of ``least``) kept between a vector's path and the slack of
-#: the constraints left out.
-SCREEN_SLACK = 1e-9
-
-
-def _sweep(
+@kernel("void(float64[:, ::1], intp[::1], float64[:, ::1], float64[::1], int64, float64)")
+def _sweeps(
     out: FloatArray, rows: IntArray, normals: FloatArray, least: FloatArray, passes: int,
     tolerance: float,
-) -> tuple[FloatArray, FloatArray]:  # fmt: skip
-    """The sweeps of :func:`project_halfspaces` on ``out`` in place; also each vector's
-    path length (the sum of its corrections' lengths)."""
-    path = np.zeros(len(out))
-    # rank[r]: the place of constraint r among its vector's (0 for its first)
-    order = np.argsort(rows, kind="stable")
-    by_row = rows[order]
-    rank = np.empty(len(rows), dtype=np.intp)
-    rank[order] = np.arange(len(rows)) - np.searchsorted(by_row, by_row, side="left")
+) -> None:  # fmt: skip
+    """The sweeps of :func:`project_halfspaces`, on ``out`` in place. A sweep visits only
+    the vectors with a constraint violated at its start: the others cannot change, since
+    a constraint acts on its own vector only."""
+    k = out.shape[1]
+    live = np.zeros(out.shape[0], dtype=np.bool_)
     for _ in range(passes):
-        dots = np.einsum("ij,ij->i", out[rows], normals)
-        bad = dots < least - tolerance
-        if not bad.any():
-            break
-        live = np.zeros(len(out), dtype=bool)
-        live[rows[bad]] = True
-        mine = np.flatnonzero(live[rows])  # the constraints of vectors with a violated one
-        by_rank = mine[np.argsort(rank[mine], kind="stable")]
-        counts = np.bincount(rank[mine])
-        start = 0
-        for count in counts:  # the j-th constraint of each live vector: distinct vectors
-            r = by_rank[start : start + count]
-            start += count
+        live[:] = False
+        violated = False
+        for r in range(len(rows)):
             i = rows[r]
-            short = least[r] - np.einsum("ij,ij->i", out[i], normals[r])
-            fix = short > tolerance
-            if fix.any():
-                out[i[fix]] += short[fix, None] * normals[r[fix]]
-                path[i[fix]] += short[fix]  # distinct vectors: no repeats
-    return out, path
+            dot = 0.0
+            for j in range(k):
+                dot += out[i, j] * normals[r, j]
+            if dot < least[r] - tolerance:
+                live[i] = True
+                violated = True
+        if not violated:
+            return
+        for r in range(len(rows)):
+            i = rows[r]
+            if not live[i]:
+                continue
+            dot = 0.0
+            for j in range(k):
+                dot += out[i, j] * normals[r, j]
+            short = least[r] - dot
+            if short > tolerance:
+                for j in range(k):
+                    out[i, j] += short * normals[r, j]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from apf_mav.core import projection
 from apf_mav.core.projection import project_halfspaces
 
 
@@ -34,14 +33,8 @@ def unit(rng: np.random.Generator, c: int) -> np.ndarray:
     return out
 
 
-@pytest.mark.parametrize("screen", [0.0, 1.0, projection.SCREEN, np.inf])
 @pytest.mark.parametrize("seed", range(5))
-def test_the_vectorised_sweep_is_the_sequential_one(
-    seed: int, screen: float, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Whatever the screen (0: only the violated constraints first, so the full sweep is
-    needed often; inf: no screening), the result is the rule's."""
-    monkeypatch.setattr(projection, "SCREEN", screen)
+def test_the_compiled_sweep_is_the_sequential_one(seed: int) -> None:
     rng = np.random.default_rng(seed)
     for _ in range(40):
         n, c = int(rng.integers(1, 40)), int(rng.integers(0, 300))
@@ -50,6 +43,23 @@ def test_the_vectorised_sweep_is_the_sequential_one(
         normals, least = unit(rng, c), rng.normal(size=c)
         got = project_halfspaces(v, rows, normals, least, passes=4, tolerance=1e-9)
         np.testing.assert_allclose(got, sequential(v, rows, normals, least, 4), atol=1e-12)
+
+
+def test_the_inputs_are_taken_as_they_come() -> None:
+    """Rows of any integer type, normals sliced out of a bigger array (not contiguous),
+    float32 bounds: the same result as from clean float64 and intp arrays; ``v`` itself
+    is left alone."""
+    rng = np.random.default_rng(7)
+    v = rng.normal(size=(6, 3))
+    rows = rng.integers(0, 6, 30)
+    wide = unit(rng, 60)
+    least = rng.normal(size=30)
+    want = sequential(v, rows, wide[::2], least.astype(np.float32).astype(float), 4)
+    before = v.copy()
+    got = project_halfspaces(v, rows.astype(np.int32), wide[::2], least.astype(np.float32),
+                             passes=4, tolerance=1e-9)  # fmt: skip
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    np.testing.assert_array_equal(v, before)
 
 
 def test_one_violated_constraint_is_met_by_the_least_change() -> None:
@@ -72,10 +82,10 @@ def test_a_crevice_is_met_after_several_sweeps() -> None:
     assert (normals @ many[0]).min() >= -1e-6
 
 
-def test_a_constraint_screened_out_is_swept_when_its_vector_moves_that_far() -> None:
+def test_a_constraint_met_at_first_is_swept_when_its_vector_moves_that_far() -> None:
     """A point 1 below the apex of a narrow wedge (y ≥ |x| cot 0.05) falls short of each
     side by only 0.05, yet fifty sweeps carry it 0.4 up toward the apex, across a third
-    half-space (y ≤ −0.75) whose slack, 0.25, was beyond 4 × 0.05 at the start: it must
+    half-space (y ≤ −0.75) whose slack, 0.25, was five times that at the start: it must
     be swept all the same."""
     phi = 0.05
     v = np.array([[0.0, -1.0, 0.0]])

@@ -1,0 +1,35 @@
+"""Compiled kernels: the loops that numpy can only run as many small array calls.
+
+A kernel is written once, as plain Python over arrays, and compiled by numba with its one
+signature when its module is imported (:func:`kernel`). The compiled code is cached on disk
+(numba's ``cache=True``: ``__pycache__`` beside the source, or numba's user cache where that
+is not writable), so only the first import on a machine pays the compile; a process that
+imports the package before it starts workers (``evaluate``, ``sweep``) has compiled them
+for its workers too, which then load the cache instead of racing to write it.
+
+The kernels keep the GIL (no ``nogil``): the control loop's thread gives it up only where it
+waits, not to MAVSDK's callback threads in the middle of a tick.
+
+``NUMBA_DISABLE_JIT=1`` runs every kernel as the Python it is written in (for a debugger).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+
+__all__ = ["kernel"]
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def kernel(signature: str) -> Callable[[F], F]:
+    """Compile the decorated function now, for ``signature`` only (numba's notation, e.g.
+    ``"float64[:, ::1](float64[:, ::1], intp[::1])"``), and cache the result on disk."""
+
+    def wrap(fn: F) -> F:
+        return cast(F, numba.njit(signature, cache=True, nogil=False, boundscheck=False)(fn))
+
+    return wrap
