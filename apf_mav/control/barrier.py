@@ -31,7 +31,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from apf_mav.core import geometry
-from apf_mav.core.geometry import FloatArray, Obstacles
+from apf_mav.core.geometry import FloatArray, IntArray, Obstacles
+from apf_mav.core.jit import kernel
 from apf_mav.core.projection import project_halfspaces
 
 __all__ = [
@@ -131,7 +132,9 @@ class Motion:
     ) -> FloatArray:
         """One tick (or ``dt`` s) of the lag toward ``target`` (n, 3), acceleration-limited."""
         dt = self.period if dt is None else dt
-        return _lag_step(velocity, target, np.minimum(dt / self.tau, 1.0)[:, None], self.accel * dt)
+        gain = np.minimum(dt / self.tau, 1.0)
+        ones = np.ones(len(velocity), dtype=np.intp)
+        return _lag_steps(_c(velocity), _c(target[None]), ones, gain, self.accel * dt)[0]
 
     def _effective(self, age: int | np.ndarray) -> FloatArray:
         """(n, 3) the setpoint in effect ``age`` ticks from now: the one sent delay − age
@@ -167,38 +170,51 @@ class Motion:
     def ahead(self) -> tuple[FloatArray, FloatArray]:
         """Each vehicle when a setpoint sent now takes effect (its dead time on): (n, 3)
         displacement from now and (n, 3) velocity then."""
-        velocity = self.velocity
-        moved = np.zeros_like(velocity)
         longest = int(self.delay.max(initial=0))
         if longest == 0:
-            return moved, velocity
-        # every tick's gain and cap, and the setpoint each vehicle will be following then
-        gain = np.minimum(self.period / self.tau, 1.0)[:, None]
-        cap = self.accel * self.period
+            return np.zeros_like(self.velocity), self.velocity
+        # the setpoint each vehicle will be following at each tick of its dead time
         targets = self._effective(np.arange(1, longest + 1))  # (longest, n, 3)
-        alike = bool((self.delay == longest).all())
-        for age in range(longest):
-            nxt = _lag_step(velocity, targets[age], gain, cap)
-            if alike:
-                velocity = nxt
-                moved += velocity
-            else:  # a vehicle past its own dead time is where its setpoint takes effect
-                still = (age < self.delay)[:, None]
-                velocity = np.where(still, nxt, velocity)
-                moved += np.where(still, velocity, 0.0)
-        moved *= self.period
-        return moved, velocity
+        gain = np.minimum(self.period / self.tau, 1.0)
+        velocity, moved = _lag_steps(
+            _c(self.velocity), _c(targets), _c(self.delay, np.intp), gain,
+            self.accel * self.period,
+        )  # fmt: skip
+        return moved * self.period, velocity
 
 
-def _lag_step(velocity: FloatArray, target: FloatArray, gain: FloatArray, cap: FloatArray
-              ) -> FloatArray:  # fmt: skip
-    """One step of the first-order lag toward ``target`` (n, 3): the change is ``gain``
-    (n, 1) of the way there, at most ``cap`` (n,) long."""
-    dv = (target - velocity) * gain
-    mag = np.sqrt(np.einsum("ij,ij->i", dv, dv))
-    scale = np.minimum(cap / np.maximum(mag, SAME_POINT), 1.0)
-    out: FloatArray = velocity + dv * scale[:, None]
-    return out
+def _c(a: np.ndarray, dtype: type = np.float64) -> np.ndarray:
+    """``a`` as the kernels take it: C-contiguous, of ``dtype``."""
+    return np.ascontiguousarray(a, dtype=dtype)
+
+
+@kernel(
+    "Tuple((float64[:, ::1], float64[:, ::1]))"
+    "(float64[:, ::1], float64[:, :, ::1], intp[::1], float64[::1], float64[::1])"
+)
+def _lag_steps(
+    velocity: FloatArray, targets: FloatArray, steps: IntArray, gain: FloatArray,
+    cap: FloatArray,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """Each vehicle i's velocity (n, 3) after ``steps[i]`` ticks of the first-order lag
+    toward ``targets[t, i]`` (tick t), each tick's change ``gain[i]`` of the way there but
+    at most ``cap[i]`` long; and the sum (n, 3) of its velocities after each tick."""
+    v = velocity.copy()
+    total = np.zeros_like(v)
+    for i in range(len(v)):
+        for t in range(steps[i]):
+            d0 = (targets[t, i, 0] - v[i, 0]) * gain[i]
+            d1 = (targets[t, i, 1] - v[i, 1]) * gain[i]
+            d2 = (targets[t, i, 2] - v[i, 2]) * gain[i]
+            mag = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            scale = min(cap[i] / max(mag, SAME_POINT), 1.0)
+            v[i, 0] += d0 * scale
+            v[i, 1] += d1 * scale
+            v[i, 2] += d2 * scale
+            total[i, 0] += v[i, 0]
+            total[i, 1] += v[i, 1]
+            total[i, 2] += v[i, 2]
+    return v, total
 
 
 def approach_bound(
@@ -235,46 +251,82 @@ def safety_barrier(
     stop = float(
         np.max(speed * motion.tau + speed * speed / (2.0 * motion.accel), initial=0.0)
     )
-    idx: list[np.ndarray] = []  # per constraint: the vehicle, its unit normal, the least v·n
+    who: list[IntArray] = []  # per constraint: the vehicle, its unit normal, its gap
     units: list[FloatArray] = []
-    least: list[FloatArray] = []
-
-    def add(who: np.ndarray, normal: FloatArray, gap: FloatArray) -> None:
-        approach = -np.einsum("ij,ij->i", ahead[who], normal)
-        # A late tick holds the setpoint longer: the gap that travel may take is not there.
-        gap = gap - np.maximum(approach, 0.0) * TICK_LATENESS_S
-        bound = approach_bound(gap, approach, motion.tau[who], motion.accel[who])
-        idx.append(who)
-        units.append(normal)
-        least.append(-bound)
-
+    gaps: list[FloatArray] = []
     keep_o = vehicle_radius + OBSTACLE_MARGIN
     if len(obstacles):
         pi, pj = geometry.dense_pairs(n, len(obstacles))
         dist, normal = geometry.clearance(there, obstacles, pi, pj)
         near = (dist < keep_o + stop + REACH_MARGIN) & on[pi]
-        add(pi[near], normal[near], dist[near] - keep_o)
-    keep_s = min_separation + SEPARATION_MARGIN
+        who.append(pi[near])
+        units.append(normal[near])
+        gaps.append(dist[near] - keep_o)
     if n > 1:
-        diff = there[:, None, :] - there[None, :, :]
-        d = np.linalg.norm(diff, axis=2)
-        ii, kk = np.nonzero(np.triu(d < keep_s + 2.0 * stop + REACH_MARGIN, 1))
-        if len(ii):
-            u = diff[ii, kk] / np.maximum(d[ii, kk], SAME_POINT)[:, None]
-            share = np.where(on[ii] & on[kk], 0.5, 1.0)  # each takes half if both fly
-            gap = share * (d[ii, kk] - keep_s)
-            for a, sign, mask in ((ii, 1.0, on[ii]), (kk, -1.0, on[kk])):
-                add(a[mask], sign * u[mask], gap[mask])
-    if not idx:
-        return v
-    rows = np.concatenate(idx)
+        keep_s = min_separation + SEPARATION_MARGIN
+        w, u, g = _vehicle_pairs(_c(there), _c(on, np.bool_), keep_s,
+                                 keep_s + 2.0 * stop + REACH_MARGIN)  # fmt: skip
+        who.append(w)
+        units.append(u)
+        gaps.append(g)
+    rows = np.concatenate(who) if who else np.zeros(0, dtype=np.intp)
     if len(rows) == 0:
         return v
+    normal, gap = np.concatenate(units), np.concatenate(gaps)
+    approach = -np.einsum("ij,ij->i", ahead[rows], normal)
+    # A late tick holds the setpoint longer: the gap that travel may take is not there.
+    gap = gap - np.maximum(approach, 0.0) * TICK_LATENESS_S
+    bound = approach_bound(gap, approach, motion.tau[rows], motion.accel[rows])
     return project_halfspaces(
-        v,
-        rows,
-        np.concatenate(units),
-        np.concatenate(least),
-        passes=BARRIER_PASSES,
-        tolerance=BARRIER_TOLERANCE,
+        v, rows, normal, -bound, passes=BARRIER_PASSES, tolerance=BARRIER_TOLERANCE
     )
+
+
+@kernel(
+    "Tuple((intp[::1], float64[:, ::1], float64[::1]))"
+    "(float64[:, ::1], boolean[::1], float64, float64)"
+)
+def _vehicle_pairs(
+    there: FloatArray, on: np.ndarray, keep: float, reach: float
+) -> tuple[IntArray, FloatArray, FloatArray]:  # fmt: skip
+    """The constraints between the vehicles at ``there`` (n, 3) closer than ``reach``:
+    for each pair (i < k, in row order) one on i if ``on[i]``, then, after every pair's
+    first, one on k if ``on[k]``: the vehicle, its unit normal away from the other, and
+    its share of the gap beyond ``keep`` (half when both are commanded, else all)."""
+    n = len(there)
+    first = np.empty(n * (n - 1) // 2, dtype=np.intp)
+    second = np.empty_like(first)
+    dist = np.empty(len(first))
+    p = 0
+    for i in range(n):
+        for k in range(i + 1, n):
+            d0 = there[i, 0] - there[k, 0]
+            d1 = there[i, 1] - there[k, 1]
+            d2 = there[i, 2] - there[k, 2]
+            d = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            if d < reach:
+                first[p], second[p], dist[p] = i, k, d
+                p += 1
+    count = 0
+    for q in range(p):
+        count += int(on[first[q]]) + int(on[second[q]])
+    who = np.empty(count, dtype=np.intp)
+    normal = np.empty((count, 3))
+    gap = np.empty(count)
+    c = 0
+    for side in range(2):
+        sign = 1.0 if side == 0 else -1.0
+        for q in range(p):
+            i, k = first[q], second[q]
+            me = i if side == 0 else k
+            if not on[me]:
+                continue
+            share = 0.5 if on[i] and on[k] else 1.0
+            inv = sign / max(dist[q], SAME_POINT)
+            who[c] = me
+            normal[c, 0] = (there[i, 0] - there[k, 0]) * inv
+            normal[c, 1] = (there[i, 1] - there[k, 1]) * inv
+            normal[c, 2] = (there[i, 2] - there[k, 2]) * inv
+            gap[c] = share * (dist[q] - keep)
+            c += 1
+    return who, normal, gap
