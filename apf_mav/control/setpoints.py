@@ -19,7 +19,7 @@ import numpy as np
 
 from apf_mav.control.barrier import DEFAULT_LAG, Lag, Motion, safety_barrier
 from apf_mav.core import formation
-from apf_mav.core.geometry import FloatArray, Obstacles
+from apf_mav.core.geometry import FloatArray, Obstacles, vector_length
 from apf_mav.mission import FlightConfig, Mission
 from apf_mav.planner import Commands
 
@@ -100,7 +100,7 @@ def velocity_commands(
             tol = flight.slot_tolerance
             slow = 1.0 - (worst - LEADER_WAIT_FROM * tol) / (LEADER_WAIT_SPAN * tol)
             speed[leader] *= float(np.clip(slow, LEADER_WAIT_FLOOR, 1.0))
-        lead = float(np.linalg.norm(previous[leader]))
+        lead = vector_length(previous[leader])
         share = np.clip(rho / (CATCH_RADIUS_SHARE * flight.slot_tolerance), 0.0, 1.0)
         catch = np.minimum(flight.max_speed, lead * share + CATCH_GAIN * rho)
         speed = np.where(followers, catch, speed)

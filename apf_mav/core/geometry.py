@@ -23,6 +23,7 @@ same code serves a dense (drones × obstacles) pass and a pruned one (:class:`Pa
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -36,6 +37,14 @@ from scipy.spatial import cKDTree
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+
+
+def vector_length(v: Sequence[float] | FloatArray) -> float:
+    """The length of one vector. Not ``np.linalg.norm``: on one vector that is a BLAS dot,
+    which lets go of the GIL, and the flight's thread then waits for whichever thread took
+    it, up to ``sys.getswitchinterval()`` (5 ms), in the middle of a tick."""
+    return math.hypot(*v)
+
 
 #: Below this horizontal distance to an axis the horizontal gradient is undefined; it is
 #: taken as zero there (a drone exactly on an axis is inside the obstacle anyway).

@@ -245,7 +245,7 @@ class Flight:
         lag = self.law.lags[i]
         coast = lag.dead_time + lag.tau
         rest = self._last_pos[i, :2] + coast * np.array([ve, vn])
-        return float(np.linalg.norm(rest - target[:2])) <= WAYPOINT_TOLERANCE
+        return geometry.vector_length(rest - target[:2]) <= WAYPOINT_TOLERANCE
 
     def positions(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
         """(n, 3) last positions, (n,) fresh since the last call, (n,) sample ages (s)."""
@@ -423,7 +423,7 @@ class Flight:
         pos, _, _ = self.positions()
         for i in range(self.n):
             for k in range(i):
-                gap = float(np.linalg.norm(pos[i] - pos[k]))
+                gap = geometry.vector_length(pos[i] - pos[k])
                 if gap < self.flight.min_separation:
                     raise FlightError(
                         f"stands {gap:.2f} m from {self.ids[k]}, closer than "
@@ -502,7 +502,7 @@ class Flight:
         def done(pos: FloatArray, now: float) -> bool:
             nonlocal inside_since
             errs = self.law.formation_errors(pos)
-            errs[self.leader] = float(np.linalg.norm(pos[self.leader] - goal))
+            errs[self.leader] = geometry.vector_length(pos[self.leader] - goal)
             ok = errs[self.leader] <= tol_goal and bool(np.all(errs[self.is_follower] <= tol_slot))
             if not ok:
                 inside_since = None

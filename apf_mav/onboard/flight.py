@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from apf_mav.core.geometry import vector_length
 from apf_mav.flight.link import VehicleLink
 from apf_mav.flight.result import Abort, FlightOutcome
 from apf_mav.flight.sequence import WAYPOINT_TOLERANCE, Flight
@@ -112,7 +113,7 @@ class OnboardFlight(Flight):
         s = self.links[self.own].state.sample
         if s is None:
             return False
-        d = np.linalg.norm(np.asarray(s.enu) - self.mission.starts[self.own])
+        d = vector_length(np.asarray(s.enu) - self.mission.starts[self.own])
         return bool(d <= WAYPOINT_TOLERANCE)
 
     def _peer(self, i: int) -> PeerLink:
@@ -194,7 +195,7 @@ class OnboardFlight(Flight):
                 for i in peers:
                     d = pos[i] - targets[i]
                     # on the layer leg a peer keeps the xy it had: only its height is known
-                    off = float(np.linalg.norm(d)) if home_leg else abs(float(d[2]))
+                    off = vector_length(d) if home_leg else abs(float(d[2]))
                     seen[i] = seen[i] or off <= WAYPOINT_TOLERANCE
                 return there and all(seen.values())
 

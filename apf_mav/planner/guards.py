@@ -177,7 +177,7 @@ def collision_guard(
         ii, kk = di[near], dk[near]
     for i, k in zip(ii.tolist(), kk.tolist(), strict=True):
         d = X[i] - X[k]
-        dist_ik = float(np.linalg.norm(d))
+        dist_ik = geometry.vector_length(d)
         u = d / max(dist_ik, fields.RHO_FLOOR)
         # Each drone keeps half of the margin: both may move in one step.
         rows += [int(i), int(k)]
