@@ -15,7 +15,7 @@ from rich.console import Console
 from apf_mav.cli.common import MISSION_HELP, check_directory, console, escape, float_in
 from apf_mav.cli.live import LiveView, print_summary
 from apf_mav.errors import FlightError, UsageError
-from apf_mav.flight import EXIT_ERROR, EXIT_OK, FlightResult, fly
+from apf_mav.flight import EXIT_ERROR, EXIT_OK, FlightResult, check_realtime, fly
 from apf_mav.mission import Mission, check_flyable
 from apf_mav.mission.shipped import resolve
 from apf_mav.onboard.bus import check_bus
@@ -80,6 +80,11 @@ def add_parser(sub: Any) -> None:
         help=f"with --vehicle: where the peer bus listens (udpin://0.0.0.0:{PEER_BUS_PORT})",
     )  # fmt: skip
     p.add_argument(
+        "--realtime-priority", type=int, metavar="N", help="run the control loop SCHED_FIFO at "
+        "priority N, the watchdog at N + 1 (Linux; needs CAP_SYS_NICE or `ulimit -r`): no "
+        "waiting for a core when a tick is due",
+    )  # fmt: skip
+    p.add_argument(
         "--no-live",
         action="store_true",
         help="no live view: a progress line every few seconds, and the summary",
@@ -124,6 +129,8 @@ def run(args: argparse.Namespace, out: Console) -> int:
     mission = Mission.from_yaml(path)
     check_flyable(mission)
     check_directory(args.log, "--log")
+    if args.realtime_priority is not None:
+        check_realtime(args.realtime_priority)
     conns = _connections(mission, args)
     onboard = _onboard(mission, args, conns)
     if onboard is not None:
@@ -148,7 +155,8 @@ def run(args: argparse.Namespace, out: Console) -> int:
     try:
         with live:
             options: dict[str, Any] = dict(
-                rate_hz=args.rate, log_dir=args.log, view=live.update, handle_signals=True
+                rate_hz=args.rate, log_dir=args.log, view=live.update, handle_signals=True,
+                realtime_priority=args.realtime_priority,
             )
             if onboard is None:
                 result = asyncio.run(fly(mission, urls, **options))

@@ -53,12 +53,14 @@ async def fly(
     vehicles: Sequence[int] | None = None,
     make_flight: FlightMaker = central_flight,
     log_tag: str | None = None,
+    realtime_priority: int | None = None,
 ) -> FlightResult:
     """Preflight the mission, connect one URL per vehicle (mission order), fly it.
 
     ``vehicles`` (mission indexes, one URL each) connects only those (the onboard flight:
     its own); ``make_flight`` builds the flight on the links; ``log_tag`` goes into the
-    .tlog's name (``<mission>-<tag>-<UTC>.tlog``).
+    .tlog's name (``<mission>-<tag>-<UTC>.tlog``); ``realtime_priority`` runs the control
+    loop SCHED_FIFO at that priority (:mod:`apf_mav.flight.realtime`).
 
     With ``handle_signals`` SIGINT and SIGTERM hold the fleet and run ``on_abort`` (exit
     codes 130 and 143 in the result).
@@ -105,7 +107,7 @@ async def fly(
         )
         async with fleet, make_flight(
             mission, fleet.links, rate_hz=rate_hz, tlog=tlog, view=view, limits=limits,
-            on_tick=on_tick,
+            on_tick=on_tick, realtime_priority=realtime_priority,
         ) as flight:  # fmt: skip
             holder.append(flight)
             if started is not None:

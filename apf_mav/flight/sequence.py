@@ -38,6 +38,7 @@ from apf_mav.core.geometry import FloatArray, Obstacles
 from apf_mav.errors import FlightError, FlightTimeoutError
 from apf_mav.flight.failsafes import FleetWatch, separation_fault, vehicle_faults
 from apf_mav.flight.link import POLL_S, Record, VehicleLink, poll_until
+from apf_mav.flight.realtime import realtime
 from apf_mav.flight.result import (
     EXIT_OK,
     EXIT_SIGINT,
@@ -132,6 +133,7 @@ class Flight:
         view: Callable[[FlightSnapshot], None] | None = None,
         limits: FlightLimits | None = None,
         on_tick: Callable[[Flight], None] | None = None,
+        realtime_priority: int | None = None,
     ) -> None:
         if len(links) != len(mission.vehicles):
             raise ValueError("one link per vehicle")
@@ -146,6 +148,7 @@ class Flight:
         self.view = view
         self.limits = limits or FlightLimits()
         self.on_tick = on_tick
+        self.realtime_priority = realtime_priority  # SCHED_FIFO for the loop (realtime.py)
         self.ground = float(mission.ground or 0.0)
         assert mission.origin is not None  # check_flyable
         self._origin = mission.origin
@@ -280,6 +283,10 @@ class Flight:
         :class:`FlightError` (with the vehicles already up landed)."""
         self.started = time.monotonic()
         self.watchdog.start()
+        with realtime(self.realtime_priority, self.watchdog):
+            return await self._run()
+
+    async def _run(self) -> FlightResult:
         pump = asyncio.create_task(self._pump())
         self._task = asyncio.create_task(self._sequence())
         outcome: FlightOutcome = "arrived"
