@@ -1,6 +1,7 @@
 """The control loop under load: 6, 20 and 50 mock vehicles at 20 Hz and 50 Hz.
 
     python benchmarks/bench_flight.py [--sizes 6,20,50] [--rates 20,50] [--seconds 15]
+                                      [--realtime-priority N]
 
 Each run flies a generated formation (a leader and a grid of followers 3 m apart, no
 obstacles, a goal ``seconds`` × cruise ahead, on_arrival hold) on ``python -m sitl_mock
@@ -14,6 +15,9 @@ the ticking phases (form-up and mission):
 - tick start → last setpoint of the tick handed to MAVSDK, p99;
 - age of the position sample each tick used, p99 (target: one telemetry period + 5 ms);
 - controller CPU (this process, MAVSDK's threads included) as a share of one core.
+
+With ``--realtime-priority N`` every row is flown twice, as is and then with the control
+loop SCHED_FIFO at N (``apf-mav fly --realtime-priority``; the mock stays as it is).
 
 Targets: 50 vehicles at 50 Hz held (≥ 49 Hz sent each), jitter p99 ≤ 5 ms,
 tick-to-sent p99 ≤ 5 ms, position age p99 ≤ 1/rate + 5 ms, on 2 cores.
@@ -44,7 +48,7 @@ import numpy as np
 import yaml
 from pymavlink import mavutil
 
-from apf_mav.flight import Flight, FlightResult, fly
+from apf_mav.flight import Flight, FlightResult, check_realtime, fly
 from apf_mav.mission import Mission
 from sitl_mock.process import MockFleetProcess
 
@@ -88,7 +92,9 @@ def formation(n: int, seconds: float, cruise: float = 3.0) -> dict[str, Any]:
     }  # fmt: skip
 
 
-def run_one(n: int, rate: float, seconds: float, workdir: Path) -> dict[str, float]:
+def run_one(
+    n: int, rate: float, seconds: float, workdir: Path, realtime_priority: int | None = None
+) -> dict[str, float]:
     path = workdir / f"bench{n}_{rate:g}.yaml"
     path.write_text(yaml.safe_dump(formation(n, seconds), sort_keys=False))
     mission = Mission.from_yaml(path)
@@ -112,7 +118,8 @@ def run_one(n: int, rate: float, seconds: float, workdir: Path) -> dict[str, flo
     try:
         result: FlightResult = asyncio.run(
             fly(mission, [mock.url(v.system_id) for v in mission.vehicles], rate_hz=rate,
-                log_dir=workdir / "logs", on_tick=on_tick, connect_timeout=60.0)
+                log_dir=workdir / "logs", on_tick=on_tick, connect_timeout=60.0,
+                realtime_priority=realtime_priority)
         )  # fmt: skip
     finally:
         mock.stop()
@@ -252,17 +259,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--px4", action="store_true", help="the SITL mission on real PX4, then on the mock"
     )
+    ap.add_argument(
+        "--realtime-priority", type=int, metavar="N",
+        help="fly every row again with the control loop SCHED_FIFO at N",
+    )  # fmt: skip
     a = ap.parse_args(argv)
+    priorities: list[int | None] = [None]
+    if a.realtime_priority is not None:
+        check_realtime(a.realtime_priority)
+        priorities.append(a.realtime_priority)
     if a.px4:
         return px4_versus_mock()
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_flight_") as tmp:
         for n in (int(x) for x in a.sizes.split(",")):
-            for rate in (float(x) for x in a.rates.split(",")):
-                r = run_one(n, rate, a.seconds, Path(tmp))
+            for rate, prio in ((float(x), p) for x in a.rates.split(",") for p in priorities):
+                r = run_one(n, rate, a.seconds, Path(tmp), prio)
                 rows.append(r)
                 print(
-                    f"{n:3d} vehicles {rate:4.0f} Hz: {'ok' if r['outcome_ok'] else 'NOT ARRIVED'}"
+                    f"{n:3d} vehicles {rate:4.0f} Hz"
+                    f"{'' if prio is None else f' SCHED_FIFO {prio}'}: "
+                    f"{'ok' if r['outcome_ok'] else 'NOT ARRIVED'}"
                     f" {r['ticks']:.0f} ticks over {r['span']:.1f} s | sent/vehicle "
                     f"{r['sent_mean']:.1f}/s (min {r['sent_min']:.1f}) | received "
                     f"{r['recv_mean']:.1f}/s of which MAVSDK re-sends {r['resend_mean']:.1f}/s"

@@ -1,7 +1,8 @@
 """Planner speed: one ``Planner.step`` for 6×6, 100×1000, 1000×1000 and 1000×10000
 (drones × obstacles) and the full paper-formation simulation, each against a straightforward
 per-drone Python-loop implementation of the same forces, run in the same process; and the
-simulator's time per step at scale against the planner step alone on the same positions.
+simulator's time per step at scale against the planner step alone on the same positions;
+first, the compiled kernels' cold compile and cached load (apf_mav.core.jit).
 
     python benchmarks/bench_planner.py [--quick]
 
@@ -20,6 +21,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -234,11 +239,46 @@ def bench_flight_steps(mission: Mission, method: str) -> tuple[float, float, int
     return per_step, timed(loop, 1, budget=5.0) / len(positions), len(positions)
 
 
+#: The modules whose import compiles every kernel (apf_mav.core.jit).
+KERNEL_MODULES = ("apf_mav.core.projection", "apf_mav.control.barrier")
+
+
+def import_seconds(env: dict[str, str]) -> float:
+    """Seconds a fresh interpreter takes to import :data:`KERNEL_MODULES` (numpy, scipy and
+    numba already imported, so only the kernels' compile or cache load is counted)."""
+    code = (
+        "import time, numpy, scipy.spatial, numba, apf_mav.core.geometry\n"
+        "t = time.perf_counter()\n"
+        + "".join(f"import {m}\n" for m in KERNEL_MODULES)
+        + "print(time.perf_counter() - t)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], env={**os.environ, **env}, check=True,
+        capture_output=True, text=True,
+    )  # fmt: skip
+    return float(out.stdout.strip())
+
+
+def bench_compile() -> None:
+    """The kernels' cold compile (an empty cache, as in a fresh clone: CI pays it once),
+    their load from the cache, and the same imports with numba's JIT off (the baseline)."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {"NUMBA_CACHE_DIR": cache}
+        cold = import_seconds(env)
+        warm = min(import_seconds(env) for _ in range(3))
+    bare = min(import_seconds({"NUMBA_DISABLE_JIT": "1"}) for _ in range(3))
+    print(
+        f"kernels ({', '.join(KERNEL_MODULES)}): cold compile {cold:.2f} s, "
+        f"from the cache {warm * 1e3:.0f} ms, JIT off {bare * 1e3:.0f} ms\n"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer repetitions")
     args = parser.parse_args()
     reps = 200 if args.quick else 2000
+    bench_compile()
     print(f"{'case':34s} {'vectorised':>12s} {'python loop':>12s} {'speed-up':>9s}  target")
     mission = Mission.from_yaml(ROOT / "missions" / "paper_formation.yaml")
     for method in ("paper", "robust"):
