@@ -94,6 +94,7 @@ def test_inside_the_loop_and_the_watchdog_are_fifo_and_as_before_after() -> None
         watchdog.join()
 
 
+@pytest.mark.slow  # ~19 s: in CI's slow stage
 @needs_fifo
 @pytest.mark.timeout(60)
 async def test_a_flight_ticks_fifo_and_ends_as_it_began(
