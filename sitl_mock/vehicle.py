@@ -117,6 +117,10 @@ class VehicleConfig:
     param_race: bool = True
     """Model the firmware's known parameter races (PX4: a MIS_TAKEOFF_ALT written, or other
     parameters written, less than a second before NAV_TAKEOFF is not seen by the navigator)."""
+    text_latency: float = 0.0
+    """Seconds from the firmware saying something to its STATUSTEXT going out. 0 is SITL on
+    a quiet machine; on a loaded one PX4 can be slower than half a second: in CI, a PX4 asked
+    to run its pre-arm checks had said nothing 0.5 s later."""
 
     @classmethod
     def fast(cls, **params: float) -> VehicleConfig:
@@ -238,6 +242,8 @@ class Vehicle:
         self.battery_fault: str | None = None  # None | "low" | "critical"
         self.statustexts: list[tuple[int, str]] = []
         """(MAV_SEVERITY, text) waiting for the link to send."""
+        self._texts_due: deque[tuple[float, int, str]] = deque()
+        """(time due, MAV_SEVERITY, text) said, not yet out (VehicleConfig.text_latency)."""
         self.history: deque[str] = deque(maxlen=HISTORY_LEN)
         """Every statustext, for assertions."""
         # the firmware, its parameters, and the guidance they set
@@ -368,9 +374,13 @@ class Vehicle:
 
     # ---------------------------------------------------------------- transitions
     def say(self, severity: int, text: str) -> None:
-        """Queue a STATUSTEXT (MAV_SEVERITY: 2 critical, 4 warning, 6 info)."""
-        self.statustexts.append((severity, text))
+        """Queue a STATUSTEXT (MAV_SEVERITY: 2 critical, 4 warning, 6 info); it goes out
+        :attr:`VehicleConfig.text_latency` later."""
         self.history.append(text)
+        if self.config.text_latency > 0.0:
+            self._texts_due.append((self.t + self.config.text_latency, severity, text))
+        else:
+            self.statustexts.append((severity, text))
 
     def set_mode(self, mode: Mode, *, target: Sequence[float] | None = None) -> None:
         """Fly ``mode`` (its guidance targets are set on entry; re-entering changes nothing)
@@ -435,6 +445,10 @@ class Vehicle:
         if dt <= 0.0:
             return
         self.t += dt
+        due = self._texts_due
+        while due and due[0][0] <= self.t:
+            _, severity, text = due.popleft()
+            self.statustexts.append((severity, text))
         sigma = self.config.position_noise
         if sigma > 0.0:  # one estimate per step: every position message agrees
             g = self._rng.gauss

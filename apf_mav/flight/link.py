@@ -118,18 +118,21 @@ class VehicleState:
         specific = [t for t in texts if t.startswith(SPECIFIC_REASONS)]
         return (specific or texts)[-1]
 
-    def reasons_since(self, count: int, most: int = 3) -> list[str]:
+    def reasons_since(
+        self, count: int, most: int = 3, *, specific_only: bool = False
+    ) -> list[str]:
         """The autopilot's own failed checks since the first ``count`` STATUSTEXTs, each
         once, in the order last said (at most ``most``, the latest kept); else its latest
-        text, if any. PX4 says a failing check when it starts failing, or when a ground
-        station connects: a vehicle not ready may have said why only once."""
+        text, if any (none with ``specific_only``). PX4 says a failing check when it starts
+        failing, or when a ground station connects: a vehicle not ready may have said why
+        only once."""
         new = min(self.texts_heard - count, len(self.statustexts))
         if new <= 0:
             return []
         texts = list(self.statustexts)[-new:]
         specific = [t for t in texts if t.startswith(SPECIFIC_REASONS)]
         if not specific:
-            return texts[-1:]
+            return [] if specific_only else texts[-1:]
         last = {t: i for i, t in enumerate(specific)}
         return sorted(last, key=last.__getitem__)[-most:]
 

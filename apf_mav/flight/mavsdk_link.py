@@ -69,6 +69,8 @@ EXIT_COMMAND_TIMEOUT_S = 3.0
 READY_TELEMETRY_AGE_S = 2.0
 #: How long a refused command waits for the autopilot to say why (STATUSTEXT), in s.
 REASON_WAIT_S = 0.5
+#: How long a vehicle not armable at the ready timeout is asked why (s), at most.
+WHY_NOT_ARMABLE_S = 3.0
 #: Arming is retried this long (s), every ARM_RETRY_PERIOD_S, while the refusal is a
 #: passing one.
 ARM_RETRY_S = 15.0
@@ -242,9 +244,7 @@ class MavsdkVehicleLink:
                     await asyncio.sleep(2 * POLL_S)
         except TimeoutError:
             if "armable" in missing:  # its own word on why: asked for, not left to chance
-                heard = self.state.texts_heard
                 await self._say_why_not_armable()
-                await self._reason_said(heard)
             # what it said while we waited, else since we connected
             said = self.state.reasons_since(said_before) or self.state.reasons_since(0)
             raise NotReadyError(
@@ -281,9 +281,21 @@ class MavsdkVehicleLink:
     async def _say_why_not_armable(self) -> None:
         """Ask the autopilot to run its pre-arm checks, so that it says (again) which fail:
         PX4 names a failing check when a ground station connects, a text MAVSDK may pass on
-        before anyone listens, and not again while it keeps failing."""
-        with contextlib.suppress(CommandError):
-            await self._command_long("pre-arm checks", MAV_CMD_RUN_PREARM_CHECKS, ())
+        before anyone listens, and not again while it keeps failing. The request is not
+        acknowledged here and a loaded PX4 may answer late, so it is asked again, every
+        :data:`REASON_WAIT_S`, until it names a failed check or :data:`WHY_NOT_ARMABLE_S`
+        has passed."""
+        heard = self.state.texts_heard
+
+        def named() -> bool:
+            return bool(self.state.reasons_since(heard, specific_only=True))
+
+        end = time.monotonic() + WHY_NOT_ARMABLE_S
+        while True:
+            with contextlib.suppress(CommandError):
+                await self._command_long("pre-arm checks", MAV_CMD_RUN_PREARM_CHECKS, ())
+            if await poll_until(named, REASON_WAIT_S) or time.monotonic() >= end:
+                return
 
     async def _command_long(self, what: str, command_id: int, params: Sequence[float]) -> None:
         """A raw COMMAND_LONG to the autopilot, ``params`` as param1.. (the rest 0), through

@@ -395,6 +395,41 @@ async def test_not_ready_says_px4s_reason_given_once_at_connect(
     assert not any(fleet.state(s).flight_time > 0 for s in SIDS)
 
 
+def hear_a_ground_station(fleet: MockFleet, seconds: float = 0.6) -> None:
+    """A ground station's HEARTBEATs to every vehicle for ``seconds``, from its own socket:
+    the vehicles' data link is up before the controller connects (as after the controller
+    of a flight that ended less than COM_DL_LOSS_T ago)."""
+    mav = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
+    beat = mav.heartbeat_encode(
+        mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE
+    ).pack(mav)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            for s in SIDS:
+                sock.sendto(beat, fleet.vehicle(s).address)
+            time.sleep(0.1)
+
+
+@pytest.mark.timeout(60)
+async def test_not_ready_says_px4s_reason_when_it_is_slow_to_say_it(
+    short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
+) -> None:
+    """The CI case: the data link was already up (no text at connect), and a loaded PX4
+    said nothing within half a second of being asked to run its pre-arm checks. It is asked
+    again until it names the check: the one line still carries its reason."""
+    path = short_mission()
+    fleet = fast_fleet(path, config=replace(VehicleConfig.fast(COM_ARMABLE=0), text_latency=1.2))
+    fleet.wait_ready()
+    hear_a_ground_station(fleet, seconds=2.0)  # and what they said then has gone out to it
+    with pytest.raises(FlightError) as info:
+        await run(fleet, path, tmp_path, limits=FlightLimits(ready=2.0))
+    text = str(info.value)
+    assert text.startswith("vehicle leader: not ready within 2 s: no armable"), text
+    assert text.endswith("(PX4: Preflight Fail: Vehicle is in safety configuration)"), text
+    assert not any(fleet.state(s).flight_time > 0 for s in SIDS)
+
+
 @pytest.mark.timeout(60)
 async def test_not_ready_names_what_is_missing(
     short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path

@@ -167,6 +167,19 @@ def test_arming_refused_by_parameter(param: str, value: float, line: str) -> Non
     assert texts(v)[-1] == line
 
 
+def test_a_loaded_px4_says_its_checks_late() -> None:
+    """text_latency: the text is said at once (history) and goes out that much later."""
+    v = Vehicle(1, HOME, config=replace(VehicleConfig.fast(COM_ARMABLE=0), text_latency=0.8))
+    run(v, 0.5)
+    v.statustexts.clear()
+    assert v.command(CMD_RUN_PREARM_CHECKS, (0,) * 7) is Result.ACCEPTED
+    assert texts(v)[-1] == "Preflight Fail: Vehicle is in safety configuration"
+    run(v, 0.7)
+    assert v.statustexts == [], "not out yet"
+    run(v, 0.2)
+    assert v.statustexts == [(2, "Preflight Fail: Vehicle is in safety configuration")]
+
+
 def test_a_ground_station_connecting_hears_the_failing_checks_once() -> None:
     """PX4 v1.16 SITL with COM_ARMABLE=0 said "Vehicle is in safety configuration" when the
     controller connected as a ground station, and not again while it waited to arm."""
