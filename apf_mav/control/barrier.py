@@ -17,10 +17,19 @@ on the lag dynamics v̇ = (c − v) / τ):
 
     c ≤ v + τ (h / τ − v) / (τ + v / a)
 
-which is negative — back off — once h is. Obstacles keep vehicle_radius + OBSTACLE_MARGIN;
-two vehicles keep min_separation + SEPARATION_MARGIN, each taking half of the gap (all of
-it when the other is not commanded). The constraints are met by the least change to the
-setpoints (:func:`~apf_mav.core.projection.project_halfspaces`).
+which is negative — back off — once h is. Obstacles keep vehicle_radius + OBSTACLE_MARGIN.
+Two vehicles keep min_separation + SEPARATION_MARGIN:
+
+- both commanded and following their setpoints alike (one dead time, lag and
+  deceleration): one constraint on their *relative* motion, v and c the pair's approach
+  and their two setpoints' difference, over the whole gap less JOINT_MARGIN, met by
+  moving both setpoints (a column flying at one speed does not close, so it is not
+  slowed);
+- otherwise each commanded one takes the other as standing still, within half of the
+  gap (all of it when the other is not commanded: holding, or another companion's).
+
+The constraints are met by the least change to the setpoints
+(:func:`~apf_mav.core.projection.project_halfspaces`).
 """
 
 from __future__ import annotations
@@ -32,12 +41,14 @@ import numpy as np
 
 from apf_mav.core import geometry
 from apf_mav.core.geometry import FloatArray, IntArray, Obstacles
+from apf_mav.core.jit import as_kernel_array as _c
 from apf_mav.core.jit import kernel
 from apf_mav.core.projection import project_halfspaces
 
 __all__ = [
     "BARRIER_PASSES",
     "DEFAULT_LAG",
+    "JOINT_MARGIN",
     "LATE_TICK_S",
     "OBSTACLE_MARGIN",
     "SEPARATION_MARGIN",
@@ -50,6 +61,9 @@ __all__ = [
 
 OBSTACLE_MARGIN = 0.3
 SEPARATION_MARGIN = 0.3
+#: What a pair flown jointly keeps beyond SEPARATION_MARGIN (m): the relative rule credits
+#: the other's motion, which cost up to 0.13 m of the margin in a crowd crossing at random.
+JOINT_MARGIN = 0.3
 #: Sweeps of the projection over the barrier's constraints.
 BARRIER_PASSES = 4
 #: A barrier constraint short by no more than this (m/s) counts as met.
@@ -167,6 +181,13 @@ class Motion:
             return self
         return replace(self, velocity=self._step(self.velocity, self._effective(0), seconds))
 
+    def response(self) -> IntArray:
+        """(n,) one number per distinct response (dead time, lag, deceleration): vehicles
+        with the same number follow their setpoints alike."""
+        keys = np.column_stack([self.delay, self.tau, self.accel])
+        ids: IntArray = np.unique(keys, axis=0, return_inverse=True)[1].reshape(-1)
+        return ids
+
     def ahead(self) -> tuple[FloatArray, FloatArray]:
         """Each vehicle when a setpoint sent now takes effect (its dead time on): (n, 3)
         displacement from now and (n, 3) velocity then."""
@@ -181,11 +202,6 @@ class Motion:
             self.accel * self.period,
         )  # fmt: skip
         return moved * self.period, velocity
-
-
-def _c(a: np.ndarray, dtype: type = np.float64) -> np.ndarray:
-    """``a`` as the kernels take it: C-contiguous, of ``dtype``."""
-    return np.ascontiguousarray(a, dtype=dtype)
 
 
 @kernel(
@@ -262,37 +278,52 @@ def safety_barrier(
         who.append(pi[near])
         units.append(normal[near])
         gaps.append(dist[near] - keep_o)
+    others: list[IntArray] = [np.full(len(w), -1, dtype=np.intp) for w in who]
     if n > 1:
         keep_s = min_separation + SEPARATION_MARGIN
-        w, u, g = _vehicle_pairs(_c(there), _c(on, np.bool_), keep_s,
-                                 keep_s + 2.0 * stop + REACH_MARGIN)  # fmt: skip
+        w, o, u, g = _vehicle_pairs(_c(there), _c(on, np.bool_), _c(motion.response(), np.intp),
+                                    keep_s, keep_s + 2.0 * stop + REACH_MARGIN)  # fmt: skip
         who.append(w)
+        others.append(o)
         units.append(u)
         gaps.append(g)
     rows = np.concatenate(who) if who else np.zeros(0, dtype=np.intp)
     if len(rows) == 0:
         return v
+    other = np.concatenate(others)
     normal, gap = np.concatenate(units), np.concatenate(gaps)
-    approach = -np.einsum("ij,ij->i", ahead[rows], normal)
+    # the approach along each normal: of the vehicle, or of the pair (the other's velocity
+    # subtracted) for a joint constraint
+    relative = ahead[rows] - np.where((other >= 0)[:, None], ahead[other], 0.0)
+    approach = -np.einsum("ij,ij->i", relative, normal)
     # A late tick holds the setpoint longer: the gap that travel may take is not there.
     gap = gap - np.maximum(approach, 0.0) * TICK_LATENESS_S
     bound = approach_bound(gap, approach, motion.tau[rows], motion.accel[rows])
     return project_halfspaces(
-        v, rows, normal, -bound, passes=BARRIER_PASSES, tolerance=BARRIER_TOLERANCE
-    )
+        v, rows, normal, -bound, passes=BARRIER_PASSES, tolerance=BARRIER_TOLERANCE,
+        others=other,
+    )  # fmt: skip
 
 
 @kernel(
-    "Tuple((intp[::1], float64[:, ::1], float64[::1]))"
-    "(float64[:, ::1], boolean[::1], float64, float64)"
+    "Tuple((intp[::1], intp[::1], float64[:, ::1], float64[::1]))"
+    "(float64[:, ::1], boolean[::1], intp[::1], float64, float64)"
 )
 def _vehicle_pairs(
-    there: FloatArray, on: np.ndarray, keep: float, reach: float
-) -> tuple[IntArray, FloatArray, FloatArray]:  # fmt: skip
-    """The constraints between the vehicles at ``there`` (n, 3) closer than ``reach``:
-    for each pair (i < k, in row order) one on i if ``on[i]``, then, after every pair's
-    first, one on k if ``on[k]``: the vehicle, its unit normal away from the other, and
-    its share of the gap beyond ``keep`` (half when both are commanded, else all)."""
+    there: FloatArray, on: np.ndarray, response: IntArray, keep: float, reach: float
+) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:  # fmt: skip
+    """The constraints between the vehicles at ``there`` (n, 3) closer than ``reach``, for
+    each pair (i < k, in row order):
+
+    - both commanded, with one ``response`` (the same lag): one joint constraint on their
+      relative motion, on i with k as the other, the normal away from k and all of the gap
+      beyond ``keep`` + :data:`JOINT_MARGIN` (the two are moved together);
+    - else one on i if ``on[i]``, then, after every pair's first, one on k if ``on[k]``:
+      the other taken as standing still, each with half the gap when both are commanded
+      (all of it when the other is not).
+
+    Returns per constraint the vehicle, the other (−1: none), the unit normal away from
+    the other and the gap."""
     n = len(there)
     first = np.empty(n * (n - 1) // 2, dtype=np.intp)
     second = np.empty_like(first)
@@ -307,10 +338,14 @@ def _vehicle_pairs(
             if d < reach:
                 first[p], second[p], dist[p] = i, k, d
                 p += 1
+    joint = np.empty(p, dtype=np.bool_)
     count = 0
     for q in range(p):
-        count += int(on[first[q]]) + int(on[second[q]])
+        i, k = first[q], second[q]
+        joint[q] = on[i] and on[k] and response[i] == response[k]
+        count += 1 if joint[q] else int(on[i]) + int(on[k])
     who = np.empty(count, dtype=np.intp)
+    other = np.full(count, -1, dtype=np.intp)
     normal = np.empty((count, 3))
     gap = np.empty(count)
     c = 0
@@ -318,15 +353,19 @@ def _vehicle_pairs(
         sign = 1.0 if side == 0 else -1.0
         for q in range(p):
             i, k = first[q], second[q]
+            if joint[q] and side == 1:
+                continue
             me = i if side == 0 else k
             if not on[me]:
                 continue
             share = 0.5 if on[i] and on[k] else 1.0
             inv = sign / max(dist[q], SAME_POINT)
             who[c] = me
+            if joint[q]:
+                other[c] = k
             normal[c, 0] = (there[i, 0] - there[k, 0]) * inv
             normal[c, 1] = (there[i, 1] - there[k, 1]) * inv
             normal[c, 2] = (there[i, 2] - there[k, 2]) * inv
-            gap[c] = share * (dist[q] - keep)
+            gap[c] = dist[q] - keep - JOINT_MARGIN if joint[q] else share * (dist[q] - keep)
             c += 1
-    return who, normal, gap
+    return who, other, normal, gap

@@ -19,8 +19,9 @@ from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
 import numba
+import numpy as np
 
-__all__ = ["kernel"]
+__all__ = ["as_kernel_array", "kernel"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -33,3 +34,9 @@ def kernel(signature: str) -> Callable[[F], F]:
         return cast(F, numba.njit(signature, cache=True, nogil=False, boundscheck=False)(fn))
 
     return wrap
+
+
+def as_kernel_array(a: Any, dtype: type = np.float64) -> np.ndarray:
+    """``a`` as a kernel's signature takes it: a C-contiguous array of ``dtype`` (a view of
+    ``a`` where it already is one)."""
+    return np.ascontiguousarray(a, dtype=dtype)

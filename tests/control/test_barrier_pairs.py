@@ -1,13 +1,16 @@
-"""The separation barrier between vehicles, closed loop: each keeps its stopping distance
-within half the gap as if the other stood still, so min_separation holds when the one
-ahead brakes hard, when two meet head-on, when the one ahead is stopped by a cylinder, and
-in a crowd crossing at random.
+"""The separation barrier between vehicles, closed loop. Two commanded vehicles that follow
+their setpoints alike are held jointly, on their relative motion, with JOINT_MARGIN more
+room; any other pair as before, each keeping its stopping distance within half the gap as
+if the other stood still. min_separation holds when the one ahead brakes hard, when two meet
+head-on, when the one ahead is stopped by a cylinder, and in a crowd crossing at random; a
+column at one speed is not slowed.
 
-A reciprocal rule (the barrier of the pair's relative motion, its budget split between
-the two) let a column fly at one speed unslowed and halved the mock flight's formation
-error, but in the crowd crossing below it brought two vehicles with PX4's lag to 0.65 m:
-a vehicle pushed by one neighbour and held by another gets constraints no setpoint meets.
-The crowd test is what rejected it."""
+An earlier reciprocal rule split each pair's budget between the two in advance, and in the
+crowd crossing below brought two vehicles with PX4's lag to 0.65 m: a vehicle pushed by
+one neighbour and held by another got constraints no setpoint met. The joint constraint
+moves both vehicles of the pair in one projection instead, so there is always a setpoint
+that meets them; what its credit for the other's motion costs in the crowd (0.13 m at
+worst, seeds 0–39) is what JOINT_MARGIN pays for."""
 
 from __future__ import annotations
 
@@ -16,7 +19,13 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from apf_mav.control.barrier import SEPARATION_MARGIN, Lag, Motion, safety_barrier
+from apf_mav.control.barrier import (
+    JOINT_MARGIN,
+    SEPARATION_MARGIN,
+    Lag,
+    Motion,
+    safety_barrier,
+)
 from apf_mav.core.geometry import FloatArray, Obstacles
 from tests.control.airframes import COPTER, MOCK, PX4, Cylinder
 
@@ -104,16 +113,42 @@ def test_the_one_ahead_stopping_dead_does_not_bring_the_one_behind_in(
 
 @pytest.mark.timeout(30)
 @pytest.mark.parametrize("lag", list(LAGS.values()), ids=list(LAGS))
+def test_a_column_at_one_speed_is_not_slowed(lag: Lag) -> None:
+    """Both asked for 5 m/s in a column 3 m apart: the one behind keeps the pace, since
+    the pair does not close (standing-still halves had it fly 57–72 % as far)."""
+    def along(t: float, x: FloatArray) -> FloatArray:
+        return np.tile([5.0, 0.0, 0.0], (2, 1))
+
+    least, path = _fly([lag, lag], _column(3.0), along, 10.0)
+    assert path[1] == pytest.approx(path[0], rel=0.01), path
+    assert path[0] > 40.0 and least[0, 1] >= 3.0 - 0.01, (path, least[0, 1])
+
+
+@pytest.mark.timeout(30)
+def test_unlike_airframes_are_held_apart_as_standing_still() -> None:
+    """A mock vehicle ahead of an ArduCopter (different dead times): no joint rule, so the
+    one behind keeps its own stopping distance within half the gap and falls back."""
+    def along(t: float, x: FloatArray) -> FloatArray:
+        return np.tile([5.0, 0.0, 0.0], (2, 1))
+
+    least, path = _fly([MOCK, COPTER], _column(3.0), along, 10.0)
+    assert path[1] < 0.8 * path[0], path
+    assert least[0, 1] >= 3.0 - 0.01
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("lag", list(LAGS.values()), ids=list(LAGS))
 def test_head_on_both_stop_at_the_keep_out_distance(lag: Lag) -> None:
     """Face to face 20 m apart, each asked for 5 m/s at the other: they stop at
-    min_separation + SEPARATION_MARGIN, within centimetres."""
+    min_separation + SEPARATION_MARGIN + JOINT_MARGIN (a pair flown jointly), within
+    centimetres."""
     start = np.array([[0.0, 0.0, 5.0], [20.0, 0.0, 5.0]])
 
     def at_each_other(t: float, x: FloatArray) -> FloatArray:
         return np.array([[5.0, 0.0, 0.0], [-5.0, 0.0, 0.0]])
 
     least, _ = _fly([lag, lag], start, at_each_other, 10.0)
-    keep = MIN_SEPARATION + SEPARATION_MARGIN
+    keep = MIN_SEPARATION + SEPARATION_MARGIN + JOINT_MARGIN
     assert keep - 0.05 < least[0, 1] < keep + 0.2, least[0, 1]
 
 
@@ -145,11 +180,13 @@ def test_a_vehicle_not_commanded_is_kept_off_as_if_standing_still() -> None:
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("seed", [6, 21, 23])
-def test_a_crowd_crossing_at_random_keeps_min_separation(seed: int) -> None:
-    """Ten vehicles with PX4's lag, scattered over 30 m × 30 m, each asked for 5 m/s
-    straight at another one's start: paths cross everywhere at once, and nobody comes
-    within the keep-out distance (these seeds took a reciprocal rule to 0.65–1.34 m)."""
+@pytest.mark.parametrize("lag", list(LAGS.values()), ids=list(LAGS))
+@pytest.mark.parametrize("seed", [6, 21, 23, 8, 28, 39])
+def test_a_crowd_crossing_at_random_keeps_min_separation(seed: int, lag: Lag) -> None:
+    """Ten vehicles alike, scattered over 30 m × 30 m, each asked for 5 m/s straight at
+    another one's start: paths cross everywhere at once, and nobody comes within the
+    keep-out distance (seeds 6, 21 and 23 took the split reciprocal rule to 0.65–1.34 m;
+    8, 28 and 39 took the joint rule without JOINT_MARGIN to 1.67–1.75 m)."""
     rng = np.random.default_rng(seed)
     n = 10
     start = np.column_stack([rng.uniform(-15.0, 15.0, (n, 2)), np.full(n, 5.0)])
@@ -161,6 +198,6 @@ def test_a_crowd_crossing_at_random_keeps_min_separation(seed: int) -> None:
         out: FloatArray = d / np.maximum(r, 1e-9) * np.minimum(5.0, r)
         return out
 
-    least, path = _fly([PX4] * n, start, crossing, 15.0)
+    least, path = _fly([lag] * n, start, crossing, 15.0)
     assert least.min() >= MIN_SEPARATION + SEPARATION_MARGIN - 0.05, least.min()
     assert path.sum() > 5.0 * n  # they flew

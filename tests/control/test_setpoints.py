@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from apf_mav.control.barrier import (
+    JOINT_MARGIN,
     LATE_TICK_S,
     TICK_LATENESS_S,
     Lag,
@@ -68,15 +69,15 @@ def test_min_altitude_and_geofence_on_every_command() -> None:
 @pytest.mark.timeout(10)
 def test_barrier_backs_off_inside_the_keep_out_and_lets_the_rest_be() -> None:
     """At rest: 0.4 m from the cylinder (keep 0.5) the setpoint turns outward at
-    0.1 m / τ; two vehicles 1.5 m apart (keep 1.8) each back off by half of that gap; a
-    vehicle far from everything keeps its setpoint."""
+    0.1 m / τ; two vehicles 1.5 m apart (keep 1.8, 2.1 flown jointly) each back off by
+    half of that gap; a vehicle far from everything keeps its setpoint."""
     obs = Obstacles.from_specs([Cylinder()])
     pos = np.array([[-1.4, 0.0, 5.0], [-1.4, 5.0, 5.0], [-1.4, 6.5, 5.0], [30.0, 30.0, 5.0]])
     v = np.array([[3.0, 0, 0], [0, 3.0, 0], [0, -3.0, 0], [1.0, 2.0, 0.5]])
     lag = Lag(0.0, 0.5, 3.0)
     out = safety_barrier(v, pos, obs, 0.2, 1.5, Motion.start([lag] * 4, 0.05))
     assert out[0, 0] == pytest.approx(-0.1 / lag.tau)
-    half = 0.5 * 0.3 / lag.tau
+    half = 0.5 * (0.3 + JOINT_MARGIN) / lag.tau
     assert out[1, 1] == pytest.approx(-half) and out[2, 1] == pytest.approx(half)
     assert out[3] == pytest.approx(v[3])
 

@@ -9,18 +9,29 @@ from apf_mav.core.projection import project_halfspaces
 
 
 def sequential(
-    v: np.ndarray, rows: np.ndarray, normals: np.ndarray, least: np.ndarray, passes: int
+    v: np.ndarray,
+    rows: np.ndarray,
+    normals: np.ndarray,
+    least: np.ndarray,
+    passes: int,
+    others: np.ndarray | None = None,
 ) -> np.ndarray:
     """The rule as written down: sweeps over every constraint in order, each met against
-    the vector as the earlier ones left it, until a sweep changes nothing."""
+    the vectors as the earlier ones left them, until a sweep changes nothing; one on a
+    difference (``others[r]`` ≥ 0) moves each of its two vectors half the way."""
     out: np.ndarray = v.astype(float).copy()
+    other = np.full(len(rows), -1) if others is None else others
     for _ in range(passes):
         changed = False
         for r in range(len(rows)):
-            i = rows[r]
-            dot = float(out[i] @ normals[r])
+            i, o = rows[r], other[r]
+            dot = float((out[i] - (out[o] if o >= 0 else 0.0)) @ normals[r])
             if dot < least[r] - 1e-9:
-                out[i] += (least[r] - dot) * normals[r]
+                if o < 0:
+                    out[i] += (least[r] - dot) * normals[r]
+                else:
+                    out[i] += 0.5 * (least[r] - dot) * normals[r]
+                    out[o] -= 0.5 * (least[r] - dot) * normals[r]
                 changed = True
         if not changed:
             break
@@ -43,6 +54,33 @@ def test_the_compiled_sweep_is_the_sequential_one(seed: int) -> None:
         normals, least = unit(rng, c), rng.normal(size=c)
         got = project_halfspaces(v, rows, normals, least, passes=4, tolerance=1e-9)
         np.testing.assert_allclose(got, sequential(v, rows, normals, least, 4), atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_constraints_on_pairs_are_swept_as_written_down(seed: int) -> None:
+    """Constraints on one vector and on the difference of two, mixed in any order: the
+    compiled sweep (which skips the vectors it can) is the sequential one."""
+    rng = np.random.default_rng(100 + seed)
+    for _ in range(40):
+        n, c = int(rng.integers(2, 30)), int(rng.integers(0, 200))
+        v = rng.normal(size=(n, 3))
+        rows = rng.integers(0, n, c)
+        others = np.where(rng.random(c) < 0.5, (rows + rng.integers(1, n, c)) % n, -1)
+        normals, least = unit(rng, c), rng.normal(size=c)
+        got = project_halfspaces(v, rows, normals, least, passes=6, tolerance=1e-9,
+                                 others=others)  # fmt: skip
+        want = sequential(v, rows, normals, least, 6, others)
+        np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_a_pair_is_met_by_the_least_change_to_both() -> None:
+    """Two vectors closing at 4 along x, asked to close at no more than 1: each gives up
+    half of the 3, the third vector is left alone."""
+    v = np.array([[2.0, 1.0, 0.0], [-2.0, 0.0, 0.0], [5.0, 5.0, 5.0]])
+    normal = np.array([[-1.0, 0.0, 0.0]])  # (v0 − v1)·(−x) ≥ −1
+    got = project_halfspaces(v, np.array([0]), normal, np.array([-1.0]), passes=4,
+                             tolerance=0, others=np.array([1]))  # fmt: skip
+    np.testing.assert_allclose(got, [[0.5, 1.0, 0.0], [-0.5, 0.0, 0.0], [5.0, 5.0, 5.0]])
 
 
 def test_the_inputs_are_taken_as_they_come() -> None:
