@@ -20,13 +20,16 @@ on the lag dynamics v̇ = (c − v) / τ):
 which is negative — back off — once h is. Obstacles keep vehicle_radius + OBSTACLE_MARGIN.
 Two vehicles keep min_separation + SEPARATION_MARGIN:
 
-- both commanded and following their setpoints alike (one dead time, lag and
-  deceleration): one constraint on their *relative* motion, v and c the pair's approach
-  and their two setpoints' difference, over the whole gap less JOINT_MARGIN, met by
-  moving both setpoints (a column flying at one speed does not close, so it is not
-  slowed);
+- both commanded, their setpoints sent by this process, and following them alike (one
+  dead time, lag and deceleration): one constraint on their *relative* motion, v and c
+  the pair's approach and their two setpoints' difference, over the whole gap less
+  JOINT_MARGIN, met by moving both setpoints (a column flying at one speed does not
+  close, so it is not slowed);
 - otherwise each commanded one takes the other as standing still, within half of the
-  gap (all of it when the other is not commanded: holding, or another companion's).
+  gap (all of it when the other is not commanded: holding). A peer that another
+  companion commands (``fly --vehicle``) is never held jointly: the two halves of a joint
+  correction are computed from two views the radio has made differ, so they need not add
+  up.
 
 The constraints are met by the least change to the setpoints
 (:func:`~apf_mav.core.projection.project_halfspaces`).
@@ -116,6 +119,8 @@ class Motion:
     delay : (n,) each vehicle's dead time in ticks
     tau, accel : (n,) s, m/s²
     period : s, one tick
+    sent_here : (n,) whether this process sends the vehicle's setpoints (not: a peer that
+        another companion commands); only two such vehicles can be held jointly
     """
 
     velocity: FloatArray
@@ -124,11 +129,14 @@ class Motion:
     tau: FloatArray
     accel: FloatArray
     period: float
+    sent_here: np.ndarray
 
     @classmethod
-    def start(cls, lags: Sequence[Lag], period: float) -> Motion:
+    def start(
+        cls, lags: Sequence[Lag], period: float, sent_here: Sequence[bool] | None = None
+    ) -> Motion:
         """Vehicles at rest with nothing sent yet, following setpoints as ``lags`` say, one
-        setpoint every ``period`` s."""
+        setpoint every ``period`` s; ``sent_here`` (all if not given) as the attribute."""
         n = len(lags)
         delay = np.array([round(g.dead_time / period) for g in lags], dtype=np.intp)
         k = int(delay.max(initial=0)) + 1
@@ -139,6 +147,7 @@ class Motion:
             tau=np.array([g.tau for g in lags], dtype=float),
             accel=np.array([g.accel for g in lags], dtype=float),
             period=period,
+            sent_here=np.ones(n, dtype=bool) if sent_here is None else np.array(sent_here, bool),
         )
 
     def _step(
@@ -162,16 +171,8 @@ class Motion:
     def sent(self, setpoints: FloatArray) -> Motion:
         """The model one tick later, ``setpoints`` (n, 3) having been sent now."""
         pending = np.concatenate([self.pending[1:], setpoints[None]], axis=0)
-        after = Motion(pending=pending, velocity=self.velocity, delay=self.delay,
-                       tau=self.tau, accel=self.accel, period=self.period)  # fmt: skip
-        return Motion(
-            velocity=after._step(self.velocity, after._effective(0)),
-            pending=pending,
-            delay=self.delay,
-            tau=self.tau,
-            accel=self.accel,
-            period=self.period,
-        )
+        after = replace(self, pending=pending)
+        return replace(after, velocity=after._step(self.velocity, after._effective(0)))
 
     def later(self, seconds: float) -> Motion:
         """The model ``seconds`` further on with nothing new sent: a late tick, whose wait
@@ -183,10 +184,11 @@ class Motion:
 
     def response(self) -> IntArray:
         """(n,) one number per distinct response (dead time, lag, deceleration): vehicles
-        with the same number follow their setpoints alike."""
+        with the same number follow setpoints alike, sent by this process (a vehicle not
+        :attr:`sent_here` has a number of its own, −1 − its index)."""
         keys = np.column_stack([self.delay, self.tau, self.accel])
         ids: IntArray = np.unique(keys, axis=0, return_inverse=True)[1].reshape(-1)
-        return ids
+        return np.where(self.sent_here, ids, -1 - np.arange(len(ids)))
 
     def ahead(self) -> tuple[FloatArray, FloatArray]:
         """Each vehicle when a setpoint sent now takes effect (its dead time on): (n, 3)

@@ -194,9 +194,10 @@ class SetpointLaw:
             lags=lags,
         )
 
-    def start_motion(self, period: float) -> Motion:
-        """The barrier's model with every vehicle at rest, one setpoint every ``period`` s."""
-        return Motion.start(self.lags, period)
+    def start_motion(self, period: float, sent_here: Sequence[bool] | None = None) -> Motion:
+        """The barrier's model with every vehicle at rest, one setpoint every ``period`` s;
+        ``sent_here``: the vehicles whose setpoints this process sends (all if not given)."""
+        return Motion.start(self.lags, period, sent_here)
 
     def formation_errors(self, positions: FloatArray) -> FloatArray:
         """(n,) each follower's distance to its slot (the leader's: 0)."""

@@ -159,6 +159,9 @@ class VehicleLink(Protocol):
     setpoints_sent: int
     #: seconds spent in this link's telemetry callbacks (parsing, state, recording)
     telemetry_s: float
+    flies_itself: bool
+    """Another process commands the vehicle (a peer's companion): its setpoints are
+    computed here but not sent, so the barrier does not hold it jointly with ours."""
 
     async def wait_ready(self, within: float) -> None: ...
     async def set_params(self, params: Sequence[Param]) -> None: ...

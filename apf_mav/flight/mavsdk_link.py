@@ -129,6 +129,7 @@ class MavsdkVehicleLink:
         self.offboard_started = False
         self.setpoints_sent = 0
         self.telemetry_s = 0.0
+        self.flies_itself = False
         self.last_setpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._subs: list[Any] = []
         for name_ in RECORDED:

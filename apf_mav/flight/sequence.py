@@ -154,7 +154,8 @@ class Flight:
         self._origin = mission.origin
         self.planner = Planner.from_mission(mission)
         self.law = SetpointLaw.for_mission(mission)
-        self.motion = self.law.start_motion(self.period)
+        self.sent_here = [not link.flies_itself for link in self.links]
+        self.motion = self.law.start_motion(self.period, self.sent_here)
         self._sent_at: float | None = None  # when the last tick's setpoints went out
         self._late = 0.0  # how late (s) this tick was, as the barrier's model was told
         self.obstacles: Obstacles = self.law.obstacles
@@ -426,7 +427,7 @@ class Flight:
         self.law = SetpointLaw.for_mission(
             self.mission, [link.autopilot.lag for link in self.links]
         )
-        self.motion = self.law.start_motion(self.period)
+        self.motion = self.law.start_motion(self.period, self.sent_here)
         pos, _, _ = self.positions()
         for i in range(self.n):
             for k in range(i):

@@ -78,6 +78,7 @@ class PeerLink:
         self.autopilot: Autopilot = PeerAutopilot(lag)
         self.setpoints_sent = 0
         self.telemetry_s = 0.0  # peers come over the bus, not through MAVSDK callbacks
+        self.flies_itself = True
         self.barrier_s = barrier_s
         self.link_timeout_s = link_timeout_s
 

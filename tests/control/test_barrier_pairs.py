@@ -44,6 +44,7 @@ def _fly(
     seconds: float,
     obstacles: Obstacles | None = None,
     active: np.ndarray | None = None,
+    sent_here: list[bool] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Vehicles with the ``lags`` response (dead time, first-order lag, acceleration limit,
     simulated at 100 Hz, the barrier planning with the same lags at 20 Hz); the least
@@ -54,7 +55,7 @@ def _fly(
     x = np.array(start, dtype=float)
     v = np.zeros((n, 3))
     queues: list[list[FloatArray]] = [[] for _ in range(n)]
-    motion = Motion.start(lags, period)
+    motion = Motion.start(lags, period, sent_here)
     cmd = np.zeros((n, 3))
     least = np.full((n, n), np.inf)
     path = np.zeros(n)
@@ -132,6 +133,19 @@ def test_unlike_airframes_are_held_apart_as_standing_still() -> None:
         return np.tile([5.0, 0.0, 0.0], (2, 1))
 
     least, path = _fly([MOCK, COPTER], _column(3.0), along, 10.0)
+    assert path[1] < 0.8 * path[0], path
+    assert least[0, 1] >= 3.0 - 0.01
+
+
+@pytest.mark.timeout(30)
+def test_a_peer_another_companion_commands_is_not_held_jointly() -> None:
+    """The column again, the one ahead commanded by another companion (its setpoints
+    computed here, not sent): the one behind keeps its stopping distance within half the
+    gap and falls back, as with unlike airframes."""
+    def along(t: float, x: FloatArray) -> FloatArray:
+        return np.tile([5.0, 0.0, 0.0], (2, 1))
+
+    least, path = _fly([PX4, PX4], _column(3.0), along, 10.0, sent_here=[False, True])
     assert path[1] < 0.8 * path[0], path
     assert least[0, 1] >= 3.0 - 0.01
 

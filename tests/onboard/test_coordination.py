@@ -37,6 +37,7 @@ class OwnLink:
         self.state = VehicleState(system_id)
         self.autopilot = PX4
         self.setpoints_sent = 0
+        self.flies_itself = False
 
     def at(self, enu: np.ndarray, *, landed_state: int = 2, armed: bool = True) -> None:
         import pymap3d
