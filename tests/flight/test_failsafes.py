@@ -379,23 +379,7 @@ async def test_takeoff_timeout_lands_the_vehicles_already_up(
     assert_landed(fleet)
 
 
-@pytest.mark.timeout(60)
-async def test_not_ready_says_px4s_reason_given_once_at_connect(
-    short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
-) -> None:
-    """PX4 names a failing check when a ground station connects and not again while it
-    fails (as SITL did with COM_ARMABLE=0): the one line still carries its reason."""
-    path = short_mission()
-    fleet = fast_fleet(path, config=VehicleConfig.fast(COM_ARMABLE=0))
-    with pytest.raises(FlightError) as info:
-        await run(fleet, path, tmp_path, limits=FlightLimits(ready=2.0))
-    text = str(info.value)
-    assert text.startswith("vehicle leader: not ready within 2 s: no armable"), text
-    assert text.endswith("(PX4: Preflight Fail: Vehicle is in safety configuration)"), text
-    assert not any(fleet.state(s).flight_time > 0 for s in SIDS)
-
-
-def hear_a_ground_station(fleet: MockFleet, seconds: float = 0.6) -> None:
+def hear_a_ground_station(fleet: MockFleet, seconds: float) -> None:
     """A ground station's HEARTBEATs to every vehicle for ``seconds``, from its own socket:
     the vehicles' data link is up before the controller connects (as after the controller
     of a flight that ended less than COM_DL_LOSS_T ago)."""
@@ -412,16 +396,25 @@ def hear_a_ground_station(fleet: MockFleet, seconds: float = 0.6) -> None:
 
 
 @pytest.mark.timeout(60)
-async def test_not_ready_says_px4s_reason_when_it_is_slow_to_say_it(
-    short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
+@pytest.mark.parametrize("case", ["given_once_at_connect", "slow_to_say_it_link_already_up"])
+async def test_not_ready_says_px4s_reason(
+    case: str, short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
 ) -> None:
-    """The CI case: the data link was already up (no text at connect), and a loaded PX4
-    said nothing within half a second of being asked to run its pre-arm checks. It is asked
-    again until it names the check: the one line still carries its reason."""
+    """The one line carries PX4's reason (COM_ARMABLE=0):
+
+    - PX4 names a failing check when a ground station connects, and not again while it
+      fails (as SITL did);
+    - the CI case: the data link was already up (no text at connect), and a loaded PX4
+      said nothing within half a second of being asked to run its pre-arm checks: it is
+      asked again until it names the check."""
     path = short_mission()
-    fleet = fast_fleet(path, config=replace(VehicleConfig.fast(COM_ARMABLE=0), text_latency=1.2))
-    fleet.wait_ready()
-    hear_a_ground_station(fleet, seconds=2.0)  # and what they said then has gone out to it
+    config = VehicleConfig.fast(COM_ARMABLE=0)
+    if case == "slow_to_say_it_link_already_up":
+        config = replace(config, text_latency=1.2)
+    fleet = fast_fleet(path, config=config)
+    if case == "slow_to_say_it_link_already_up":
+        fleet.wait_ready()
+        hear_a_ground_station(fleet, seconds=2.0)  # what they said then has gone out to it
     with pytest.raises(FlightError) as info:
         await run(fleet, path, tmp_path, limits=FlightLimits(ready=2.0))
     text = str(info.value)
