@@ -119,8 +119,10 @@ class Motion:
     delay : (n,) each vehicle's dead time in ticks
     tau, accel : (n,) s, m/s²
     period : s, one tick
-    sent_here : (n,) whether this process sends the vehicle's setpoints (not: a peer that
-        another companion commands); only two such vehicles can be held jointly
+    response : (n,) one number per distinct response (dead time, lag, deceleration):
+        vehicles with the same number follow setpoints alike, sent by this process, and
+        only two such can be held jointly (a vehicle whose setpoints another companion
+        sends has a number of its own, −1 − its index)
     """
 
     velocity: FloatArray
@@ -129,25 +131,30 @@ class Motion:
     tau: FloatArray
     accel: FloatArray
     period: float
-    sent_here: np.ndarray
+    response: IntArray
 
     @classmethod
     def start(
         cls, lags: Sequence[Lag], period: float, sent_here: Sequence[bool] | None = None
     ) -> Motion:
         """Vehicles at rest with nothing sent yet, following setpoints as ``lags`` say, one
-        setpoint every ``period`` s; ``sent_here`` (all if not given) as the attribute."""
+        setpoint every ``period`` s; ``sent_here`` (all if not given): the vehicles whose
+        setpoints this process sends."""
         n = len(lags)
         delay = np.array([round(g.dead_time / period) for g in lags], dtype=np.intp)
         k = int(delay.max(initial=0)) + 1
+        tau = np.array([g.tau for g in lags], dtype=float)
+        accel = np.array([g.accel for g in lags], dtype=float)
+        alike = np.unique(np.column_stack([delay, tau, accel]), axis=0, return_inverse=True)[1]
+        here = np.ones(n, dtype=bool) if sent_here is None else np.array(sent_here, dtype=bool)
         return cls(
             velocity=np.zeros((n, 3)),
             pending=np.zeros((k, n, 3)),
             delay=delay,
-            tau=np.array([g.tau for g in lags], dtype=float),
-            accel=np.array([g.accel for g in lags], dtype=float),
+            tau=tau,
+            accel=accel,
             period=period,
-            sent_here=np.ones(n, dtype=bool) if sent_here is None else np.array(sent_here, bool),
+            response=np.where(here, alike.reshape(-1), -1 - np.arange(n)).astype(np.intp),
         )
 
     def _step(
@@ -181,14 +188,6 @@ class Motion:
         if seconds <= 0.0:
             return self
         return replace(self, velocity=self._step(self.velocity, self._effective(0), seconds))
-
-    def response(self) -> IntArray:
-        """(n,) one number per distinct response (dead time, lag, deceleration): vehicles
-        with the same number follow setpoints alike, sent by this process (a vehicle not
-        :attr:`sent_here` has a number of its own, −1 − its index)."""
-        keys = np.column_stack([self.delay, self.tau, self.accel])
-        ids: IntArray = np.unique(keys, axis=0, return_inverse=True)[1].reshape(-1)
-        return np.where(self.sent_here, ids, -1 - np.arange(len(ids)))
 
     def ahead(self) -> tuple[FloatArray, FloatArray]:
         """Each vehicle when a setpoint sent now takes effect (its dead time on): (n, 3)
@@ -283,7 +282,7 @@ def safety_barrier(
     others: list[IntArray] = [np.full(len(w), -1, dtype=np.intp) for w in who]
     if n > 1:
         keep_s = min_separation + SEPARATION_MARGIN
-        w, o, u, g = _vehicle_pairs(_c(there), _c(on, np.bool_), _c(motion.response(), np.intp),
+        w, o, u, g = _vehicle_pairs(_c(there), _c(on, np.bool_), motion.response,
                                     keep_s, keep_s + 2.0 * stop + REACH_MARGIN)  # fmt: skip
         who.append(w)
         others.append(o)
