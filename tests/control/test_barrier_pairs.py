@@ -82,6 +82,11 @@ def _fly(
     return least, path
 
 
+def _along(t: float, x: FloatArray) -> FloatArray:
+    """Both vehicles asked for 5 m/s east, all the time."""
+    return np.tile([5.0, 0.0, 0.0], (2, 1))
+
+
 def _column(spacing: float) -> FloatArray:
     """Two vehicles in a column along east, ``spacing`` m apart, the first one ahead."""
     return np.array([[spacing, 0.0, 5.0], [0.0, 0.0, 5.0]])
@@ -117,35 +122,25 @@ def test_the_one_ahead_stopping_dead_does_not_bring_the_one_behind_in(
 def test_a_column_at_one_speed_is_not_slowed(lag: Lag) -> None:
     """Both asked for 5 m/s in a column 3 m apart: the one behind keeps the pace, since
     the pair does not close (standing-still halves had it fly 57–72 % as far)."""
-    def along(t: float, x: FloatArray) -> FloatArray:
-        return np.tile([5.0, 0.0, 0.0], (2, 1))
-
-    least, path = _fly([lag, lag], _column(3.0), along, 10.0)
+    least, path = _fly([lag, lag], _column(3.0), _along, 10.0)
     assert path[1] == pytest.approx(path[0], rel=0.01), path
     assert path[0] > 40.0 and least[0, 1] >= 3.0 - 0.01, (path, least[0, 1])
 
 
 @pytest.mark.timeout(30)
-def test_unlike_airframes_are_held_apart_as_standing_still() -> None:
-    """A mock vehicle ahead of an ArduCopter (different dead times): no joint rule, so the
-    one behind keeps its own stopping distance within half the gap and falls back."""
-    def along(t: float, x: FloatArray) -> FloatArray:
-        return np.tile([5.0, 0.0, 0.0], (2, 1))
-
-    least, path = _fly([MOCK, COPTER], _column(3.0), along, 10.0)
-    assert path[1] < 0.8 * path[0], path
-    assert least[0, 1] >= 3.0 - 0.01
-
-
-@pytest.mark.timeout(30)
-def test_a_peer_another_companion_commands_is_not_held_jointly() -> None:
-    """The column again, the one ahead commanded by another companion (its setpoints
-    computed here, not sent): the one behind keeps its stopping distance within half the
-    gap and falls back, as with unlike airframes."""
-    def along(t: float, x: FloatArray) -> FloatArray:
-        return np.tile([5.0, 0.0, 0.0], (2, 1))
-
-    least, path = _fly([PX4, PX4], _column(3.0), along, 10.0, sent_here=[False, True])
+@pytest.mark.parametrize(
+    "lags,sent_here",
+    [([MOCK, COPTER], None), ([PX4, PX4], [False, True])],
+    ids=["unlike-airframes", "the-one-ahead-another-companions"],
+)
+def test_a_column_not_held_jointly_falls_back(
+    lags: list[Lag], sent_here: list[bool] | None
+) -> None:
+    """The column again, its pair not held jointly: a mock vehicle ahead of an ArduCopter
+    (different dead times), or the one ahead commanded by another companion (its setpoints
+    computed here, not sent). The one behind keeps its own stopping distance within half
+    the gap and falls back."""
+    least, path = _fly(lags, _column(3.0), _along, 10.0, sent_here=sent_here)
     assert path[1] < 0.8 * path[0], path
     assert least[0, 1] >= 3.0 - 0.01
 
@@ -173,11 +168,8 @@ def test_a_cylinder_stopping_the_one_ahead_keeps_both_margins(lag: Lag) -> None:
     ahead stops at the cylinder's keep-out, the one behind at the pair's."""
     obstacles = Obstacles.from_specs([Cylinder()])
 
-    def onward(t: float, x: FloatArray) -> FloatArray:
-        return np.tile([5.0, 0.0, 0.0], (2, 1))
-
     start = _column(3.0) - np.array([40.0, 0.0, 0.0])
-    least, _ = _fly([lag, lag], start, onward, 14.0, obstacles)
+    least, _ = _fly([lag, lag], start, _along, 14.0, obstacles)
     assert least[0, 1] >= MIN_SEPARATION + SEPARATION_MARGIN - 0.1, least[0, 1]
 
 
@@ -185,11 +177,8 @@ def test_a_cylinder_stopping_the_one_ahead_keeps_both_margins(lag: Lag) -> None:
 def test_a_vehicle_not_commanded_is_kept_off_as_if_standing_still() -> None:
     """The one ahead is not commanded (holding, another companion's): the one behind, at
     5 m/s, keeps all of the gap to it, though it flies away."""
-    def along(t: float, x: FloatArray) -> FloatArray:
-        return np.tile([5.0, 0.0, 0.0], (2, 1))
-
     active = np.array([False, True])
-    _, path = _fly([PX4, PX4], _column(3.0), along, 6.0, active=active)
+    _, path = _fly([PX4, PX4], _column(3.0), _along, 6.0, active=active)
     assert path[0] > 20.0 and path[1] < 0.7 * path[0], path
 
 
