@@ -75,6 +75,10 @@ WAYPOINT_TOLERANCE = 0.5
 #: (m/s, measured). LAND brakes to its stopping point: PX4's leader, 0.4 m over its home at
 #: 2.1 m/s, touched down 1.57 m away. Above the hover noise of PX4's EKF velocity.
 SETTLED_SPEED = 0.5
+#: ... and where it would come to rest is within this of its home (m): on its way down in
+#: LAND PX4 v1.16 SITL's position wanders up to 0.87 m (measured), so landed from the 0.5 m
+#: of a waypoint it touched down up to 1.6 m from home.
+LAND_TOLERANCE = 0.25
 #: Take-off is complete within this of its target altitude (m).
 TAKEOFF_TOLERANCE = 1.0
 #: Seconds between the last preflight parameter write and the take-off command.
@@ -238,7 +242,7 @@ class Flight:
 
     def _settled(self, i: int, target: FloatArray) -> bool:
         """Vehicle ``i`` at most :data:`SETTLED_SPEED` fast, and where it would come to rest
-        from there (its autopilot's dead time and lag) within :data:`WAYPOINT_TOLERANCE` of
+        from there (its autopilot's dead time and lag) within :data:`LAND_TOLERANCE` of
         ``target`` horizontally: where LAND will put it down."""
         s = self.links[i].state.sample
         if s is None:
@@ -249,7 +253,7 @@ class Flight:
         lag = self.law.lags[i]
         coast = lag.dead_time + lag.tau
         rest = self._last_pos[i, :2] + coast * np.array([ve, vn])
-        return geometry.vector_length(rest - target[:2]) <= WAYPOINT_TOLERANCE
+        return geometry.vector_length(rest - target[:2]) <= LAND_TOLERANCE
 
     def positions(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
         """(n, 3) last positions, (n,) fresh since the last call, (n,) sample ages (s)."""

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 import pymap3d
+from pymavlink.dialects.v20.common import MAV_LANDED_STATE_ON_GROUND
 
 from apf_mav.mission import Mission
 from sitl_mock.pytest_plugin import FleetFactory
@@ -46,6 +47,19 @@ class TlogFlight:
         assert k >= 0, f"no position of {sid} before {t}"
         out: np.ndarray = self.positions[sid][k]
         return out
+
+
+    def touchdown(self, sid: int) -> np.ndarray:
+        """Where ``sid`` touched down: its position at the first MAV_LANDED_STATE_ON_GROUND
+        after it was last in the air. Past that the vehicle stands, but PX4 SITL's estimate
+        of it goes on wandering (0.3-0.4 m in the 2.5 s to disarm, measured), so the last
+        position is not where it landed."""
+        states = self.landed.get(sid, [])
+        last_up = max((t for t, s in states if s != MAV_LANDED_STATE_ON_GROUND), default=None)
+        assert last_up is not None, f"{sid} never reported a landed state in the air"
+        down = [t for t, s in states if s == MAV_LANDED_STATE_ON_GROUND and t > last_up]
+        assert down, f"{sid} never reported touching down"
+        return self.position_at(sid, down[0])
 
 
 def read_flight(path: Path, mission: Mission, controller: int = 245) -> TlogFlight:

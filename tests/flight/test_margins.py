@@ -115,5 +115,5 @@ async def test_the_return_lands_a_slow_airframe_at_its_home(
     for v in mission.vehicles:
         s = fleet.state(v.system_id)
         off = math.hypot(s.world_enu[0] - v.home_xy[0], s.world_enu[1] - v.home_xy[1])
-        assert off <= 1.0, (v.id, off)  # 0.5 m of waypoint tolerance, a brake from 0.5 m/s
+        assert off <= 0.75, (v.id, off)  # LAND_TOLERANCE (0.25 m), a brake from 0.5 m/s
         assert not s.armed

@@ -4,6 +4,7 @@ how the centralised failsafes read a peer that aborts or goes silent."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -14,7 +15,7 @@ from apf_mav.errors import FlightError, FlightTimeoutError, NotReadyError
 from apf_mav.flight.failsafes import vehicle_faults
 from apf_mav.flight.link import Sample, VehicleState
 from apf_mav.flight.result import Abort
-from apf_mav.flight.sequence import Flight
+from apf_mav.flight.sequence import LAND_TOLERANCE, WAYPOINT_TOLERANCE, Flight
 from apf_mav.mavlink import PX4
 from apf_mav.mission import Mission, Origin
 from apf_mav.onboard.bus import OwnReport, PeerDecoder, PeerEncoder, PeerTable, Phase
@@ -241,3 +242,32 @@ def test_every_companion_orders_the_layers_alike_on_its_own_view() -> None:
     assert flight._layer_order(mine, [0, 1, 2]) == [0, 1, 2]
     stack = np.array([[0.0, 0.0, 10.0], [0.0, 0.0, 11.5], [0.0, 0.0, 13.0]])
     assert flight._layer_order(stack, [0, 1, 2]) == [2, 1, 0]
+
+
+@pytest.mark.parametrize(
+    ("off", "velocity_ned", "settled"),
+    [
+        ((0.15, 0.0), (0.0, 0.0, 0.0), True),
+        ((0.35, 0.0), (0.0, 0.0, 0.0), False),  # within a waypoint, not within LAND_TOLERANCE
+        ((0.15, 0.0), (0.0, 0.3, 0.0), False),  # drifting east: it would rest 0.3 m further
+        ((0.15, 0.0), (0.0, -0.3, 0.0), True),  # drifting back over its home
+        ((0.0, 0.0), (0.6, 0.0, 0.0), False),  # over it, too fast
+    ],
+)
+def test_a_vehicle_is_landed_only_where_it_would_rest_near_its_home(
+    off: tuple[float, float], velocity_ned: tuple[float, float, float], settled: bool
+) -> None:
+    """PX4 v1.16 SITL wanders up to 0.85 m on its way down in LAND: a vehicle is landed
+    only once where it would come to rest (its dead time and lag on) is within
+    LAND_TOLERANCE of its home, half a waypoint's tolerance."""
+    flight, _, link = _flight(0)
+    assert LAND_TOLERANCE <= 0.5 * WAYPOINT_TOLERANCE
+    home = np.array([*MISSION.vehicles[0].home_xy, 10.0])
+    here = home + np.array([*off, 0.0])
+    link.at(here)
+    assert link.state.sample is not None
+    link.state.sample = dataclasses.replace(link.state.sample, velocity_ned=velocity_ned)
+    flight._last_pos[0] = here
+    coast = PX4.lag.dead_time + PX4.lag.tau
+    assert 0.3 * coast > LAND_TOLERANCE - 0.15  # the drift cases do cross the tolerance
+    assert flight._settled(0, home) is settled

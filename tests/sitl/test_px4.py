@@ -24,7 +24,7 @@ import pytest
 
 from apf_mav.mission import Mission
 from tests.flight.helpers import read_flight
-from tests.sitl.support import CliFlight, Observer, pid_of, resume, set_int_param
+from tests.sitl.support import LANDED_WITHIN, CliFlight, Observer, pid_of, resume, set_int_param
 from tests.support.paths import MISSIONS
 
 pytestmark = [pytest.mark.sitl("px4"), pytest.mark.timeout(420)]
@@ -70,8 +70,8 @@ def test_the_formation_flies_end_to_end(sitl: str, tmp_path: Path) -> None:
         d = np.linalg.norm(p[:, None] - p[None], axis=2) + np.eye(len(SIDS)) * 1e9
         assert d.min() >= MISSION.flight.min_separation
     for v in MISSION.vehicles:
-        last = log.positions[v.system_id][-1]
-        assert math.hypot(*(last[:2] - np.array(v.home_xy))) < 1.5, (v.id, last)
+        down = log.touchdown(v.system_id)
+        assert math.hypot(*(down[:2] - np.array(v.home_xy))) < LANDED_WITHIN, (v.id, down)
         _, base_mode, _ = log.heartbeats[v.system_id][-1]
         assert not base_mode & 128, f"{v.id} still armed"
     # PX4's own words are in the log, under the vehicles' system ids
