@@ -88,8 +88,10 @@ def obstacle_repulsion(
     improved : multiply by ρ_g^ℜ (the paper's method) or not (traditional APF)
     rho_g_floor : (n,) optional; the factor uses max(ρ_g, floor) (``follower_reach_floor``),
         whose gradient is zero where the floor binds.
-    rho_g_cap : optional; the factor uses min(ρ_g, cap) (``bounded_reach``), whose gradient
-        is zero where the cap binds. With a floor as well, the floor wins.
+    rho_g_cap : optional (``bounded_reach``); the factor becomes (min(ρ_g, cap) / cap)^ℜ:
+        the classic repulsion beyond ``cap`` of the target, fading as the paper's ρ_g^ℜ
+        within it; its gradient is zero where the cap binds. With a floor as well, the
+        floor wins.
     """
     active = rho <= rho_0
     r = np.maximum(rho, RHO_FLOOR)
@@ -108,6 +110,9 @@ def obstacle_repulsion(
     dfactor = reach_exponent * rg_safe ** (reach_exponent - 1.0)
     if rho_g_cap is not None:
         dfactor = np.where(rho_g <= rho_g_cap, dfactor, 0.0)
+        unit = rho_g_cap**reach_exponent  # the factor is 1 (classic) where the cap binds
+        factor = factor / unit
+        dfactor = dfactor / unit
     if rho_g_floor is not None:
         dfactor = np.where(rho_g >= rho_g_floor, dfactor, 0.0)
     f1 = (slope * factor[pi])[:, None] * grad_rho

@@ -53,7 +53,7 @@ class PlannerConfig(BaseModel):
     reach_cap: float = Field(
         default=5.0,
         gt=0,
-        description="ρ_g (m) beyond which bounded_reach stops the factor ρ_g^ℜ growing",
+        description="ρ_g (m) beyond which bounded_reach keeps the classic repulsion",
     )
     # --- the fixes of method: robust (None = on for robust, off otherwise) ---------------
     goal_line_of_sight: bool | None = Field(
@@ -149,14 +149,23 @@ class PlannerConfig(BaseModel):
         ),
     )
     bounded_reach: bool | None = Field(
-        default=False,
+        default=None,
         description=(
-            "Opt-in (off for every method unless set): gaps far from the goal. ρ_g^ℜ makes "
-            "the repulsion 14× the classic one 45 m from the goal, and gaps traditional APF "
-            "slides through look closed (in a forest, the leader bounces in front of them). "
-            "The factor uses min(ρ_g, reach_cap): the same near the goal, where it is needed. "
-            "Not on for robust yet: it lets the leader into a concave pocket of four "
-            "cylinders in one of 200 Table 2 formation layouts, which it cannot leave."
+            "Gaps far from the goal: ρ_g^ℜ makes the repulsion 14× the classic one 45 m from "
+            "the goal, so gaps traditional APF slides through look closed (in a forest the "
+            "leader bounces in front of them, and a follower far behind its slot stalls in "
+            "them). The factor becomes (min(ρ_g, reach_cap) / reach_cap)^ℜ: the classic "
+            "repulsion beyond reach_cap of the target, fading to 0 at it as the paper's."
+        ),
+    )
+    follower_short_escape: bool | None = Field(
+        default=None,
+        description=(
+            "Escapes that overstay: a follower's slot moves on with the leader, so 'closer "
+            "to its target than where it was trapped' may never come, and its boundary "
+            "following took it 17–26 m round a cluster of trees while the formation flew "
+            "on. A follower's tangent escape ends after one escape distance once its way "
+            "ahead is clear (after four without this fix)."
         ),
     )
     collision_guard: bool | None = Field(
@@ -195,6 +204,7 @@ class PlannerConfig(BaseModel):
             follower_catch_up=pick(self.follower_catch_up),
             climb_over=pick(self.climb_over),
             bounded_reach=pick(self.bounded_reach),
+            follower_short_escape=pick(self.follower_short_escape),
             collision_guard=pick(self.collision_guard),
         )
 
@@ -210,11 +220,14 @@ FIX_NAMES: tuple[str, ...] = (
     "narrow_slots",
     "follower_catch_up",
     "climb_over",
+    "bounded_reach",
+    "follower_short_escape",
     "collision_guard",
 )
 #: Fixes that stay off for every method unless a mission sets them (measured, not yet
 #: good enough to be robust's default); the ablation shows robust with each one on.
-OPT_IN_FIXES: tuple[str, ...] = ("bounded_reach",)
+#: None at present.
+OPT_IN_FIXES: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -234,4 +247,5 @@ class Switches:
     follower_catch_up: bool
     climb_over: bool
     bounded_reach: bool
+    follower_short_escape: bool
     collision_guard: bool

@@ -28,7 +28,8 @@ __all__ = [
 ]
 
 #: A follower's tangent escape may end on a clear way alone after this many escape
-#: distances (its target moves, so "closer than where it was trapped" may never come).
+#: distances (its target moves, so "closer than where it was trapped" may never come);
+#: after one with ``follower_short_escape``.
 FOLLOWER_ESCAPE_SPAN = 4.0
 
 #: A tangent escape gives up after this many escape distances (and the next one flips side).
@@ -180,6 +181,7 @@ def end_escapes(
     tick: Tick,
     f_obs: FloatArray,
     config: PlannerConfig,
+    switches: Switches,
     events: list[Event],
 ) -> None:
     """End the escapes that are over: target reached, escape distance flown (Type 1 / 2),
@@ -203,10 +205,11 @@ def end_escapes(
         into = np.einsum("ij,ij->i", f_obs[:, :2], to_goal) < 0
         clear_way = (n_active == 0) | ~into
         # A drone must also have gained on where it was trapped. A follower's target
-        # moves with the leader, so after FOLLOWER_ESCAPE_SPAN escape distances a clear
-        # way is enough for it.
+        # moves with the leader, so after FOLLOWER_ESCAPE_SPAN escape distances (one with
+        # follower_short_escape) a clear way is enough for it.
         closer = tick.goal_distance < new.escape_goal_distance - cfg.step
-        long_enough = new.escape_flown >= FOLLOWER_ESCAPE_SPAN * cfg.escape_distance
+        span = 1.0 if switches.follower_short_escape else FOLLOWER_ESCAPE_SPAN
+        long_enough = new.escape_flown >= span * cfg.escape_distance
         closer |= tick.follower & long_enough
         done |= tan & flown & closer & clear_way
         # With no obstacle within rho_0 there is no boundary to follow: the escape is over

@@ -306,7 +306,7 @@ class Planner:
                 follower=follower,
                 dropped=dropped,
             )
-            escapes.end_escapes(new, tick, f_obs_plain, cfg, events)
+            escapes.end_escapes(new, tick, f_obs_plain, cfg, sw, events)
             escapes.detect(new, state, tick, cfg, sw, obs, events, self.ceiling, self._walls)
             f_pair = escapes.apply_pair_escapes(new, tick, rep, obs)
         changed = f_pair is not rep.force

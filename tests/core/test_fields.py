@@ -190,12 +190,13 @@ def test_improved_repulsion_with_reach_cap_is_minus_gradient(cone: bool, binds: 
         return repulsion(x, targets, o, j, improved=True, reach_cap=cap_value).potential
 
     assert_fd_close(rep.force, -ref.fd_gradient(u_of, points, steps))
-    if binds:  # the factor is the constant cap^ℜ: the force is the traditional one × it
+    if binds:  # beyond the cap the factor is 1: the traditional repulsion, exactly
         plain = repulsion(points, targets, o, j, improved=False)
-        np.testing.assert_allclose(rep.force, plain.force * cap_value**RE, rtol=1e-12)
-    else:  # within the cap: the paper's improved repulsion, untouched
+        np.testing.assert_allclose(rep.force, plain.force, rtol=1e-12)
+        np.testing.assert_allclose(rep.potential, plain.potential, rtol=1e-12)
+    else:  # within the cap: the paper's improved repulsion over cap^ℜ, continuous at it
         paper = repulsion(points, targets, o, j, improved=True)
-        np.testing.assert_allclose(rep.force, paper.force, rtol=1e-12)
+        np.testing.assert_allclose(rep.force, paper.force / cap_value**RE, rtol=1e-12)
 
 
 def _cluster(rng: np.random.Generator, n: int) -> FloatArray:

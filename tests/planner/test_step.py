@@ -44,6 +44,7 @@ def reference_force(
     improved: bool,
     cap: bool = False,
     floor: FloatArray | None = None,
+    reach_cap: float | None = None,
 ) -> FloatArray:
     """F_all = F_att + Σ_j F_obs + Σ_k F_rep, drone by drone, from the scalar reference."""
     pts = X.tolist()
@@ -53,7 +54,9 @@ def reference_force(
         for ob in obs:
             if improved:
                 fl = None if floor is None else float(floor[i])
-                f += ref.f_obs_improved(x, g, ob, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, cap, fl)
+                f += ref.f_obs_improved(
+                    x, g, ob, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, cap, fl, reach_cap
+                )
             else:
                 rho, grad = ref.paper_rho(x, ob, cap)
                 f += ref.f_obs_traditional(rho, grad, cfg.k_obs, cfg.rho_0)
@@ -71,6 +74,7 @@ def reference_potential(
     improved: bool,
     cap: bool = False,
     floor: FloatArray | None = None,
+    reach_cap: float | None = None,
 ) -> FloatArray:
     """U_all = U_att + Σ_j U_obs + Σ_k U_rep, drone by drone, from the scalar reference."""
     pts = X.tolist()
@@ -82,7 +86,9 @@ def reference_potential(
             rho, _ = ref.paper_rho(x, ob, cap)
             if improved:
                 fl = None if floor is None else float(floor[i])
-                u += ref.u_obs_improved(rho, rho_g, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, fl)
+                u += ref.u_obs_improved(
+                    rho, rho_g, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, fl, reach_cap
+                )
             else:
                 u += ref.u_obs_traditional(rho, cfg.k_obs, cfg.rho_0)
         out[i] = u + ref.u_rep(pts, i, cfg.k_rep, cfg.rho_rep0)
@@ -141,15 +147,17 @@ def test_first_step_force_is_the_scalar_sum(method: Method, m: int, n: int) -> N
     assert np.all(commands.escape == minima.NONE)
     sw = cfg.switches()
     floor = np.where(np.arange(n) > 0, cfg.rho_0, 0.0) if sw.follower_reach_floor else None
-    want = reference_force(
-        cfg, X, T, obs, improved=sw.improved_repulsion, cap=sw.cap_repulsion, floor=floor
-    )
+    fields: dict[str, Any] = {
+        "improved": sw.improved_repulsion,
+        "cap": sw.cap_repulsion,
+        "floor": floor,
+        "reach_cap": cfg.reach_cap if sw.bounded_reach else None,
+    }
+    want = reference_force(cfg, X, T, obs, **fields)
     np.testing.assert_allclose(commands.force, want, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(
         commands.potential,
-        reference_potential(
-            cfg, X, T, obs, improved=sw.improved_repulsion, cap=sw.cap_repulsion, floor=floor
-        ),
+        reference_potential(cfg, X, T, obs, **fields),
         rtol=1e-9,
         atol=1e-12,
     )

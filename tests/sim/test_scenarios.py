@@ -238,7 +238,9 @@ def test_cap_repulsion_keeps_a_drone_off_a_cylinder_top() -> None:
     robust = simulate(mission, "robust")
     assert paper.outcome == robust.outcome == "reached"
     assert paper.min_obstacle_clearance < 0.31  # straight over the cap at 0.3 m
-    assert robust.min_obstacle_clearance > 1.0  # pushed up and over with room
+    assert robust.min_obstacle_clearance > 0.7  # pushed up and over (the classic strength)
+    strong = simulate(mission.with_overrides({"planner.bounded_reach": False}), "robust")
+    assert strong.min_obstacle_clearance > 1.0  # with the paper's 15^ℜ = 6.6× it
     off = simulate(mission.with_overrides({"planner.cap_repulsion": False}), "robust")
     assert off.min_obstacle_clearance < 0.31
 

@@ -162,15 +162,28 @@ def f_obs_traditional(rho: float, grad: Sequence[float], k_obs: float, rho_0: fl
     return (c * grad[0], c * grad[1], c * grad[2])
 
 
-def _reach(rho_g: float, floor: float | None) -> float:
-    return rho_g if floor is None else max(rho_g, floor)
+def _reach(rho_g: float, re: float, floor: float | None, reach_cap: float | None) -> float:
+    """The factor ρ_g^ℜ; with a cap, (min(ρ_g, cap) / cap)^ℜ; the floor wins over both."""
+    if reach_cap is None:
+        return math.pow(rho_g if floor is None else max(rho_g, floor), re)
+    rg = min(rho_g, reach_cap)
+    if floor is not None:
+        rg = max(rg, floor)
+    return math.pow(rg / reach_cap, re)
 
 
 def u_obs_improved(
-    rho: float, rho_g: float, k_obs: float, rho_0: float, re: float, floor: float | None = None
+    rho: float,
+    rho_g: float,
+    k_obs: float,
+    rho_0: float,
+    re: float,
+    floor: float | None = None,
+    reach_cap: float | None = None,
 ) -> float:
-    """The paper's improved potential ½ K_obs (1/ρ − 1/ρ_0)² ρ_g^ℜ (ρ_g floored if asked)."""
-    return u_obs_traditional(rho, k_obs, rho_0) * math.pow(_reach(rho_g, floor), re)
+    """The paper's improved potential ½ K_obs (1/ρ − 1/ρ_0)² ρ_g^ℜ (ρ_g floored, or the
+    factor capped, if asked)."""
+    return u_obs_traditional(rho, k_obs, rho_0) * _reach(rho_g, re, floor, reach_cap)
 
 
 def f_obs1(
@@ -181,10 +194,11 @@ def f_obs1(
     rho_0: float,
     re: float,
     floor: float | None = None,
+    reach_cap: float | None = None,
 ) -> Vec3:
     """F_obs1 = K_obs (1/ρ − 1/ρ_0) ρ_g^ℜ / ρ² · ∂ρ/∂X."""
     f = f_obs_traditional(rho, grad, k_obs, rho_0)
-    s = math.pow(_reach(rho_g, floor), re)
+    s = _reach(rho_g, re, floor, reach_cap)
     return (s * f[0], s * f[1], s * f[2])
 
 
@@ -196,16 +210,21 @@ def f_obs2(
     rho_0: float,
     re: float,
     floor: float | None = None,
+    reach_cap: float | None = None,
 ) -> Vec3:
     """F_obs2 = −(ℜ/2) K_obs (1/ρ − 1/ρ_0)² ρ_g^(ℜ−1) · ∂ρ_g/∂X.
 
-    With a floor the factor is max(ρ_g, floor)^ℜ, constant (no F_obs2) where it binds. At
-    the target ∂ρ_g/∂X is taken as 0.
+    With a floor the factor is max(ρ_g, floor)^ℜ, constant (no F_obs2) where it binds; with
+    a cap it is over cap^ℜ, constant beyond the cap. At the target ∂ρ_g/∂X is taken as 0.
     """
     if not 0.0 < rho <= rho_0 or rho_g == 0.0 or (floor is not None and rho_g < floor):
         return (0.0, 0.0, 0.0)
+    if reach_cap is not None and rho_g > reach_cap:
+        return (0.0, 0.0, 0.0)
     gap = 1.0 / rho - 1.0 / rho_0
     c = -0.5 * re * k_obs * gap * gap * math.pow(rho_g, re - 1.0)
+    if reach_cap is not None:
+        c /= math.pow(reach_cap, re)
     return (c * grad_g[0], c * grad_g[1], c * grad_g[2])
 
 
@@ -218,12 +237,13 @@ def f_obs_improved(
     re: float,
     cap: bool = False,
     floor: float | None = None,
+    reach_cap: float | None = None,
 ) -> Vec3:
     """F_obs = F_obs1 + F_obs2 of one drone and one obstacle."""
     rho, grad = paper_rho(p, ob, cap)
     rg, grad_g = goal_distance(p, g)
-    a = f_obs1(rho, grad, rg, k_obs, rho_0, re, floor)
-    b = f_obs2(rho, rg, grad_g, k_obs, rho_0, re, floor)
+    a = f_obs1(rho, grad, rg, k_obs, rho_0, re, floor, reach_cap)
+    b = f_obs2(rho, rg, grad_g, k_obs, rho_0, re, floor, reach_cap)
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
