@@ -297,8 +297,8 @@ def test_obstacle_repulsion_matches_scalar_reference(
         fl = None if floor is None else float(floor[i])
         if improved:
             rg, _ = ref.goal_distance(x, g)
-            want_u = ref.u_obs_improved(r, rg, K_OBS, RHO_0, RE, fl)
-            want_f = ref.f_obs_improved(x, g, ob, K_OBS, RHO_0, RE, cap, fl)
+            want_u = ref.u_obs_improved(r, rg, K_OBS, RHO_0, RE, ref.Reach(fl))
+            want_f = ref.f_obs_improved(x, g, ob, K_OBS, RHO_0, RE, cap, ref.Reach(fl))
         else:
             want_u = ref.u_obs_traditional(r, K_OBS, RHO_0)
             want_f = ref.f_obs_traditional(r, ref.paper_rho(x, ob, cap)[1], K_OBS, RHO_0)
@@ -313,8 +313,8 @@ def test_obstacle_repulsion_matches_scalar_reference(
         want = np.zeros(3)
         for ob in obs:
             if improved:
-                fl = None if floor is None else float(floor[i])
-                want += ref.f_obs_improved(points[i], targets[i], ob, K_OBS, RHO_0, RE, cap, fl)
+                reach = ref.Reach(None if floor is None else float(floor[i]))
+                want += ref.f_obs_improved(points[i], targets[i], ob, K_OBS, RHO_0, RE, cap, reach)
             else:
                 r, gr = ref.paper_rho(points[i], ob, cap)
                 want += ref.f_obs_traditional(r, gr, K_OBS, RHO_0)

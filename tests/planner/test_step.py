@@ -53,10 +53,9 @@ def reference_force(
         f = np.array(ref.f_att(x, g, cfg.k_att))
         for ob in obs:
             if improved:
-                fl = None if floor is None else float(floor[i])
-                f += ref.f_obs_improved(
-                    x, g, ob, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, cap, fl, reach_cap
-                )
+                reach = ref.Reach(None if floor is None else float(floor[i]), reach_cap)
+                re = cfg.reach_exponent
+                f += ref.f_obs_improved(x, g, ob, cfg.k_obs, cfg.rho_0, re, cap, reach)
             else:
                 rho, grad = ref.paper_rho(x, ob, cap)
                 f += ref.f_obs_traditional(rho, grad, cfg.k_obs, cfg.rho_0)
@@ -85,10 +84,8 @@ def reference_potential(
         for ob in obs:
             rho, _ = ref.paper_rho(x, ob, cap)
             if improved:
-                fl = None if floor is None else float(floor[i])
-                u += ref.u_obs_improved(
-                    rho, rho_g, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, fl, reach_cap
-                )
+                reach = ref.Reach(None if floor is None else float(floor[i]), reach_cap)
+                u += ref.u_obs_improved(rho, rho_g, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, reach)
             else:
                 u += ref.u_obs_traditional(rho, cfg.k_obs, cfg.rho_0)
         out[i] = u + ref.u_rep(pts, i, cfg.k_rep, cfg.rho_rep0)

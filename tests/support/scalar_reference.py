@@ -162,28 +162,33 @@ def f_obs_traditional(rho: float, grad: Sequence[float], k_obs: float, rho_0: fl
     return (c * grad[0], c * grad[1], c * grad[2])
 
 
-def _reach(rho_g: float, re: float, floor: float | None, reach_cap: float | None) -> float:
-    """The factor ρ_g^ℜ; with a cap, (min(ρ_g, cap) / cap)^ℜ; the floor wins over both."""
-    if reach_cap is None:
-        return math.pow(rho_g if floor is None else max(rho_g, floor), re)
-    rg = min(rho_g, reach_cap)
-    if floor is not None:
-        rg = max(rg, floor)
-    return math.pow(rg / reach_cap, re)
+@dataclass(frozen=True)
+class Reach:
+    """How the factor ρ_g^ℜ is bounded: floored (``follower_reach_floor``), capped and made
+    (min(ρ_g, cap) / cap)^ℜ (``bounded_reach``), or neither; the floor wins over the cap."""
+
+    floor: float | None = None
+    cap: float | None = None
+
+    def factor(self, rho_g: float, re: float) -> float:
+        rg = rho_g if self.cap is None else min(rho_g, self.cap)
+        if self.floor is not None:
+            rg = max(rg, self.floor)
+        return math.pow(rg if self.cap is None else rg / self.cap, re)
+
+    def varies(self, rho_g: float) -> bool:
+        """The factor changes with ρ_g here (F_obs2 is not zero)."""
+        return (self.floor is None or rho_g >= self.floor) and (
+            self.cap is None or rho_g <= self.cap
+        )
 
 
 def u_obs_improved(
-    rho: float,
-    rho_g: float,
-    k_obs: float,
-    rho_0: float,
-    re: float,
-    floor: float | None = None,
-    reach_cap: float | None = None,
+    rho: float, rho_g: float, k_obs: float, rho_0: float, re: float, reach: Reach = Reach()
 ) -> float:
-    """The paper's improved potential ½ K_obs (1/ρ − 1/ρ_0)² ρ_g^ℜ (ρ_g floored, or the
-    factor capped, if asked)."""
-    return u_obs_traditional(rho, k_obs, rho_0) * _reach(rho_g, re, floor, reach_cap)
+    """The paper's improved potential ½ K_obs (1/ρ − 1/ρ_0)² ρ_g^ℜ (bounded as ``reach``
+    says)."""
+    return u_obs_traditional(rho, k_obs, rho_0) * reach.factor(rho_g, re)
 
 
 def f_obs1(
@@ -193,12 +198,11 @@ def f_obs1(
     k_obs: float,
     rho_0: float,
     re: float,
-    floor: float | None = None,
-    reach_cap: float | None = None,
+    reach: Reach = Reach(),
 ) -> Vec3:
     """F_obs1 = K_obs (1/ρ − 1/ρ_0) ρ_g^ℜ / ρ² · ∂ρ/∂X."""
     f = f_obs_traditional(rho, grad, k_obs, rho_0)
-    s = _reach(rho_g, re, floor, reach_cap)
+    s = reach.factor(rho_g, re)
     return (s * f[0], s * f[1], s * f[2])
 
 
@@ -209,22 +213,19 @@ def f_obs2(
     k_obs: float,
     rho_0: float,
     re: float,
-    floor: float | None = None,
-    reach_cap: float | None = None,
+    reach: Reach = Reach(),
 ) -> Vec3:
     """F_obs2 = −(ℜ/2) K_obs (1/ρ − 1/ρ_0)² ρ_g^(ℜ−1) · ∂ρ_g/∂X.
 
     With a floor the factor is max(ρ_g, floor)^ℜ, constant (no F_obs2) where it binds; with
     a cap it is over cap^ℜ, constant beyond the cap. At the target ∂ρ_g/∂X is taken as 0.
     """
-    if not 0.0 < rho <= rho_0 or rho_g == 0.0 or (floor is not None and rho_g < floor):
-        return (0.0, 0.0, 0.0)
-    if reach_cap is not None and rho_g > reach_cap:
+    if not 0.0 < rho <= rho_0 or rho_g == 0.0 or not reach.varies(rho_g):
         return (0.0, 0.0, 0.0)
     gap = 1.0 / rho - 1.0 / rho_0
     c = -0.5 * re * k_obs * gap * gap * math.pow(rho_g, re - 1.0)
-    if reach_cap is not None:
-        c /= math.pow(reach_cap, re)
+    if reach.cap is not None:
+        c /= math.pow(reach.cap, re)
     return (c * grad_g[0], c * grad_g[1], c * grad_g[2])
 
 
@@ -236,14 +237,13 @@ def f_obs_improved(
     rho_0: float,
     re: float,
     cap: bool = False,
-    floor: float | None = None,
-    reach_cap: float | None = None,
+    reach: Reach = Reach(),
 ) -> Vec3:
     """F_obs = F_obs1 + F_obs2 of one drone and one obstacle."""
     rho, grad = paper_rho(p, ob, cap)
     rg, grad_g = goal_distance(p, g)
-    a = f_obs1(rho, grad, rg, k_obs, rho_0, re, floor, reach_cap)
-    b = f_obs2(rho, rg, grad_g, k_obs, rho_0, re, floor, reach_cap)
+    a = f_obs1(rho, grad, rg, k_obs, rho_0, re, reach)
+    b = f_obs2(rho, rg, grad_g, k_obs, rho_0, re, reach)
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
