@@ -75,9 +75,9 @@ WAYPOINT_TOLERANCE = 0.5
 #: (m/s, measured). LAND brakes to its stopping point: PX4's leader, 0.4 m over its home at
 #: 2.1 m/s, touched down 1.57 m away. Above the hover noise of PX4's EKF velocity.
 SETTLED_SPEED = 0.5
-#: ... and where it would come to rest is within this of its home (m): on its way down in
-#: LAND PX4 v1.16 SITL's position wanders up to 0.87 m (measured), so landed from the 0.5 m
-#: of a waypoint it touched down up to 1.6 m from home.
+#: ... and where it would come to rest is within this of its home (m): between LAND and
+#: touchdown PX4 v1.16 SITL's position moves up to 1.4 m (measured), so landed from the
+#: 0.5 m of a waypoint a vehicle touched down up to 1.6 m from home.
 LAND_TOLERANCE = 0.25
 #: Take-off is complete within this of its target altitude (m).
 TAKEOFF_TOLERANCE = 1.0

@@ -257,8 +257,8 @@ def test_every_companion_orders_the_layers_alike_on_its_own_view() -> None:
 def test_a_vehicle_is_landed_only_where_it_would_rest_near_its_home(
     off: tuple[float, float], velocity_ned: tuple[float, float, float], settled: bool
 ) -> None:
-    """PX4 v1.16 SITL wanders up to 0.85 m on its way down in LAND: a vehicle is landed
-    only once where it would come to rest (its dead time and lag on) is within
+    """PX4 v1.16 SITL's position moves up to 1.4 m between LAND and touchdown: a vehicle
+    is landed only once where it would come to rest (its dead time and lag on) is within
     LAND_TOLERANCE of its home, half a waypoint's tolerance."""
     flight, _, link = _flight(0)
     assert LAND_TOLERANCE <= 0.5 * WAYPOINT_TOLERANCE

@@ -29,10 +29,11 @@ ARMED = 128
 #: MAV_LANDED_STATE_ON_GROUND.
 ON_GROUND = 1
 #: A vehicle touches down this close to its home (m, horizontally): the flight lands it
-#: settled within LAND_TOLERANCE (0.25 m) of it, and on its way down in LAND PX4 v1.16
-#: SITL's position wanders up to 0.87 m from where LAND took it over (15 landings of five
-#: onboard flights: touchdown 1.08 m from home at most).
-LANDED_WITHIN = 1.5
+#: settled within LAND_TOLERANCE (0.25 m) of it, and between LAND and touchdown PX4 v1.16
+#: SITL's reported position moves up to 1.38 m, in any direction and on all instances at
+#: once (SIH's simulated GPS; 37 landings of thirteen SITL flights, their .tlogs); ArduCopter
+#: SITL touched down within 0.06 m.
+LANDED_WITHIN = 2.0
 #: The controller's system id in the shipped missions.
 CONTROLLER = 245
 #: Flights are cut short this long into the mission phase (s).
