@@ -21,7 +21,6 @@ __all__ = ["FleetFactory", "MissionFactory", "TlogFlight", "mode_of", "read_flig
 MissionFactory = Callable[..., Path]
 
 
-
 @dataclass
 class TlogFlight:
     """Per system id: times (unix s) and ENU positions; the controller's events; setpoints."""
@@ -47,7 +46,6 @@ class TlogFlight:
         assert k >= 0, f"no position of {sid} before {t}"
         out: np.ndarray = self.positions[sid][k]
         return out
-
 
     def touchdown(self, sid: int) -> np.ndarray:
         """Where ``sid`` touched down: its position at the first MAV_LANDED_STATE_ON_GROUND

@@ -7,6 +7,7 @@ Everything here talks to 127.0.0.1 only, inside the network namespace the launch
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import signal
 import struct
@@ -19,15 +20,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from pymavlink import mavutil
 
+from apf_mav.mission import Vehicle
+from tests.flight.helpers import TlogFlight
 from tests.support.paths import ROOT
 from tests.support.tlog import tlog_messages
 
 #: MAV_MODE_FLAG_SAFETY_ARMED.
 ARMED = 128
-#: MAV_LANDED_STATE_ON_GROUND.
-ON_GROUND = 1
 #: A vehicle touches down this close to its home (m, horizontally): the flight lands it
 #: settled within LAND_TOLERANCE (0.25 m) of it, and between LAND and touchdown PX4 v1.16
 #: SITL's reported position moves up to 1.38 m, in any direction and on all instances at
@@ -38,6 +40,16 @@ LANDED_WITHIN = 2.0
 CONTROLLER = 245
 #: Flights are cut short this long into the mission phase (s).
 CUT_AFTER_S = 1.0
+
+
+def assert_landed_at_home(log: TlogFlight, vehicle: Vehicle) -> None:
+    """From a flight's .tlog: ``vehicle`` touched down within :data:`LANDED_WITHIN` of its
+    home, and its autopilot's last word is disarmed."""
+    down = log.touchdown(vehicle.system_id)
+    off = math.hypot(*(down[:2] - np.array(vehicle.home_xy)))
+    assert off < LANDED_WITHIN, (vehicle.id, down)
+    _, base_mode, _ = log.heartbeats[vehicle.system_id][-1]
+    assert not base_mode & ARMED, f"{vehicle.id} still armed"
 
 
 class CliFlight:

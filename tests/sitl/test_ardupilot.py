@@ -13,7 +13,6 @@ short (which leave the vehicles landed where they were).
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 from collections.abc import Iterator
@@ -24,7 +23,7 @@ import pytest
 
 from apf_mav.mission import Mission
 from tests.flight.helpers import read_flight
-from tests.sitl.support import LANDED_WITHIN, CliFlight, Observer, pid_of, resume
+from tests.sitl.support import CliFlight, Observer, assert_landed_at_home, pid_of, resume
 from tests.support.paths import MISSIONS
 
 pytestmark = [pytest.mark.sitl("ardupilot"), pytest.mark.timeout(480)]
@@ -75,10 +74,7 @@ def test_the_formation_flies_end_to_end(sitl: str, tmp_path: Path) -> None:
         d = np.linalg.norm(p[:, None] - p[None], axis=2) + np.eye(len(SIDS)) * 1e9
         assert d.min() >= MISSION.flight.min_separation
     for v in MISSION.vehicles:
-        down = log.touchdown(v.system_id)
-        assert math.hypot(*(down[:2] - np.array(v.home_xy))) < LANDED_WITHIN, (v.id, down)
-        _, base_mode, _ = log.heartbeats[v.system_id][-1]
-        assert not base_mode & 128, f"{v.id} still armed"
+        assert_landed_at_home(log, v)
     texts = {e for _, e in log.vehicle_texts}
     assert any("Disarming motors" in t for t in texts), sorted(texts)[:10]
 

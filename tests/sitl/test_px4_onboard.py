@@ -9,14 +9,13 @@ Run inside the launcher (after or instead of ``test_px4.py``, never beside it)::
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tests.flight.helpers import TlogFlight, read_flight
-from tests.sitl.support import LANDED_WITHIN, CliFlight
+from tests.sitl.support import CliFlight, assert_landed_at_home
 from tests.sitl.test_px4 import MISSION, MISSION_PATH
 
 pytestmark = [pytest.mark.sitl("px4"), pytest.mark.timeout(480)]
@@ -54,7 +53,4 @@ def test_three_companion_processes_fly_the_formation(sitl: str, tmp_path: Path) 
         if not v.is_leader:
             err = np.linalg.norm(pos[i] - (lead + MISSION.slot_offsets[i]))
             assert err <= MISSION.flight.slot_tolerance, (v.id, err)
-        down = logs[v.id].touchdown(v.system_id)
-        assert math.hypot(*(down[:2] - np.array(v.home_xy))) < LANDED_WITHIN, (v.id, down)
-        _, base_mode, _ = logs[v.id].heartbeats[v.system_id][-1]
-        assert not base_mode & 128, f"{v.id} still armed"
+        assert_landed_at_home(logs[v.id], v)
