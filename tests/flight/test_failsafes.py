@@ -396,9 +396,17 @@ def hear_a_ground_station(fleet: MockFleet, seconds: float) -> None:
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("case", ["given_once_at_connect", "slow_to_say_it_link_already_up"])
+@pytest.mark.parametrize(
+    ("text_latency", "link_already_up"),
+    [(0.0, False), (1.2, True)],
+    ids=["given_once_at_connect", "slow_to_say_it_link_already_up"],
+)
 async def test_not_ready_says_px4s_reason(
-    case: str, short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
+    text_latency: float,
+    link_already_up: bool,
+    short_mission: MissionFactory,
+    fast_fleet: FleetFactory,
+    tmp_path: Path,
 ) -> None:
     """The one line carries PX4's reason (COM_ARMABLE=0):
 
@@ -408,11 +416,9 @@ async def test_not_ready_says_px4s_reason(
       said nothing within half a second of being asked to run its pre-arm checks: it is
       asked again until it names the check."""
     path = short_mission()
-    config = VehicleConfig.fast(COM_ARMABLE=0)
-    if case == "slow_to_say_it_link_already_up":
-        config = replace(config, text_latency=1.2)
+    config = replace(VehicleConfig.fast(COM_ARMABLE=0), text_latency=text_latency)
     fleet = fast_fleet(path, config=config)
-    if case == "slow_to_say_it_link_already_up":
+    if link_already_up:
         fleet.wait_ready()
         hear_a_ground_station(fleet, seconds=2.0)  # what they said then has gone out to it
     with pytest.raises(FlightError) as info:
