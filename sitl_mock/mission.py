@@ -64,8 +64,8 @@ KNOWN_KEYS: dict[str, tuple[str, ...]] = {
         "escape_distance", "trap_window", "trap_ratio", "reach_cap", "goal_line_of_sight",
         "progress_detector", "follower_slot_progress", "follower_still_slot",
         "tangent_escape", "cap_repulsion", "follower_reach_floor", "narrow_slots",
-        "follower_catch_up", "climb_over", "bounded_reach", "follower_short_escape",
-        "collision_guard",
+        "narrow_together", "follower_catch_up", "catch_up_past_obstacles", "climb_over",
+        "bounded_reach", "follower_short_escape", "collision_guard",
     ),
 }  # fmt: skip
 

@@ -129,6 +129,20 @@ class PlannerConfig(BaseModel):
             "obstacle, and let out at d a step once clear; full slots near the goal."
         ),
     )
+    narrow_together: bool | None = Field(
+        default=None,
+        description=(
+            "A formation that narrows out of shape: narrow_slots pulls each follower's slot "
+            "in on its own, so a rear follower's slot may land in front of, or beside, the "
+            "one ahead of it, which it then cannot pass (inter-drone repulsion offline, the "
+            "separation barrier in flight): it lagged 4–6 m behind that slot. All followers "
+            "of a leader share one share of their offsets: the least any of them needs at "
+            "the leader's position and one formation length ahead of it, changed by at most "
+            "d a tick at the widest slot, in as out (the followers can follow it), and never "
+            "so small that two slots (or a slot and the leader) come closer than "
+            "min_separation + 0.5 m, or than they are at full scale."
+        ),
+    )
     follower_catch_up: bool | None = Field(
         default=None,
         description=(
@@ -136,6 +150,17 @@ class PlannerConfig(BaseModel):
             "that fell behind (a detour, a narrowed slot let out) stays behind until the "
             "leader arrives. Out of its slot a follower steps up to 2 d (from d at "
             "slot_tolerance to 2 d two metres further), as in flight it flies up to max_speed."
+        ),
+    )
+    catch_up_past_obstacles: bool | None = Field(
+        default=None,
+        description=(
+            "Followers that fall behind past every obstacle: with follower_catch_up alone a "
+            "follower within rho_0 of an obstacle steps only d, so on the shipped formation "
+            "it fell 3–5 m behind a narrowed slot while passing each obstacle group (in "
+            "flight it catches up at max_speed there too). It also steps up to 2 d within "
+            "rho_0 of a single obstacle, when not escaping and its move brings it nearer "
+            "its slot; between two or more obstacles it still steps d."
         ),
     )
     climb_over: bool | None = Field(
@@ -201,7 +226,9 @@ class PlannerConfig(BaseModel):
             cap_repulsion=pick(self.cap_repulsion),
             follower_reach_floor=pick(self.follower_reach_floor),
             narrow_slots=pick(self.narrow_slots),
+            narrow_together=pick(self.narrow_together),
             follower_catch_up=pick(self.follower_catch_up),
+            catch_up_past_obstacles=pick(self.catch_up_past_obstacles),
             climb_over=pick(self.climb_over),
             bounded_reach=pick(self.bounded_reach),
             follower_short_escape=pick(self.follower_short_escape),
@@ -218,7 +245,9 @@ FIX_NAMES: tuple[str, ...] = (
     "cap_repulsion",
     "follower_reach_floor",
     "narrow_slots",
+    "narrow_together",
     "follower_catch_up",
+    "catch_up_past_obstacles",
     "climb_over",
     "bounded_reach",
     "follower_short_escape",
@@ -244,7 +273,9 @@ class Switches:
     cap_repulsion: bool
     follower_reach_floor: bool
     narrow_slots: bool
+    narrow_together: bool
     follower_catch_up: bool
+    catch_up_past_obstacles: bool
     climb_over: bool
     bounded_reach: bool
     follower_short_escape: bool

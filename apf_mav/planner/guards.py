@@ -146,7 +146,9 @@ def collision_guard(
     """
     cfg = config
     keep = cfg.vehicle_radius + CLEARANCE_MARGIN
-    reach = keep + cfg.step
+    # The longest step this tick: a follower catching up steps more than d.
+    longest = max(cfg.step, float(step_length.max(initial=0.0)))
+    reach = keep + longest
     rows: list[int] = []
     units: list[FloatArray] = []
     gaps: list[float] = []
@@ -163,7 +165,7 @@ def collision_guard(
                 gaps.append(float(dist[p]))
                 keeps.append(keep)
     keep2 = 2.0 * cfg.vehicle_radius + CLEARANCE_MARGIN
-    limit = keep2 + 2.0 * cfg.step
+    limit = keep2 + 2.0 * longest
     if sep is not None:
         if sep.min() < limit:
             ii, kk = np.nonzero(sep < limit)

@@ -18,7 +18,16 @@ import numpy as np
 from apf_mav.core import geometry
 from apf_mav.core.geometry import FloatArray, IntArray, Obstacles, PairIndex
 
-__all__ = ["SLOT_FULL_WITHIN", "SLOT_MARGIN_RHO0", "SLOT_SCALES", "clear_scales", "narrowed"]
+__all__ = [
+    "SLOT_FULL_WITHIN",
+    "SLOT_MARGIN_RHO0",
+    "SLOT_SCALES",
+    "SLOT_SEPARATION",
+    "SLOT_SEPARATION_MARGIN",
+    "clear_scales",
+    "floor_scales",
+    "narrowed",
+]
 
 #: The shares of its horizontal offset a slot may keep, widest first (the last one when
 #: nothing is clear).
@@ -31,6 +40,33 @@ SLOT_MARGIN_RHO0 = 0.5
 SLOT_FULL_WITHIN = 2.0
 #: Sample spacing along the way from the leader to a slot (m).
 SLOT_SPACING = 0.5
+#: ``narrow_together``: two slots of a narrowed formation (or a slot and its leader) stay
+#: the flight's ``min_separation`` plus this apart (m), as the separation barrier holds
+#: vehicles off each other by more than ``min_separation``; SLOT_SEPARATION without one.
+SLOT_SEPARATION_MARGIN = 0.5
+SLOT_SEPARATION = 2.0
+
+
+def floor_scales(
+    offsets: FloatArray, leader_of: IntArray, is_follower: np.ndarray, separation: FloatArray
+) -> FloatArray:
+    """(n,) per leader (its row; 1 elsewhere) the narrowest of :data:`SLOT_SCALES` at which
+    every two of its formation's slots, the leader's own included, are at least
+    ``separation`` (its row's) apart, or as far apart as at full scale where that is less.
+    The horizontal parts scale, the heights stay: a distance only shrinks with the share."""
+    out = np.ones(len(offsets))
+    for lead in np.unique(leader_of[is_follower]):
+        members = np.flatnonzero((leader_of == lead) & is_follower)
+        rows = np.vstack([np.zeros((1, 3)), offsets[members]])  # the leader's slot first
+        full = np.linalg.norm(rows[:, None] - rows[None], axis=2)
+        need = np.minimum(full, float(separation[lead])) - 1e-9
+        for s in sorted(SLOT_SCALES):
+            scaled = rows.copy()
+            scaled[:, :2] *= s
+            if (np.linalg.norm(scaled[:, None] - scaled[None], axis=2) >= need).all():
+                out[lead] = s
+                break
+    return out
 
 
 def narrowed(offsets: FloatArray, scale: FloatArray) -> FloatArray:

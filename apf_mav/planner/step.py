@@ -58,6 +58,25 @@ def ceiling_of(mission: PlanningProblem) -> float:
     return math.inf if fence is None else float(fence.max[2]) - CEILING_MARGIN
 
 
+def _heading(X: FloatArray, previous: FloatArray) -> FloatArray:
+    """(k, 3) unit vectors along each drone's last step (0 before its first, or at rest)."""
+    d = X - np.where(np.isnan(previous), X, previous)
+    length = np.linalg.norm(d, axis=1)
+    moving = length > FORCE_EPS
+    out = np.zeros_like(d)
+    out[moving] = d[moving] / length[moving, None]
+    return out
+
+
+def slot_separation_of(mission: PlanningProblem) -> float:
+    """How close two slots of the mission's narrowed formation may come: its
+    ``flight.min_separation`` plus :data:`~apf_mav.planner.slots.SLOT_SEPARATION_MARGIN`
+    (:data:`~apf_mav.planner.slots.SLOT_SEPARATION` without a flight section)."""
+    flight = getattr(mission, "flight", None)
+    sep = getattr(flight, "min_separation", None)
+    return slots.SLOT_SEPARATION if sep is None else float(sep) + slots.SLOT_SEPARATION_MARGIN
+
+
 class Planner:
     """The improved-APF leader–follower planner.
 
@@ -119,6 +138,8 @@ class Planner:
         self._slant_max = float(obstacles.slant.max()) if len(obstacles) else 1.0
         # How high a climb-over escape may go: ∞ unless from_mission / batch set it.
         self.ceiling = np.full(self.n, np.inf)
+        # narrow_together: per leader, the least share its formation may narrow to.
+        self.set_slot_separation(np.full(self.n, slots.SLOT_SEPARATION))
         # Walls: obstacles joined by gaps narrower than a drone with rho_0/2 either side.
         self._walls = (
             geometry.walls(obstacles, 2.0 * config.vehicle_radius + config.rho_0, obstacle_group)
@@ -137,6 +158,7 @@ class Planner:
             mission.leader_index,
         )
         planner.ceiling[:] = ceiling_of(mission)
+        planner.set_slot_separation(np.full(planner.n, slot_separation_of(mission)))
         return planner
 
     @classmethod
@@ -177,7 +199,19 @@ class Planner:
             np.concatenate(ogroup),
         )
         planner.ceiling = ceilings
+        planner.set_slot_separation(
+            np.concatenate(
+                [np.full(len(m.slot_offsets), slot_separation_of(m)) for m in missions]
+            )
+        )
         return planner
+
+    def set_slot_separation(self, separation: FloatArray) -> None:
+        """How close (m, per drone: its formation's) two slots of a narrowed formation may
+        come (``narrow_together``); sets each leader's least share."""
+        self._slot_floor = slots.floor_scales(
+            self.offsets, self.leader_of, self.is_follower, separation
+        )
 
     def initial_state(self) -> PlannerState:
         return PlannerState.initial(self.n)
@@ -256,7 +290,9 @@ class Planner:
                 X, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0
             )
         else:
-            reach = max(cfg.rho_rep0, 2.0 * cfg.vehicle_radius + 2.0 * cfg.step)
+            # every pair two steps (catching up: CATCH_UP_MAX × d each) could bring together
+            longest = cfg.step * (CATCH_UP_MAX if sw.follower_catch_up else 1.0)
+            reach = max(cfg.rho_rep0, 2.0 * cfg.vehicle_radius + 2.0 * longest)
             di, dk = geometry.drone_pairs(X, reach, self.drone_group)
             u_rep, f_rep = fields.drone_repulsion(X, di, dk, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0)
         u_all = u_att + u_obs + u_rep
@@ -367,6 +403,11 @@ class Planner:
             # flight it flies up to max_speed (2 × cruise_speed by default) to catch up.
             behind = np.clip(1.0 + (rho_g - cfg.slot_tolerance) / CATCH_UP_SPAN, 1.0, CATCH_UP_MAX)
             catch = follower & (n_active == 0)
+            if sw.catch_up_past_obstacles:
+                # Past one obstacle too, when not escaping and the move brings it nearer its
+                # slot; between two or more (a gap, a trap) it keeps to d.
+                toward = np.einsum("ij,ij->i", f_all, f_att) > 0
+                catch |= follower & (n_active == 1) & toward & (new.escape == minima.NONE)
             step_length = np.where(catch, np.minimum(cfg.step * behind, rho_g), step_length)
         if sw.collision_guard:
             direction = guards.collision_guard(
@@ -429,23 +470,54 @@ class Planner:
         idx = np.flatnonzero(follower)
         lead = self.leader_of[idx]
         offsets = self.offsets[idx]
-        clear = slots.clear_scales(
-            X[lead],
-            offsets,
-            rho_0=self.config.rho_0,
-            obstacles=self.obstacles,
-            index=self.index,
-            groups=None if self.drone_group is None else self.drone_group[idx],
-            slant_max=self._slant_max,
-        )
         length = np.maximum(np.linalg.norm(offsets[:, :2], axis=1), FORCE_EPS)
-        # Pulled in at once, let out by one planner step a tick.
-        widest = np.minimum(state.slot_scale[idx] + self.config.step / length, 1.0)
+        groups = None if self.drone_group is None else self.drone_group[idx]
+        f = len(idx)
+        if self.switches.narrow_together:
+            # the ways from the leader now and one formation length ahead, in one call
+            widest_of = np.full(self.n, FORCE_EPS)
+            np.maximum.at(widest_of, lead, length)
+            ahead = X[lead] + _heading(X[lead], state.positions[lead]) * widest_of[lead, None]
+            both = slots.clear_scales(
+                np.concatenate((X[lead], ahead)),
+                np.concatenate((offsets, offsets)),
+                rho_0=self.config.rho_0,
+                obstacles=self.obstacles,
+                index=self.index,
+                groups=None if groups is None else np.concatenate((groups, groups)),
+                slant_max=self._slant_max,
+            )
+            clear = np.minimum(both[:f], both[f:])
+        else:
+            clear = slots.clear_scales(
+                X[lead],
+                offsets,
+                rho_0=self.config.rho_0,
+                obstacles=self.obstacles,
+                index=self.index,
+                groups=groups,
+                slant_max=self._slant_max,
+            )
         spans = np.zeros(self.n)  # per leader: its formation's longest offset
         np.maximum.at(spans, lead, np.linalg.norm(offsets, axis=1))
         goals = np.broadcast_to(self.goals, (self.n, 3))
         home = np.linalg.norm(X[lead] - goals[lead], axis=1) <= slots.SLOT_FULL_WITHIN * spans[lead]
-        scale = np.where(home, widest, np.minimum(clear, widest))
+        if self.switches.narrow_together:
+            # One share per leader: the least its followers need here and one formation
+            # length ahead, never under its floor, changed by at most one planner step a
+            # tick at its widest slot (in as out: the followers can follow it).
+            need = np.ones(self.n)
+            np.minimum.at(need, lead, clear)
+            was = np.ones(self.n)
+            np.minimum.at(was, lead, state.slot_scale[idx])
+            rate = self.config.step / widest_of
+            grown = np.minimum(was + rate, 1.0)
+            share = np.maximum(np.clip(need, was - rate, grown), self._slot_floor)
+            scale = np.where(home, grown[lead], share[lead])
+        else:
+            # Pulled in at once, let out by one planner step a tick.
+            widest = np.minimum(state.slot_scale[idx] + self.config.step / length, 1.0)
+            scale = np.where(home, widest, np.minimum(clear, widest))
         scales[idx] = scale
         out[idx] = slots.narrowed(offsets, scale)
         return out, scales

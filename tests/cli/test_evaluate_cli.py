@@ -302,9 +302,9 @@ def test_wide_prints_the_full_tables_unwrapped() -> None:
 
 
 def test_a_wide_terminal_gets_the_full_tables() -> None:
-    full = render(True, worst_cells(200), 200, width=320)
-    assert render(False, worst_cells(200), 200, width=320) == full
-    assert max(len(line) for line in full) <= 320
+    full = render(True, worst_cells(200), 200, width=360)
+    assert render(False, worst_cells(200), 200, width=360) == full
+    assert max(len(line) for line in full) <= 360
 
 
 def test_the_command_fits_80_columns(

@@ -1,5 +1,5 @@
-"""``narrow_slots`` and ``follower_catch_up``: a formation that narrows past obstacles and
-followers that catch up in the open."""
+"""``narrow_slots``, ``narrow_together`` and ``follower_catch_up``: a formation that narrows
+past obstacles, as one, and followers that catch up in the open and past an obstacle."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from apf_mav.planner.slots import (
     SLOT_SCALES,
     SLOT_SPACING,
     clear_scales,
+    floor_scales,
     narrowed,
 )
 
@@ -149,15 +150,88 @@ def test_the_narrowed_slot_is_let_out_at_one_step_a_tick() -> None:
     np.testing.assert_allclose(c.targets[1], [-6.0, 0.0, 5.0])
 
 
-def test_a_follower_catches_up_in_the_open_and_steps_d_near_obstacles() -> None:
+def test_a_follower_catches_up_in_the_open_and_past_one_obstacle_not_between_two() -> None:
     planner = _planner(narrow_slots=False)
     d = planner.config.step
     far = np.array([[50.0, 0.0, 5.0], [30.0, 0.0, 5.0]])  # 14 m behind its slot, in the open
     c, _ = planner.step(FleetState(far), planner.initial_state())
     assert c.step_length[1] == pytest.approx(2.0 * d) and c.step_length[0] == pytest.approx(d)
-    near = np.array([[10.0, 0.0, 5.0], [-3.0, 0.0, 5.0]])  # beside the cylinder (rho 1.5)
+    # beside the cylinder (rho 1.5), 7 m behind its slot, its move taking it nearer
+    near = np.array([[10.0, 0.0, 5.0], [-3.0, 0.0, 5.0]])
     c, _ = planner.step(FleetState(near), planner.initial_state())
+    assert c.step_length[1] == pytest.approx(2.0 * d)
+    alone = _planner(narrow_slots=False, catch_up_past_obstacles=False)
+    c, _ = alone.step(FleetState(near), alone.initial_state())
+    assert c.step_length[1] == pytest.approx(d)
+    # in the gap between two cylinders it keeps to d
+    cfg = PlannerConfig.model_validate({"method": "robust", "narrow_slots": False})
+    gap = Planner(
+        cfg, cylinders((-3.0, -2.0, 1.0), (-3.0, 2.0, 1.0)), [100.0, 0.0, 5.0],
+        np.array([[0.0, 0, 0], [-6.0, 0, 0]]),
+    )  # fmt: skip
+    c, _ = gap.step(FleetState(near), gap.initial_state())
     assert c.step_length[1] == pytest.approx(d)
     off = _planner(narrow_slots=False, follower_catch_up=False)
     c, _ = off.step(FleetState(far), off.initial_state())
     assert c.step_length[1] == pytest.approx(d)
+
+
+TABLE3 = np.array(
+    [[0.0, 0, 0], [-3.0, 0, 1.5], [-3.0, 0, -1.5], [-6.0, 0, 3.0], [-6.0, 0, 0], [-6.0, 0, -3.0]]
+)
+
+
+def test_a_formation_narrows_no_further_than_its_slots_stay_apart() -> None:
+    """Table 3's slots keep 2 m apart down to a share of 0.5 (f1 and f3, 1.5 m apart in
+    height: √(1.5² + 1.5²) = 2.12 m; at 0.375 they are 1.88 m apart); 1.5 m allows 0.25."""
+    leader_of = np.zeros(6, dtype=np.intp)
+    follower = np.arange(6) != 0
+    floor = floor_scales(TABLE3, leader_of, follower, np.full(6, 2.0))
+    assert floor[0] == 0.5 and (floor[1:] == 1.0).all()
+    assert floor_scales(TABLE3, leader_of, follower, np.full(6, 1.5))[0] == 0.25
+    # slots nearer than the separation at full scale only keep what they have
+    close = np.array([[0.0, 0, 0], [-1.0, 0, 0]])
+    assert floor_scales(close, np.zeros(2, dtype=np.intp), np.array([False, True]),
+                              np.full(2, 2.0))[0] == 1.0  # fmt: skip
+
+
+def _column(*specs: tuple[float, float, float], together: bool) -> Planner:
+    cfg = PlannerConfig.model_validate({"method": "robust", "narrow_together": together})
+    offsets = np.array([[0.0, 0, 0], [-3.0, 0, 1.5], [-6.0, 0, 0]])
+    return Planner(cfg, cylinders(*specs), [100.0, 0.0, 5.0], offsets)
+
+
+def _settle(planner: Planner, X: np.ndarray, ticks: int = 60) -> list[np.ndarray]:
+    """The followers' shares, tick by tick, with the formation held at ``X``."""
+    state = planner.initial_state()
+    out = []
+    for _ in range(ticks):
+        _, state = planner.step(FleetState(X), state)
+        out.append(state.slot_scale[1:].copy())
+    return out
+
+
+def test_a_formation_narrows_as_one_gradually_and_never_under_its_floor() -> None:
+    X = np.array([[0.0, 0, 5], [-3.0, 0, 6.5], [-6.0, 0, 5]])
+    rate = PlannerConfig().step / 6.0  # one step a tick at the widest slot
+    # a cylinder across the rear follower's way only: alone, it narrows at once to 0.5
+    alone = _settle(_column((-5.5, -0.6, 0.4), together=False), X, 1)
+    assert alone[0].tolist() == [1.0, 0.5]
+    # together: both, by at most one step a tick, to the 0.5 the rear one needs
+    got = np.array(_settle(_column((-5.5, -0.6, 0.4), together=True), X))
+    assert (got[:, 0] == got[:, 1]).all()
+    np.testing.assert_allclose(np.diff(np.concatenate(([1.0], got[:, 0]))).min(), -rate)
+    assert got[-1].tolist() == [0.5, 0.5]
+    # one across both ways: each alone goes to 0.25; together the floor, 0.5, holds
+    assert _settle(_column((-2.5, -0.6, 0.4), together=False), X, 1)[0].tolist() == [0.25, 0.25]
+    held = _column((-2.5, -0.6, 0.4), together=True)
+    assert _settle(held, X)[-1].tolist() == [0.5, 0.5]
+    # it looks one formation length ahead along the leader's last step: flying east at a
+    # cylinder 4 m ahead of the leader, off its own way to its slots, it starts narrowing
+    ahead = _column((4.0, -0.6, 0.4), together=True)
+    state = ahead.initial_state()
+    _, state = ahead.step(FleetState(X - np.array([0.1, 0, 0])), state)
+    _, state = ahead.step(FleetState(X), state)
+    assert state.slot_scale[2] < 1.0
+    still = _column((4.0, -0.6, 0.4), together=True)
+    assert _settle(still, X, 2)[-1].tolist() == [1.0, 1.0]  # at rest: nothing ahead
