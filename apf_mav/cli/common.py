@@ -29,6 +29,7 @@ __all__ = [
     "console",
     "escape",
     "float_in",
+    "formation_line",
     "int_at_least",
     "positive_int",
     "seed",
@@ -45,6 +46,25 @@ MISSION_HELP = "a mission file, or the name of a shipped one (apf-mav missions l
 #: The exit codes every verb uses (apf_mav.cli.main.EXIT_CODES says what each means).
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_NOT_REACHED = 0, 1, 2, 3
 EXIT_INTERRUPTED, EXIT_TERMINATED = 130, 143
+
+
+Stats = tuple[float, float, float]
+
+
+def formation_line(flown: Stats | None, mission: Stats | None, every: str) -> str:
+    """The formation error as ``plan``, ``fly`` and ``replay`` print it: to the slots flown
+    (the mission's, narrowed past obstacles), then to the mission's own slots; "" without
+    followers."""
+    if flown is None:
+        return ""
+    mean, p95, worst = flown
+    line = (
+        f"(followers to the slots flown, {every}): "
+        f"mean {mean:.2f} m, p95 {p95:.2f} m, max {worst:.2f} m"
+    )
+    if mission is not None:
+        line += f"; to the mission's slots {mission[0]:.2f} / {mission[1]:.2f} / {mission[2]:.2f} m"
+    return line
 
 
 def console(stderr: bool = False) -> Console:

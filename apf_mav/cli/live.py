@@ -17,6 +17,8 @@ from rich.live import Live
 from rich.markup import escape
 from rich.table import Table
 
+from apf_mav.cli.common import formation_line
+
 if TYPE_CHECKING:
     from apf_mav.flight import FlightResult, FlightSnapshot
 
@@ -136,16 +138,10 @@ def print_summary(out: Console, result: FlightResult, mock: dict[str, Any] | Non
     out.print(table)
     sep = "—" if not np.isfinite(result.min_separation) else f"{result.min_separation:.2f} m"
     clr = "—" if not np.isfinite(result.min_clearance) else f"{result.min_clearance:.2f} m"
-    out.print(
-        f"min obstacle clearance {clr}, min separation {sep}, "
-        f"max formation error {result.max_formation_error:.2f} m"
-    )
-    if result.formation_stats is not None:
-        mean, p95, worst = result.formation_stats
-        out.print(
-            f"formation error in the mission (followers to their slots, every tick): "
-            f"mean {mean:.2f} m, p95 {p95:.2f} m, max {worst:.2f} m"
-        )
+    out.print(f"min obstacle clearance {clr}, min separation {sep}")
+    line = formation_line(result.formation_stats, result.mission_slot_stats, "every tick")
+    if line:
+        out.print(f"formation error in the mission {line}")
     if mock is not None:
         out.print(
             f"mock referee: {mock.get('collisions', '?')} collision(s), "

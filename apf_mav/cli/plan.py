@@ -16,6 +16,7 @@ from apf_mav.cli.common import (
     MISSION_HELP,
     check_image,
     escape,
+    formation_line,
     positive_int,
     writing,
 )
@@ -73,15 +74,12 @@ def run(args: argparse.Namespace, out: Console) -> int:
     sep = "—" if np.isinf(result.min_separation) else f"{result.min_separation:.3f} m"
     out.print(
         f"min obstacle clearance {result.min_obstacle_clearance:.3f} m, min separation {sep}, "
-        f"max formation error {result.max_formation_error:.3f} m, "
+        f"largest final slot error {result.max_formation_error:.3f} m, "
         f"{sum(e.kind == 'trapped' for e in result.events)} trap detection(s)"
     )
-    if result.formation_stats is not None:
-        mean, p95, worst = result.formation_stats
-        out.print(
-            f"formation error on the way (followers to their slots, every step): "
-            f"mean {mean:.2f} m, p95 {p95:.2f} m, max {worst:.2f} m"
-        )
+    line = formation_line(result.formation_stats, result.mission_slot_stats, "every step")
+    if line:
+        out.print(f"formation error on the way {line}")
     if args.events:
         for e in result.events:
             who = escape(mission.vehicles[e.drone].id)

@@ -42,8 +42,14 @@ def _separation(v: VehicleSummary) -> str:
 
 
 def _formation(v: VehicleSummary) -> str:
-    fe = v.formation_error
-    return "—" if fe is None else f"{fe[0]:.2f} / {fe[1]:.2f} / {fe[2]:.2f}"
+    """To the mission's slot; first to the slot flown where the log has the planner's."""
+    fe, flown = v.formation_error, v.flown_slot_error
+    if fe is None:
+        return "—"
+    text = f"{fe[0]:.2f} / {fe[1]:.2f} / {fe[2]:.2f}"
+    if flown is None:
+        return text
+    return f"flown {flown[0]:.2f} / {flown[1]:.2f} / {flown[2]:.2f}\nmission {text}"
 
 
 def _modes(v: VehicleSummary) -> str:
@@ -89,7 +95,11 @@ def _narrow_tables(s: ReplaySummary) -> list[Table]:
         "min clearance (m)",
         "min separation (m)",
         "formation error (m)",
-        caption="formation error: mean / p95 / max over the measured window",
+        caption=(
+            "formation error: mean / p95 / max over the measured window, to the slot flown "
+            "(the mission's, narrowed past obstacles: the planner's record) and to the "
+            "mission's slot"
+        ),
         caption_justify="left",
     )
     for table in (flown, near):

@@ -72,6 +72,13 @@ def final_positions(goal: FloatArray, offsets: FloatArray, leader: int) -> Float
     return out
 
 
+def error_stats(errors: FloatArray) -> tuple[float, float, float] | None:
+    """(mean, p95, max) of ``errors`` (any shape, pooled); None when it is empty."""
+    if errors.size == 0:
+        return None
+    return float(errors.mean()), float(np.percentile(errors, 95)), float(errors.max())
+
+
 def formation_errors(positions: FloatArray, offsets: FloatArray, leader: int) -> FloatArray:
     """Each drone's distance to its slot, leader + offset; the leader's is 0.
 

@@ -99,8 +99,9 @@ class FlightResult:
     path_lengths: FloatArray
     min_clearance: float
     min_separation: float
-    max_formation_error: float
-    # the followers' distance to their slots at every mission tick, pooled: mean, p95, max
+    max_formation_error: float  # the largest follower distance to its mission slot
+    # the followers' distance to the slots they fly (the mission's, narrowed past obstacles)
+    # at every mission tick, pooled: mean, p95, max
     formation_stats: tuple[float, float, float] | None
     arrival_errors: FloatArray | None
     tlog: Path | None
@@ -116,6 +117,8 @@ class FlightResult:
     # callbacks (MAVSDK's threads) over the whole flight
     stage_s: dict[str, float] = field(default_factory=dict)
     telemetry_s: float = 0.0
+    # the same to the mission's own slots (leader + offset): narrowing counts as error
+    mission_slot_stats: tuple[float, float, float] | None = None
 
 
 class Abort(Exception):  # noqa: N818 - a control-flow signal, not an error

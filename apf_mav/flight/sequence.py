@@ -33,7 +33,7 @@ import numpy as np
 
 from apf_mav.control import SetpointLaw, yaw_degrees
 from apf_mav.control.barrier import LATE_TICK_S
-from apf_mav.core import geometry
+from apf_mav.core import formation, geometry
 from apf_mav.core.geometry import FloatArray, Obstacles
 from apf_mav.errors import FlightError, FlightTimeoutError
 from apf_mav.flight.failsafes import FleetWatch, separation_fault, vehicle_faults
@@ -52,7 +52,7 @@ from apf_mav.flight.result import (
 )
 from apf_mav.flight.watchdog import Watchdog
 from apf_mav.logs import events as log_events
-from apf_mav.logs.tlog import LATE_TICK_DIAGNOSTIC, TlogWriter
+from apf_mav.logs.tlog import GOAL_DISTANCE_DIAGNOSTIC, LATE_TICK_DIAGNOSTIC, TlogWriter
 from apf_mav.mavlink import enu_to_ned, geodetic_to_enu
 from apf_mav.mission import Mission, Policy
 from apf_mav.planner import Commands, FleetState, FreshSamples, Planner, PlannerState
@@ -199,6 +199,7 @@ class Flight:
         self.min_separation = math.inf
         self.max_formation_error = 0.0
         self._formation_errors: list[FloatArray] = []  # the followers' at every mission tick
+        self._slot_errors: list[FloatArray] = []  # the same to the mission's own slots
         self.arrival_errors: FloatArray | None = None
         self.ticks = 0
         self._jitter: list[float] = []
@@ -647,8 +648,11 @@ class Flight:
             )
             followers = self.is_follower & self.commanded
             if followers.any():
+                # to the slots the planner flies them to (narrowed past obstacles) and to
+                # the mission's own
+                self._formation_errors.append(cmds.goal_distance[followers].copy())
                 errs = self.law.formation_errors(pos)[followers]
-                self._formation_errors.append(errs)
+                self._slot_errors.append(errs)
                 self.max_formation_error = max(self.max_formation_error, float(errs.max()))
         else:
             v = self.law.explicit(
@@ -696,7 +700,7 @@ class Flight:
         for i in np.flatnonzero(self.commanded & self.flown).tolist():
             sid = self.links[i].system_id
             tlog.setpoint(sid, enu_to_ned(rows[i]), math.radians(yaws[i]))
-            tlog.debug_vect(f"apf{sid}", goal[i], escape[i], speed[i])
+            tlog.debug_vect(f"{GOAL_DISTANCE_DIAGNOSTIC}{sid}", goal[i], escape[i], speed[i])
         if math.isfinite(self.min_separation):
             tlog.named_value("min_sep", self.min_separation)
         tlog.named_value("form_err", self.max_formation_error)
@@ -908,6 +912,7 @@ class Flight:
             min_separation=self.min_separation,
             max_formation_error=self.max_formation_error,
             formation_stats=_stats(self._formation_errors),
+            mission_slot_stats=_stats(self._slot_errors),
             arrival_errors=self.arrival_errors,
             tlog=self.tlog.path if self.tlog is not None else None,
             final_states=[
@@ -933,7 +938,4 @@ class Flight:
 
 def _stats(samples: list[FloatArray]) -> tuple[float, float, float] | None:
     """(mean, p95, max) of every sample pooled; None without any."""
-    if not samples:
-        return None
-    pooled = np.concatenate(samples)
-    return float(pooled.mean()), float(np.percentile(pooled, 95)), float(pooled.max())
+    return formation.error_stats(np.concatenate(samples)) if samples else None

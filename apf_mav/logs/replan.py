@@ -16,7 +16,7 @@ from apf_mav.core.geometry import FloatArray
 from apf_mav.errors import TelemetryError
 from apf_mav.logs.events import mission_window
 from apf_mav.logs.series import TelemetryLog, VehicleLog
-from apf_mav.logs.tlog import LATE_TICK_DIAGNOSTIC
+from apf_mav.logs.tlog import GOAL_DISTANCE_DIAGNOSTIC, LATE_TICK_DIAGNOSTIC
 from apf_mav.mavlink import autopilot_for
 from apf_mav.mission import Mission
 from apf_mav.planner import FleetState, FreshSamples, Planner, PlannerState
@@ -43,8 +43,6 @@ class ReplanResult:
 #: (``apf-mav fly`` stamps a record after its link has updated the position); the recorded
 #: goal distance decides which one the planner saw.
 RACE_WINDOW = 0.1
-#: The goal-distance diagnostic ``apf-mav fly`` records per vehicle (DEBUG_VECT x).
-GOAL_DISTANCE_DIAGNOSTIC = "apf"
 
 
 def lag_of(vehicle: VehicleLog) -> Lag:

@@ -48,6 +48,7 @@ from apf_mav.core import formation, geometry
 from apf_mav.core.geometry import FloatArray, Obstacles
 from apf_mav.logs.events import Ending, flight_ending, mission_window, reported_outcome
 from apf_mav.logs.series import TelemetryLog, VehicleLog
+from apf_mav.logs.tlog import GOAL_DISTANCE_DIAGNOSTIC
 from apf_mav.mission import Mission
 from apf_mav.sim.simulate import TRAP_DISTANCE, TRAP_STEPS
 
@@ -214,7 +215,11 @@ class VehicleSummary:
     max_speed: float
     clearance: dict[str, float] = field(default_factory=dict)  # obstacle label -> min (m)
     separation: dict[str, float] = field(default_factory=dict)  # other id -> min (m)
-    formation_error: tuple[float, float, float] | None = None  # mean, p95, max (m)
+    # to its mission slot (leader + offset), in the mission window: mean, p95, max (m)
+    formation_error: tuple[float, float, float] | None = None
+    # to the slot it was flown to (the mission's, narrowed past obstacles), as the planner
+    # recorded it every tick; None for a log without the planner's diagnostic
+    flown_slot_error: tuple[float, float, float] | None = None
     modes: dict[str, float] = field(default_factory=dict)  # mode -> seconds
 
 
@@ -449,13 +454,13 @@ def _fleet(
         else:
             sel &= (t >= summary.window[0]) & (t <= summary.window[1])
         summary.formation_t[named[k].id] = np.where(sel, err[k], np.nan)
-        if sel.any():
-            e = err[k][sel]
-            summary.vehicles[k].formation_error = (
-                float(e.mean()),
-                float(np.percentile(e, 95)),
-                float(e.max()),
-            )
+        summary.vehicles[k].formation_error = formation.error_stats(err[k][sel])
+        diag = named[k].log.diagnostics.get(GOAL_DISTANCE_DIAGNOSTIC)
+        if diag is not None and summary.window is not None:
+            lo, hi = summary.window
+            inside = (diag.t >= lo) & (diag.t <= hi)
+            flown = np.asarray(diag.values, dtype=float).reshape(len(diag.t), -1)[inside, 0]
+            summary.vehicles[k].flown_slot_error = formation.error_stats(flown)
 
 
 def _collision(

@@ -36,7 +36,13 @@ from pymavlink.dialects.v20 import common as mavlink
 from apf_mav.errors import TelemetryError
 from apf_mav.mavlink.protocol import CONTROLLER_COMPONENT, MAV_TYPE_GCS
 
-__all__ = ["CONTROLLER_COMPONENT", "LATE_TICK_DIAGNOSTIC", "VELOCITY_TYPE_MASK", "TlogWriter"]
+__all__ = [
+    "CONTROLLER_COMPONENT",
+    "GOAL_DISTANCE_DIAGNOSTIC",
+    "LATE_TICK_DIAGNOSTIC",
+    "VELOCITY_TYPE_MASK",
+    "TlogWriter",
+]
 
 #: SET_POSITION_TARGET_LOCAL_NED type mask of a velocity + yaw setpoint (MAVSDK's).
 VELOCITY_TYPE_MASK = 0x9C7
@@ -45,6 +51,9 @@ _STAMP = struct.Struct(">Q")
 #: model of the vehicles was run on for (``Motion.later``; 0 for a tick on time), so a
 #: replan applies the same.
 LATE_TICK_DIAGNOSTIC = "late"
+#: The per-vehicle DEBUG_VECT ``apf<system id>`` ``apf-mav fly`` records every tick: x the
+#: distance to its target (a follower's: to the slot flown), y its escape, z its speed.
+GOAL_DISTANCE_DIAGNOSTIC = "apf"
 
 
 def _usec() -> int:

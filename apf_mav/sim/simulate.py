@@ -63,8 +63,11 @@ class SimResult:
     method : the planner method used
     detail : one line on why the run ended
     leader : index of the leader among the drones
-    formation_stats : the followers' distance to their own slots (leader + offset) over
-        every step of the run, pooled: (mean, p95, max), or None without followers
+    formation_stats : the followers' distance to the slots they fly (the mission's, or
+        narrowed past obstacles by ``narrow_slots``) over every step of the run, pooled:
+        (mean, p95, max), or None without followers
+    mission_slot_stats : the same to the mission's own slots (leader + offset): the
+        narrowing counts as error here
     """
 
     outcome: Outcome
@@ -81,6 +84,7 @@ class SimResult:
     detail: str
     leader: int = 0
     formation_stats: tuple[float, float, float] | None = None
+    mission_slot_stats: tuple[float, float, float] | None = None
 
     @property
     def max_formation_error(self) -> float:
@@ -250,7 +254,8 @@ def simulate_batch(
                 method=cfg.method,
                 detail=details[g],
                 leader=m.leader_index,
-                formation_stats=formation_stats(pos, m.slot_offsets, m.leader_index),
+                formation_stats=formation.error_stats(np.delete(gd, m.leader_index, axis=1)),
+                mission_slot_stats=formation_stats(pos, m.slot_offsets, m.leader_index),
             )
         )
     return results
@@ -271,7 +276,7 @@ def formation_stats(
     if positions.shape[1] < 2:
         return None
     err = np.delete(formation.formation_errors(positions, offsets, leader), leader, axis=1)
-    return float(err.mean()), float(np.percentile(err, 95)), float(err.max())
+    return formation.error_stats(err)
 
 
 def _local(

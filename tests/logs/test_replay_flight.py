@@ -93,6 +93,10 @@ def _check(mission_path: Path, tmp_path: Path) -> None:
     assert separation == pytest.approx(result.min_separation, abs=0.1)
     worst = max(v.formation_error[2] for v in s.vehicles if v.formation_error is not None)
     assert worst == pytest.approx(result.max_formation_error, abs=0.1)
+    # to the slots flown: the planner's own record of each tick, as the flight pooled it
+    flown = [v.flown_slot_error for v in s.vehicles if v.flown_slot_error is not None]
+    assert flown and result.formation_stats is not None
+    assert max(f[2] for f in flown) == pytest.approx(result.formation_stats[2], abs=0.1)
     # The flight adds up the positions it saw at its ticks; a report that came and went
     # between two ticks is a corner it cuts: its path is a chord of the replay's.
     paths = np.array([v.path_length for v in s.vehicles])

@@ -298,3 +298,23 @@ def test_the_shipped_forest_is_the_evaluation_layout_it_says_and_both_methods_cr
         r = simulate(shipped, method)
         assert r.outcome == "reached", (method, r.detail)
         assert r.min_obstacle_clearance >= shipped.planner.vehicle_radius
+
+
+def test_the_shipped_formation_holds_its_slots_while_passing_the_obstacles() -> None:
+    """The formation error of the mission phase, offline: followers to the slots they fly
+    within p95 3 m and max 8.25 m (half the 16.5 m a follower once drifted). Against the
+    mission's own slots the narrowing counts too, so that figure is larger; without
+    ``narrow_slots`` the two are one and the same."""
+    mission = Mission.from_yaml(MISSIONS / "formation.yaml")
+    r = simulate(mission, "robust")
+    assert r.outcome == "reached", r.detail
+    assert r.formation_stats is not None and r.mission_slot_stats is not None
+    _, p95, worst = r.formation_stats
+    assert p95 <= 3.0 and worst <= 8.25, r.formation_stats
+    assert r.mission_slot_stats[1] > p95  # the slots were pulled in past the obstacles
+    rigid = simulate(mission.with_overrides({"planner.narrow_slots": False}), "robust")
+    assert rigid.formation_stats is not None
+    np.testing.assert_allclose(rigid.formation_stats, rigid.mission_slot_stats or (), atol=1e-9)
+    # without catching up past an obstacle the followers fall behind there
+    slow = simulate(mission.with_overrides({"planner.catch_up_past_obstacles": False}), "robust")
+    assert slow.formation_stats is not None and slow.formation_stats[1] > 3.0
