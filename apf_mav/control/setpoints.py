@@ -4,9 +4,10 @@
 by ``apf-mav replay --replan`` on the recorded positions: the same code, so a flight's
 setpoints can be reproduced from its log. A tick's velocities come from
 :func:`velocity_commands`: cruise speed with a slow-down near the target, followers
-catching up to ``max_speed``, the leader waiting for a follower far out of its slot, an
-acceleration limit, then the velocity barrier (:mod:`apf_mav.control.barrier`), the
-altitude floor and the geofence (:func:`enforce_limits`), and ``max_speed``.
+flying their leader's velocity and closing in on their slots (up to ``max_speed``), the
+leader waiting for a follower far out of its slot, an acceleration limit, then the velocity
+barrier (:mod:`apf_mav.control.barrier`), the altitude floor and the geofence
+(:func:`enforce_limits`), and ``max_speed``.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from apf_mav.control.barrier import DEFAULT_LAG, Lag, Motion, safety_barrier
 from apf_mav.core import formation
-from apf_mav.core.geometry import FloatArray, Obstacles, vector_length
+from apf_mav.core.geometry import FloatArray, Obstacles
 from apf_mav.mission import FlightConfig, Mission
 from apf_mav.planner import Commands
 
@@ -40,9 +41,9 @@ ACCEL_LIMIT = 3.0
 DECEL = 1.5
 #: Near its target a vehicle's speed is at most this gain × distance (1/s).
 FINISH_GAIN = 1.0
-#: A follower's feed-forward share of the leader's speed reaches 1 at this fraction of
-#: ``slot_tolerance`` from its slot; on top of it comes CATCH_GAIN × its error.
-CATCH_RADIUS_SHARE = 0.5
+#: A follower flies its leader's last setpoint (its slot moves with the leader) plus a
+#: closing speed toward its slot of CATCH_GAIN × its error, at most √(2·DECEL·error): no
+#: faster than it can brake from before the slot.
 CATCH_GAIN = 1.0
 #: The leader waits for a follower far out of its slot: its speed falls linearly from 1 at
 #: LEADER_WAIT_FROM × ``slot_tolerance`` to LEADER_WAIT_FLOOR, LEADER_WAIT_SPAN × (1 −
@@ -100,11 +101,12 @@ def velocity_commands(
             tol = flight.slot_tolerance
             slow = 1.0 - (worst - LEADER_WAIT_FROM * tol) / (LEADER_WAIT_SPAN * tol)
             speed[leader] *= float(np.clip(slow, LEADER_WAIT_FLOOR, 1.0))
-        lead = vector_length(previous[leader])
-        share = np.clip(rho / (CATCH_RADIUS_SHARE * flight.slot_tolerance), 0.0, 1.0)
-        catch = np.minimum(flight.max_speed, lead * share + CATCH_GAIN * rho)
-        speed = np.where(followers, catch, speed)
+        closing = np.minimum(CATCH_GAIN * rho, np.sqrt(2.0 * DECEL * rho))
+        speed = np.where(followers, closing, speed)
     v = commands.direction * speed[:, None]
+    if followers is not None and followers.any():
+        # the slots move with the leader: its last setpoint is fed forward
+        v[followers] += previous[leader]
     # acceleration limit
     dv = v - previous
     mag = np.linalg.norm(dv, axis=1)

@@ -37,10 +37,22 @@ def test_setpoints_cruise_slow_down_catch_up_and_accelerate_gently() -> None:
     east = np.array([[1.0, 0, 0], [1.0, 0, 0]])
     pos = np.array([[0.0, 0, 10], [-3.0, 0, 10]])
     cruising = np.array([[3.0, 0, 0], [3.0, 0, 0]])
-    v = velocity_commands(_cmds(east, np.array([50.0, 0.2])), pos, cruising, flight, 0.0, 0.05,
+    v = velocity_commands(_cmds(east, np.array([50.0, 0.2])), pos, cruising, flight, 0.0, 1.0,
                           followers=np.array([False, True]), leader=0)  # fmt: skip
     assert v[0] == pytest.approx([3.0, 0, 0])  # cruise
-    assert 0 < v[1, 0] < 3.0  # a follower near its slot: less than the leader's speed
+    # a follower 0.2 m behind its slot: the leader's velocity and 0.2 m/s more to close in
+    assert v[1] == pytest.approx([3.2, 0, 0])
+    # at its slot while the leader turns north: the leader's velocity, whatever way the
+    # slot's direction points (it cannot lag behind, nor overshoot, a slot it sits on)
+    north = np.array([[0.0, 3.0, 0], [0.0, 3.0, 0]])
+    on = velocity_commands(_cmds(east, np.array([50.0, 0.0])), pos, north, flight, 0.0, 1.0,
+                           followers=np.array([False, True]), leader=0)  # fmt: skip
+    assert on[1] == pytest.approx([0.0, 3.0, 0])
+    # its closing speed is no more than it can brake from at DECEL: √(2 · 1.5 · 5) at 5 m
+    behind = velocity_commands(_cmds(east, np.array([50.0, 5.0])), pos, np.zeros((2, 3)),
+                               flight, 0.0, 10.0, followers=np.array([False, True]),
+                               leader=0)  # fmt: skip
+    assert behind[1] == pytest.approx([np.sqrt(15.0), 0, 0])
     far = velocity_commands(_cmds(east, np.array([50.0, 5.0])), pos, cruising, flight, 0.0, 1.0,
                             followers=np.array([False, True]), leader=0)  # fmt: skip
     assert far[1, 0] == pytest.approx(flight.max_speed)  # catching up, capped at max_speed
