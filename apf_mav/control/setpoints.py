@@ -20,7 +20,7 @@ import numpy as np
 
 from apf_mav.control.barrier import DEFAULT_LAG, Lag, Motion, safety_barrier
 from apf_mav.core import formation
-from apf_mav.core.geometry import FloatArray, Obstacles
+from apf_mav.core.geometry import FloatArray, Obstacles, vector_length
 from apf_mav.mission import FlightConfig, Mission
 from apf_mav.planner import Commands
 
@@ -43,8 +43,12 @@ DECEL = 1.5
 FINISH_GAIN = 1.0
 #: A follower flies its leader's last setpoint (its slot moves with the leader) plus a
 #: closing speed toward its slot of CATCH_GAIN × its error, at most √(2·DECEL·error): no
-#: faster than it can brake from before the slot.
+#: faster than it can brake from before the slot. Escaping, or under a leader another
+#: companion commands, it flies its leader's speed along the planner's direction instead,
+#: that share of it reaching 1 at CATCH_RADIUS_SHARE × ``slot_tolerance`` from its slot,
+#: plus CATCH_GAIN × its error.
 CATCH_GAIN = 1.0
+CATCH_RADIUS_SHARE = 0.5
 #: The leader waits for a follower far out of its slot: its speed falls linearly from 1 at
 #: LEADER_WAIT_FROM × ``slot_tolerance`` to LEADER_WAIT_FLOOR, LEADER_WAIT_SPAN × (1 −
 #: floor) slot tolerances further. Followers detour round obstacles (their paths are up to a
@@ -102,11 +106,20 @@ def velocity_commands(
             slow = 1.0 - (worst - LEADER_WAIT_FROM * tol) / (LEADER_WAIT_SPAN * tol)
             speed[leader] *= float(np.clip(slow, LEADER_WAIT_FLOOR, 1.0))
         closing = np.minimum(CATCH_GAIN * rho, np.sqrt(2.0 * DECEL * rho))
-        speed = np.where(followers, closing, speed)
+        lead = previous[leader]
+        # The slots move with the leader: its last setpoint is fed forward whole where this
+        # process sent it and the follower is not escaping (an escape's direction is its
+        # own: straight up, round the obstacle); otherwise only its speed, along D, and
+        # less of it near the slot, where D turns with every tick.
+        whole = followers & (commands.escape == 0)
+        if motion is not None and motion.response[leader] < 0:
+            whole[:] = False  # another companion's leader: its setpoint is not known here
+        share = np.clip(rho / (CATCH_RADIUS_SHARE * flight.slot_tolerance), 0.0, 1.0)
+        along = np.minimum(flight.max_speed, vector_length(lead) * share + CATCH_GAIN * rho)
+        speed = np.where(whole, closing, np.where(followers, along, speed))
     v = commands.direction * speed[:, None]
     if followers is not None and followers.any():
-        # the slots move with the leader: its last setpoint is fed forward
-        v[followers] += previous[leader]
+        v[whole] += lead
     # acceleration limit
     dv = v - previous
     mag = np.linalg.norm(dv, axis=1)

@@ -455,8 +455,10 @@ def _fleet(
             sel &= (t >= summary.window[0]) & (t <= summary.window[1])
         summary.formation_t[named[k].id] = np.where(sel, err[k], np.nan)
         summary.vehicles[k].formation_error = formation.error_stats(err[k][sel])
+        # the planner's record is a slot's distance only in the mission phase the flight's
+        # events mark (before it, in form-up, it is the distance to a start)
         diag = named[k].log.diagnostics.get(GOAL_DISTANCE_DIAGNOSTIC)
-        if diag is not None and summary.window is not None:
+        if diag is not None and phase is not None and summary.window is not None:
             lo, hi = summary.window
             inside = (diag.t >= lo) & (diag.t <= hi)
             flown = np.asarray(diag.values, dtype=float).reshape(len(diag.t), -1)[inside, 0]

@@ -125,8 +125,9 @@ class PlannerConfig(BaseModel):
             "A formation that stays a formation: every drone steps d, so a follower that "
             "detours round an obstacle its slot was dragged past stays behind (5–9 m on the "
             "shipped formation). Each follower's slot is pulled in along its offset to the "
-            "widest of 1, 0.75, 0.5, 0.25 whose way from the leader keeps rho_0/2 from every "
-            "obstacle, and let out at d a step once clear; full slots near the goal."
+            "widest of 1, 0.875, … 0.25 (eighths) whose way from the leader keeps rho_0/2 "
+            "from every obstacle, and let out at d a step once clear; full slots near the "
+            "goal."
         ),
     )
     narrow_together: bool | None = Field(

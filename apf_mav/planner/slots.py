@@ -85,10 +85,13 @@ def clear_scales(
     index: PairIndex,
     groups: IntArray | None,
     slant_max: float,
+    relieved: np.ndarray | None = None,
 ) -> FloatArray:
     """(F,) for each follower (its leader's position, its offset) the widest of
     :data:`SLOT_SCALES` whose way from the leader is clear (a lower bound of the true
-    clearance: the paper distance, capped above the top, over the slant).
+    clearance: the paper distance, capped above the top, over the slant). A way keeps the
+    margin, or as much as its leader has where that is less; ``relieved`` (F,) False: the
+    whole margin (a point the leader is not at yet, which may lie inside an obstacle).
 
     Only the samples that can come within the margin of an obstacle are evaluated: a
     sample farther across from an obstacle's axis than its widest radius along the way plus
@@ -146,6 +149,8 @@ def clear_scales(
     # the leader's own clearance (sample 0 of every way) where it is less than the margin
     need = np.full(f * k, comfort)
     at_leader = ks == 0
+    if relieved is not None:
+        at_leader &= relieved[pf]
     np.minimum.at(need, way[at_leader], bound[at_leader])
     lowest = np.full(f * k, np.inf)
     np.minimum.at(lowest, way, bound)

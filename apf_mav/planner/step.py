@@ -58,11 +58,13 @@ def ceiling_of(mission: PlanningProblem) -> float:
     return math.inf if fence is None else float(fence.max[2]) - CEILING_MARGIN
 
 
-def _heading(X: FloatArray, previous: FloatArray) -> FloatArray:
-    """(k, 3) unit vectors along each drone's last step (0 before its first, or at rest)."""
+def _heading(X: FloatArray, previous: FloatArray, least: float) -> FloatArray:
+    """(k, 3) unit vectors from ``previous`` to ``X`` (each drone's last fresh sample to
+    now); 0 before its first, or where it moved less than ``least`` (at rest, a position's
+    jitter is no heading)."""
     d = X - np.where(np.isnan(previous), X, previous)
     length = np.linalg.norm(d, axis=1)
-    moving = length > FORCE_EPS
+    moving = length >= max(least, FORCE_EPS)
     out = np.zeros_like(d)
     out[moving] = d[moving] / length[moving, None]
     return out
@@ -209,9 +211,12 @@ class Planner:
     def set_slot_separation(self, separation: FloatArray) -> None:
         """How close (m, per drone: its formation's) two slots of a narrowed formation may
         come (``narrow_together``); sets each leader's least share."""
-        self._slot_floor = slots.floor_scales(
-            self.offsets, self.leader_of, self.is_follower, separation
-        )
+        if self.switches.narrow_slots and self.switches.narrow_together:
+            self._slot_floor = slots.floor_scales(
+                self.offsets, self.leader_of, self.is_follower, separation
+            )
+        else:
+            self._slot_floor = np.ones(self.n)
 
     def initial_state(self) -> PlannerState:
         return PlannerState.initial(self.n)
@@ -292,7 +297,9 @@ class Planner:
         else:
             # every pair two steps (catching up: CATCH_UP_MAX × d each) could bring together
             longest = cfg.step * (CATCH_UP_MAX if sw.follower_catch_up else 1.0)
-            reach = max(cfg.rho_rep0, 2.0 * cfg.vehicle_radius + 2.0 * longest)
+            reach = max(
+                cfg.rho_rep0, 2.0 * cfg.vehicle_radius + guards.CLEARANCE_MARGIN + 2.0 * longest
+            )
             di, dk = geometry.drone_pairs(X, reach, self.drone_group)
             u_rep, f_rep = fields.drone_repulsion(X, di, dk, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0)
         u_all = u_att + u_obs + u_rep
@@ -460,8 +467,9 @@ class Planner:
 
     def _slot_offsets(self, X: FloatArray, state: PlannerState) -> tuple[FloatArray, FloatArray]:
         """``narrow_slots``: each follower's offset this step, its horizontal part pulled in
-        as far as the way to it needs, and that share of it (the next state's
-        ``slot_scale``; 1 for leaders)."""
+        as far as the way to it needs (``narrow_together``: the share its formation shares,
+        see :class:`~apf_mav.planner.config.PlannerConfig`), and that share of it (the next
+        state's ``slot_scale``; 1 for leaders)."""
         out = self.offsets.copy()
         scales = np.ones(self.n)
         follower = self.is_follower
@@ -477,7 +485,8 @@ class Planner:
             # the ways from the leader now and one formation length ahead, in one call
             widest_of = np.full(self.n, FORCE_EPS)
             np.maximum.at(widest_of, lead, length)
-            ahead = X[lead] + _heading(X[lead], state.positions[lead]) * widest_of[lead, None]
+            heading = _heading(X[lead], state.positions[lead], 0.5 * self.config.step)
+            ahead = X[lead] + heading * widest_of[lead, None]
             both = slots.clear_scales(
                 np.concatenate((X[lead], ahead)),
                 np.concatenate((offsets, offsets)),
@@ -486,6 +495,7 @@ class Planner:
                 index=self.index,
                 groups=None if groups is None else np.concatenate((groups, groups)),
                 slant_max=self._slant_max,
+                relieved=np.arange(2 * f) < f,  # ahead: the whole margin
             )
             clear = np.minimum(both[:f], both[f:])
         else:

@@ -231,3 +231,30 @@ def test_yaw_policy() -> None:
     assert yaw_degrees([1.0, 0, 0], 0.0, track) == pytest.approx(90.0)  # east
     assert yaw_degrees([0.0, 1.0, 0], 0.0, track) == pytest.approx(0.0)  # north
     assert yaw_degrees([0.0, 0.0, 1], 33.0, track) == 33.0  # climbing: keep
+
+
+@pytest.mark.timeout(10)
+def test_an_escaping_follower_or_another_companions_leader_gets_no_feed_forward() -> None:
+    """A follower climbing out of a trap flies straight up, not on with its leader; under a
+    leader another companion commands (``fly --vehicle``) the leader's setpoint here is only
+    this process's guess: the follower flies its speed along the planner's direction."""
+    flight = FlightConfig(geofence=None)
+    pos = np.array([[0.0, 0, 10], [-3.0, 0, 10]])
+    east = np.array([[3.0, 0, 0], [3.0, 0, 0]])
+    up = np.array([[1.0, 0, 0], [0.0, 0, 1.0]])
+    cmds = _cmds(up, np.array([50.0, 2.0]))
+    climbing = Commands(
+        direction=cmds.direction, step_length=cmds.step_length, force=cmds.force,
+        potential=cmds.potential, targets=cmds.targets, goal_distance=cmds.goal_distance,
+        escape=np.array([0, 4], dtype=np.intp),
+    )  # fmt: skip
+    v = velocity_commands(climbing, pos, east, flight, 0.0, 10.0,
+                          followers=np.array([False, True]), leader=0)  # fmt: skip
+    assert v[1] == pytest.approx([0.0, 0.0, 3.0 + 2.0])  # |v_leader| + 1/s × 2 m, straight up
+    fed = velocity_commands(cmds, pos, east, flight, 0.0, 10.0,
+                            followers=np.array([False, True]), leader=0)  # fmt: skip
+    assert fed[1] == pytest.approx([3.0, 0.0, 2.0])  # not escaping: the leader's, and up
+    elsewhere = Motion.start([MOCK] * 2, 0.05, sent_here=[False, True])
+    other = velocity_commands(cmds, pos, east, flight, 0.0, 10.0, followers=np.array([False, True]),
+                              leader=0, motion=elsewhere)  # fmt: skip
+    assert other[1] == pytest.approx([0.0, 0.0, 3.0 + 2.0])

@@ -235,3 +235,10 @@ def test_a_formation_narrows_as_one_gradually_and_never_under_its_floor() -> Non
     assert state.slot_scale[2] < 1.0
     still = _column((4.0, -0.6, 0.4), together=True)
     assert _settle(still, X, 2)[-1].tolist() == [1.0, 1.0]  # at rest: nothing ahead
+    # flying straight at a cylinder whose side is one formation length ahead: the point
+    # ahead lies inside it, and that counts as not clear (not "as clear as the leader")
+    head_on = _column((6.5, 0.0, 1.0), together=True)
+    state = head_on.initial_state()
+    _, state = head_on.step(FleetState(X - np.array([0.1, 0, 0])), state)
+    _, state = head_on.step(FleetState(X), state)
+    assert state.slot_scale[2] < 1.0

@@ -45,7 +45,9 @@ def test_a_followers_escape_does_not_overstay() -> None:
     """Its slot flies on with the leader, so it never gets closer than where it was
     trapped: without the fix an escape may end on a clear way only after four escape
     distances (12 m, 120 steps of d), and two of them ran twice that round the trees
-    while the formation flew on."""
+    while the formation flew on. (Layout 122: on 181, where this was first measured, the
+    followers that now catch up past single trees and narrow as one formation are no longer
+    trapped long enough for the fix to show.)"""
     mission, long = _fly(122, follower_short_escape=False)
     _, short = _fly(122)
     assert long.outcome == short.outcome == "reached"
