@@ -480,9 +480,13 @@ class Planner:
         offsets = self.offsets[idx]
         length = np.maximum(np.linalg.norm(offsets[:, :2], axis=1), FORCE_EPS)
         groups = None if self.drone_group is None else self.drone_group[idx]
-        f = len(idx)
+        spans = np.zeros(self.n)  # per leader: its formation's longest offset
+        np.maximum.at(spans, lead, np.linalg.norm(offsets, axis=1))
+        goals = np.broadcast_to(self.goals, (self.n, 3))
+        home = np.linalg.norm(X[lead] - goals[lead], axis=1) <= slots.SLOT_FULL_WITHIN * spans[lead]
         if self.switches.narrow_together:
-            # the ways from the leader now and one formation length ahead, in one call
+            # The ways from the leader now and one formation length ahead, in one call.
+            f = len(idx)
             widest_of = np.full(self.n, FORCE_EPS)
             np.maximum.at(widest_of, lead, length)
             heading = _heading(X[lead], state.positions[lead], 0.5 * self.config.step)
@@ -498,21 +502,6 @@ class Planner:
                 relieved=np.arange(2 * f) < f,  # ahead: the whole margin
             )
             clear = np.minimum(both[:f], both[f:])
-        else:
-            clear = slots.clear_scales(
-                X[lead],
-                offsets,
-                rho_0=self.config.rho_0,
-                obstacles=self.obstacles,
-                index=self.index,
-                groups=groups,
-                slant_max=self._slant_max,
-            )
-        spans = np.zeros(self.n)  # per leader: its formation's longest offset
-        np.maximum.at(spans, lead, np.linalg.norm(offsets, axis=1))
-        goals = np.broadcast_to(self.goals, (self.n, 3))
-        home = np.linalg.norm(X[lead] - goals[lead], axis=1) <= slots.SLOT_FULL_WITHIN * spans[lead]
-        if self.switches.narrow_together:
             # One share per leader: the least its followers need here and one formation
             # length ahead, never under its floor, changed by at most one planner step a
             # tick at its widest slot (in as out: the followers can follow it).
@@ -525,6 +514,15 @@ class Planner:
             share = np.maximum(np.clip(need, was - rate, grown), self._slot_floor)
             scale = np.where(home, grown[lead], share[lead])
         else:
+            clear = slots.clear_scales(
+                X[lead],
+                offsets,
+                rho_0=self.config.rho_0,
+                obstacles=self.obstacles,
+                index=self.index,
+                groups=groups,
+                slant_max=self._slant_max,
+            )
             # Pulled in at once, let out by one planner step a tick.
             widest = np.minimum(state.slot_scale[idx] + self.config.step / length, 1.0)
             scale = np.where(home, widest, np.minimum(clear, widest))

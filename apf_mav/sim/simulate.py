@@ -255,7 +255,7 @@ def simulate_batch(
                 detail=details[g],
                 leader=m.leader_index,
                 formation_stats=formation.error_stats(np.delete(gd, m.leader_index, axis=1)),
-                mission_slot_stats=formation_stats(pos, m.slot_offsets, m.leader_index),
+                mission_slot_stats=mission_slot_stats(pos, m.slot_offsets, m.leader_index),
             )
         )
     return results
@@ -268,7 +268,7 @@ def _grown(history: FloatArray, cap: int) -> FloatArray:
     return out
 
 
-def formation_stats(
+def mission_slot_stats(
     positions: FloatArray, offsets: FloatArray, leader: int
 ) -> tuple[float, float, float] | None:
     """(mean, p95, max) of the followers' distances to their slots (leader + offset) over
