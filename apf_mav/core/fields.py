@@ -17,11 +17,13 @@ The paper's F_obs1 as printed reads "+ ∂ρ/∂X"; −∇U gives exactly that s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from apf_mav.core.geometry import FloatArray, IntArray
+from apf_mav.core.jit import as_kernel_array, kernel
 
 #: ρ_g below this is treated as this in ρ_g^(ℜ−1) and in ∂ρ_g/∂X (which is undefined at
 #: the target): ρ_g^(ℜ−1) diverges there (docs/design.md §4.4).
@@ -36,32 +38,71 @@ def attraction(
     positions: FloatArray, targets: FloatArray, k_att: float
 ) -> tuple[FloatArray, FloatArray]:
     """U_att (n,) and F_att (n, 3)."""
-    diff = positions - targets
-    return 0.5 * k_att * np.einsum("ij,ij->i", diff, diff), -k_att * diff
+    return goal_fields(positions, targets, k_att)[2:]
 
 
 def goal_terms(positions: FloatArray, targets: FloatArray) -> tuple[FloatArray, FloatArray]:
     """ρ_g (n,) and ∂ρ_g/∂X (n, 3), the latter zero at the target."""
-    diff = positions - targets
-    rho_g = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-    grad = diff / np.maximum(rho_g, GOAL_EPS)[:, None]
-    return rho_g, grad
+    return goal_fields(positions, targets, 1.0)[:2]
+
+
+def goal_fields(
+    positions: FloatArray, targets: FloatArray, k_att: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """:func:`goal_terms` and :func:`attraction` at once: ρ_g, ∂ρ_g/∂X, U_att, F_att."""
+    return _goal_fields(as_kernel_array(positions), as_kernel_array(targets), float(k_att))
+
+
+@kernel(
+    "Tuple((float64[::1], float64[:, ::1], float64[::1], float64[:, ::1]))"
+    "(float64[:, ::1], float64[:, ::1], float64)"
+)
+def _goal_fields(
+    positions: FloatArray, targets: FloatArray, k_att: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    n = len(positions)
+    rho_g = np.empty(n)
+    grad = np.empty((n, 3))
+    u = np.empty(n)
+    f = np.empty((n, 3))
+    for i in range(n):
+        d0 = positions[i, 0] - targets[i, 0]
+        d1 = positions[i, 1] - targets[i, 1]
+        d2 = positions[i, 2] - targets[i, 2]
+        squared = d0 * d0 + d1 * d1 + d2 * d2
+        rho_g[i] = math.sqrt(squared)
+        inv = max(rho_g[i], GOAL_EPS)
+        grad[i, 0], grad[i, 1], grad[i, 2] = d0 / inv, d1 / inv, d2 / inv
+        u[i] = 0.5 * k_att * squared
+        f[i, 0], f[i, 1], f[i, 2] = -k_att * d0, -k_att * d1, -k_att * d2
+    return rho_g, grad, u, f
 
 
 @dataclass(frozen=True, slots=True)
 class Repulsion:
-    """Obstacle repulsion of each pair.
+    """Obstacle repulsion of each pair, and its sums per drone.
 
     Attributes
     ----------
     potential : (P,) U_obs of the pair (0 outside ρ_0)
     force : (P, 3) F_obs = F_obs1 + F_obs2 of the pair
     active : (P,) 0 < ρ ≤ ρ_0 (ρ floored at RHO_FLOOR)
+    drone_potential, drone_force, drone_active : (n,), (n, 3), (n,) per drone the sum of
+        its pairs' potentials and forces, and how many of them are active
     """
 
     potential: FloatArray
     force: FloatArray
     active: np.ndarray
+    drone_potential: FloatArray
+    drone_force: FloatArray
+    drone_active: FloatArray
+
+    @classmethod
+    def none(cls, n: int) -> Repulsion:
+        """No pair: zero sums for ``n`` drones."""
+        return cls(np.zeros(0), np.zeros((0, 3)), np.zeros(0, bool), np.zeros(n),
+                   np.zeros((n, 3)), np.zeros(n))  # fmt: skip
 
 
 def obstacle_repulsion(
@@ -93,31 +134,70 @@ def obstacle_repulsion(
         within it; its gradient is zero where the cap binds. With a floor as well, the
         floor wins.
     """
+    n = len(rho_g)
+    sums = _repulsion(
+        as_kernel_array(rho), as_kernel_array(grad_rho), as_kernel_array(pi, np.intp),
+        as_kernel_array(rho_g), as_kernel_array(grad_rho_g),
+        np.zeros(n) if rho_g_floor is None else as_kernel_array(rho_g_floor),
+        float(k_obs), float(rho_0), float(reach_exponent), bool(improved),
+        -1.0 if rho_g_cap is None else float(rho_g_cap),
+    )  # fmt: skip
+    return Repulsion(*sums)
+
+
+@kernel(
+    "Tuple((float64[::1], float64[:, ::1], boolean[::1], float64[::1], float64[:, ::1],"
+    " float64[::1]))(float64[::1], float64[:, ::1], intp[::1], float64[::1], float64[:, ::1],"
+    " float64[::1], float64, float64, float64, boolean, float64)"
+)
+def _repulsion(
+    rho: FloatArray, grad_rho: FloatArray, pi: IntArray, rho_g: FloatArray,
+    grad_rho_g: FloatArray, floor: FloatArray, k_obs: float, rho_0: float,
+    reach_exponent: float, improved: bool, cap: float,
+) -> tuple[FloatArray, FloatArray, np.ndarray, FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """:func:`obstacle_repulsion` (``cap`` < 0: no cap; a floor of 0 binds nowhere)."""
+    n, n_pairs = len(rho_g), len(rho)
+    # Per drone the reach factor ρ_g^ℜ (floored, capped) and its derivative in ρ_g.
+    factor = np.ones(n)
+    dfactor = np.zeros(n)
+    if improved:
+        for i in range(n):
+            rg = rho_g[i] if cap < 0.0 else min(rho_g[i], cap)
+            rg = max(rg, floor[i])
+            factor[i] = rg**reach_exponent  # exactly 0 at the target
+            dfactor[i] = reach_exponent * max(rg, GOAL_EPS) ** (reach_exponent - 1.0)
+            if cap >= 0.0:  # the factor is 1 (classic) where the cap binds
+                if rho_g[i] > cap:
+                    dfactor[i] = 0.0
+                unit = cap**reach_exponent
+                factor[i] /= unit
+                dfactor[i] /= unit
+            if rho_g[i] < floor[i]:
+                dfactor[i] = 0.0
+    potential = np.zeros(n_pairs)
+    force = np.zeros((n_pairs, 3))
     active = rho <= rho_0
-    r = np.maximum(rho, RHO_FLOOR)
-    inv_gap = np.where(active, 1.0 / r - 1.0 / rho_0, 0.0)
-    # −dU/dρ per unit factor: K (1/ρ − 1/ρ0) / ρ².
-    slope = k_obs * inv_gap / (r * r)
-    half_sq = 0.5 * k_obs * inv_gap * inv_gap
-    if not improved:
-        return Repulsion(half_sq, slope[:, None] * grad_rho, active)
-    rg = rho_g if rho_g_cap is None else np.minimum(rho_g, rho_g_cap)
-    if rho_g_floor is not None:
-        rg = np.maximum(rg, rho_g_floor)
-    rg_safe = np.maximum(rg, GOAL_EPS)
-    factor = rg**reach_exponent  # ρ_g^ℜ, exactly 0 at the target
-    # d(ρ_g^ℜ)/dρ_g = ℜ ρ_g^(ℜ−1); zero where the floor or the cap binds.
-    dfactor = reach_exponent * rg_safe ** (reach_exponent - 1.0)
-    if rho_g_cap is not None:
-        dfactor = np.where(rho_g <= rho_g_cap, dfactor, 0.0)
-        unit = rho_g_cap**reach_exponent  # the factor is 1 (classic) where the cap binds
-        factor = factor / unit
-        dfactor = dfactor / unit
-    if rho_g_floor is not None:
-        dfactor = np.where(rho_g >= rho_g_floor, dfactor, 0.0)
-    f1 = (slope * factor[pi])[:, None] * grad_rho
-    f2 = -(half_sq * dfactor[pi])[:, None] * grad_rho_g[pi]
-    return Repulsion(half_sq * factor[pi], f1 + f2, active)
+    u_sum = np.zeros(n)
+    f_sum = np.zeros((n, 3))
+    count = np.zeros(n)
+    for p in range(n_pairs):
+        if not active[p]:
+            continue
+        i = pi[p]
+        if i < 0 or i >= n:
+            raise IndexError("obstacle_repulsion: a pair's drone index is out of range")
+        r = max(rho[p], RHO_FLOOR)
+        inv_gap = 1.0 / r - 1.0 / rho_0
+        slope = k_obs * inv_gap / (r * r)  # −dU/dρ per unit factor: K (1/ρ − 1/ρ0) / ρ²
+        half_sq = 0.5 * k_obs * inv_gap * inv_gap
+        pull = half_sq * dfactor[i]
+        potential[p] = half_sq * factor[i]
+        for c in range(3):
+            force[p, c] = slope * factor[i] * grad_rho[p, c] - pull * grad_rho_g[i, c]
+            f_sum[i, c] += force[p, c]
+        u_sum[i] += potential[p]
+        count[i] += 1.0
+    return potential, force, active, u_sum, f_sum, count
 
 
 def drone_repulsion(
@@ -165,15 +245,42 @@ def drone_repulsion_dense(
     Returns the potential (n,), the force (n, 3) and the distance matrix (n, n) (``inf`` on
     the diagonal), which the collision guard reuses.
     """
-    diff = positions[:, None, :] - positions[None, :, :]
-    dist = np.sqrt(np.einsum("ikc,ikc->ik", diff, diff))
-    np.fill_diagonal(dist, np.inf)
-    active = dist <= rho_rep0
-    r = np.maximum(dist, RHO_FLOOR)
-    inv_gap = np.where(active, 1.0 / r - 1.0 / rho_rep0, 0.0)
-    potential = 0.5 * k_rep * np.einsum("ik,ik->i", inv_gap, inv_gap)
-    coeff = k_rep * inv_gap / (r * r * r)
-    force = np.einsum("ik,ikc->ic", coeff, diff)
+    return _drone_repulsion_dense(as_kernel_array(positions), float(k_rep), float(rho_rep0))
+
+
+@kernel(
+    "Tuple((float64[::1], float64[:, ::1], float64[:, ::1]))(float64[:, ::1], float64, float64)"
+)
+def _drone_repulsion_dense(
+    positions: FloatArray, k_rep: float, rho_rep0: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`drone_repulsion_dense`: each pair once, its terms added to both drones."""
+    n = len(positions)
+    potential = np.zeros(n)
+    force = np.zeros((n, 3))
+    dist = np.empty((n, n))
+    for i in range(n):
+        dist[i, i] = np.inf
+        for k in range(i + 1, n):
+            d0 = positions[i, 0] - positions[k, 0]
+            d1 = positions[i, 1] - positions[k, 1]
+            d2 = positions[i, 2] - positions[k, 2]
+            d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            dist[i, k] = dist[k, i] = d
+            if not d <= rho_rep0:  # nan (a drone not seen yet) too: no pair
+                continue
+            r = max(d, RHO_FLOOR)
+            inv_gap = 1.0 / r - 1.0 / rho_rep0
+            u = 0.5 * k_rep * inv_gap * inv_gap
+            c = k_rep * inv_gap / (r * r * r)  # zero direction for coincident drones
+            potential[i] += u
+            potential[k] += u
+            force[i, 0] += c * d0
+            force[i, 1] += c * d1
+            force[i, 2] += c * d2
+            force[k, 0] -= c * d0
+            force[k, 1] -= c * d1
+            force[k, 2] -= c * d2
     return potential, force, dist
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from apf_mav.core.geometry import FloatArray
+from apf_mav.core.jit import as_kernel_array, kernel
 
 
 def slot_offset(distance: float, azimuth: float, elevation: float) -> FloatArray:
@@ -58,10 +59,29 @@ def targets(
         a drone that is its own leader is a leader)
     """
     n = len(positions)
-    leader_of = np.broadcast_to(np.asarray(leader, dtype=np.intp), (n,))
-    leads = leader_of == np.arange(n)
-    out: FloatArray = positions[leader_of] + offsets
-    out[leads] = np.broadcast_to(goal, (n, 3))[leads]
+    if np.shape(offsets) != (n, 3):
+        raise ValueError(f"offsets must have shape ({n}, 3), got {np.shape(offsets)}")
+    goals = goal if np.shape(goal) == (n, 3) else np.broadcast_to(goal, (n, 3))
+    leader_of = leader if np.shape(leader) == (n,) else np.broadcast_to(leader, (n,))
+    return _targets(
+        as_kernel_array(positions), as_kernel_array(goals), as_kernel_array(offsets),
+        as_kernel_array(leader_of, np.intp),
+    )  # fmt: skip
+
+
+@kernel("float64[:, ::1](float64[:, ::1], float64[:, ::1], float64[:, ::1], intp[::1])")
+def _targets(
+    positions: FloatArray, goals: FloatArray, offsets: FloatArray, leader_of: NDArray[np.intp]
+) -> FloatArray:
+    """:func:`targets` of one goal per drone and each drone's leader."""
+    out = np.empty_like(positions)
+    n = len(positions)
+    for i in range(n):
+        lead = leader_of[i]
+        if lead < 0 or lead >= n:
+            raise IndexError("targets: a leader index is out of range")
+        for c in range(3):
+            out[i, c] = goals[i, c] if lead == i else positions[lead, c] + offsets[i, c]
     return out
 
 

@@ -35,6 +35,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from apf_mav.core.jit import as_kernel_array, kernel
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
@@ -98,6 +100,10 @@ class Obstacles:
     slant: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        # The kernels take C-contiguous float64 (bool) arrays: hold them so, once.
+        for name, dtype in (("center", float), ("radius", float), ("height", float),
+                            ("is_cone", bool)):  # fmt: skip
+            object.__setattr__(self, name, as_kernel_array(getattr(self, name), dtype))
         m = len(self.radius)
         if self.center.shape != (m, 2) or self.height.shape != (m,) or self.is_cone.shape != (m,):
             raise ValueError(
@@ -232,43 +238,141 @@ def paper_distance(
     rho : (P,) ρ_obs; ``inf`` above the top unless ``cap``
     grad : (P, 3) ∂ρ_obs/∂X (zero where ρ is infinite)
     """
-    g = pair_geometry(points, obs, pi, pj)
-    r_eff = obs.rim[pj] + obs.slope[pj] * g.dz
-    below = g.dz <= 0.0
-    if below.all():
-        grad = np.empty((len(pi), 3))
-        grad[:, 0], grad[:, 1], grad[:, 2] = g.ux, g.uy, -obs.slope[pj]
-        return g.rho_xy - r_eff, grad
-    rho = np.where(below, g.rho_xy - r_eff, np.inf)
-    grad = np.empty((len(pi), 3))
-    grad[:, 0] = np.where(below, g.ux, 0.0)
-    grad[:, 1] = np.where(below, g.uy, 0.0)
-    # ∂(−r_eff)/∂z = −slope: r/h for a cone, 0 for a cylinder.
-    grad[:, 2] = np.where(below, -obs.slope[pj], 0.0)
-    if cap and not below.all():
-        above = ~below
-        rho_a, grad_a = _top_distance(g, obs, pj, above)
-        rho[above] = rho_a
-        grad[above] = grad_a
-    return rho, grad
+    return _paper_pairs(
+        as_kernel_array(points), as_kernel_array(obs.center), obs.rim, obs.slope, obs.height,
+        as_kernel_array(pi, np.intp), as_kernel_array(pj, np.intp), cap,
+    )  # fmt: skip
 
 
-def _top_distance(
-    g: PairGeometry, obs: Obstacles, pj: IntArray, sel: NDArray[np.bool_]
-) -> tuple[FloatArray, FloatArray]:
-    """True distance from points above the top (dz > 0) to the top, with its gradient.
+@kernel(
+    "UniTuple(float64, 4)"
+    "(float64, float64, float64, float64, float64, float64, float64, float64, boolean)"
+)
+def paper_distance_at(
+    x: float, y: float, z: float, cx: float, cy: float, rim: float, slope: float,
+    height: float, cap: bool,
+) -> tuple[float, float, float, float]:  # fmt: skip
+    """ρ_obs and its gradient (ρ, ∂x, ∂y, ∂z) of one point to one obstacle (axis ``cx,
+    cy``, radius at the top ``rim``, d r_eff/d z ``slope``, top ``height``), as
+    :func:`paper_distance`.
 
-    Cylinder: to the cap disc (straight down inside the rim, to the rim edge outside it).
-    Cone: to the apex.
+    Below the top: ρ = ρ_xy − r_eff(z), ∇ρ = (u_x, u_y, −slope) (−slope: r/h for a cone, 0
+    for a cylinder), u the horizontal unit vector from the axis (0 exactly on it). Above it
+    with ``cap``: the true distance to the top, straight down onto a cylinder's cap inside
+    its rim, else to the rim edge or a cone's apex; without, ∞ and no gradient.
     """
-    dz = g.dz[sel]
-    ux, uy = g.ux[sel], g.uy[sel]
-    # Horizontal excess over the rim: the cap's radius for cylinders, 0 (apex) for cones.
-    over = np.maximum(g.rho_xy[sel] - obs.rim[pj[sel]], 0.0)
-    rho = np.hypot(over, dz)
+    dx = x - cx
+    dy = y - cy
+    rho_xy = math.hypot(dx, dy)
+    inv = 1.0 / max(rho_xy, AXIS_EPS)
+    ux = dx * inv
+    uy = dy * inv
+    dz = z - height
+    if dz <= 0.0:
+        return rho_xy - (rim + slope * dz), ux, uy, -slope
+    if not cap:
+        return math.inf, 0.0, 0.0, 0.0
+    over = max(rho_xy - rim, 0.0)
+    rho = math.hypot(over, dz)
     inv = 1.0 / rho  # dz > 0 so rho > 0
-    grad = np.stack((over * ux * inv, over * uy * inv, dz * inv), axis=1)
+    return rho, over * ux * inv, over * uy * inv, dz * inv
+
+
+@kernel(
+    "Tuple((float64[::1], float64[:, ::1]))(float64[:, ::1], float64[:, ::1], float64[::1],"
+    " float64[::1], float64[::1], intp[::1], intp[::1], boolean)"
+)
+def _paper_pairs(
+    points: FloatArray, center: FloatArray, rim: FloatArray, slope: FloatArray,
+    height: FloatArray, pi: IntArray, pj: IntArray, cap: bool,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """:func:`paper_distance` over the pairs."""
+    n_pairs = len(pi)
+    rho = np.empty(n_pairs)
+    grad = np.empty((n_pairs, 3))
+    for p in range(n_pairs):
+        i, j = pi[p], pj[p]
+        rho[p], grad[p, 0], grad[p, 1], grad[p, 2] = paper_distance_at(
+            points[i, 0], points[i, 1], points[i, 2], center[j, 0], center[j, 1], rim[j],
+            slope[j], height[j], cap,
+        )  # fmt: skip
     return rho, grad
+
+
+@kernel(
+    "float64[::1](float64[:, ::1], float64[:, ::1], intp[::1], intp[::1], float64[:, ::1],"
+    " float64[::1], float64[::1], float64[::1], float64[::1], float64, boolean[::1],"
+    " float64[::1], float64, float64)"
+)
+def clear_shares(
+    leaders: FloatArray, offsets: FloatArray, fi: IntArray, fj: IntArray,
+    center: FloatArray, rim: FloatArray, slope: FloatArray, height: FloatArray,
+    slant: FloatArray, comfort: float, relieved: np.ndarray, scales: FloatArray,
+    spacing: float, pad: float,
+) -> FloatArray:  # fmt: skip
+    """(F,) for each way (from ``leaders[w]`` along ``offsets[w]``) the first of ``scales``
+    (widest first; the last when none is) whose way keeps ``comfort`` from the obstacles
+    ``fj`` paired with it (``fi``), or as much as its start has where that is less and
+    ``relieved[w]``: the paper distance capped above the top, over the slant (a lower
+    bound of the true clearance), at the way's samples. Used by
+    :func:`apf_mav.planner.slots.clear_scales`.
+
+    The way of share s is the segment from the start to the start + the offset with its
+    horizontal part × s; its samples lie at min(k · spacing / length, 1) of it, k = 0, 1, ….
+    For each pair and share only the run of samples inside the circle the way must keep
+    out of (the obstacle's widest radius along the way plus ``comfort`` and ``pad``, × its
+    slant), one more at each end, is evaluated."""
+    f, k = len(leaders), len(scales)
+    lowest = np.full((f, k), np.inf)
+    need = np.full((f, k), comfort)
+    for p in range(len(fi)):
+        w, j = fi[p], fj[p]
+        lx, ly, lz = leaders[w, 0], leaders[w, 1], leaders[w, 2]
+        if math.isnan(lx + ly + lz):  # a leader not seen yet: no way to sample
+            continue
+        zlow = lz + min(offsets[w, 2], 0.0)
+        widest = rim[j] + slope[j] * min(zlow - height[j], 0.0)
+        r = widest + (comfort + pad) * slant[j]
+        dx, dy = lx - center[j, 0], ly - center[j, 1]
+        e = dx * dx + dy * dy - r * r
+        for s in range(k):
+            cx, cy, cz = offsets[w, 0] * scales[s], offsets[w, 1] * scales[s], offsets[w, 2]
+            length = max(math.sqrt(cx * cx + cy * cy + cz * cz), 1e-12)
+            a = cx * cx + cy * cy
+            if a < 1e-18:  # a straight-up way: every sample at the leader's xy
+                if e >= 0.0:
+                    continue
+                t1, t2 = 0.0, 1.0
+            else:
+                b = dx * cx + dy * cy
+                disc = b * b - a * e
+                if disc <= 0.0:
+                    continue
+                root = math.sqrt(disc)
+                t1, t2 = (-b - root) / a, (-b + root) / a
+                if t2 < 0.0 or t1 > 1.0:
+                    continue
+            span = length / spacing
+            last = math.ceil(span)
+            k0 = min(max(math.floor(min(max(t1, 0.0), 1.0) * span) - 1, 0), last)
+            k1 = min(max(math.ceil(min(max(t2, 0.0), 1.0) * span) + 1, 0), last)
+            for q in range(k0, k1 + 1):
+                t = min(q * spacing / length, 1.0)
+                rho = paper_distance_at(
+                    lx + t * cx, ly + t * cy, lz + t * cz, center[j, 0], center[j, 1],
+                    rim[j], slope[j], height[j], True,
+                )[0]  # fmt: skip
+                bound = rho / slant[j]
+                lowest[w, s] = min(lowest[w, s], bound)
+                if q == 0 and relieved[w]:  # the leader's own clearance, if less
+                    need[w, s] = min(need[w, s], bound)
+    out = np.full(f, scales[k - 1])
+    for w in range(f):
+        for s in range(k):
+            if lowest[w, s] >= need[w, s] - 1e-9:
+                out[w] = scales[s]
+                break
+    return out
 
 
 def clearance(
@@ -414,6 +518,14 @@ class PairIndex:
             self._tree = obs.axis_tree if groups is None else cKDTree(_shifted(obs.center, groups))
         self._dense_cache: dict[int, tuple[IntArray, IntArray]] = {}
 
+    def all_pairs(self, n: int) -> tuple[IntArray, IntArray]:
+        """:func:`dense_pairs` of ``n`` drones and these obstacles, made once per ``n``."""
+        cached = self._dense_cache.get(n)
+        if cached is None:
+            cached = dense_pairs(n, len(self.obs))
+            self._dense_cache[n] = cached
+        return cached
+
     def pairs(
         self, points: FloatArray, reach: float, groups: IntArray | None = None
     ) -> tuple[IntArray, IntArray]:
@@ -423,11 +535,7 @@ class PairIndex:
             empty = np.zeros(0, dtype=np.intp)
             return empty, empty
         if self._tree is None:
-            cached = self._dense_cache.get(n)
-            if cached is None:
-                cached = dense_pairs(n, m)
-                self._dense_cache[n] = cached
-            return cached
+            return self.all_pairs(n)
         z_min = float(points[:, 2].min())
         widest = float(
             np.max(self.obs.rim + self.obs.slope * np.minimum(z_min - self.obs.height, 0.0))

@@ -10,6 +10,12 @@ for its workers too, which then load the cache instead of racing to write it.
 The kernels keep the GIL (no ``nogil``): the control loop's thread gives it up only where it
 waits, not to MAVSDK's callback threads in the middle of a tick.
 
+A kernel reads numpy, math and its own module's names only, never a function or constant
+imported from another module of the package: numba checks only the kernel's own file to
+see whether its cached code is stale, so a kernel that inlined another module's function
+would keep the old copy after that module changed (``tests/core/test_jit.py`` checks the
+rule).
+
 ``NUMBA_DISABLE_JIT=1`` runs every kernel as the Python it is written in (for a debugger).
 """
 
@@ -37,6 +43,7 @@ def kernel(signature: str) -> Callable[[F], F]:
 
 
 def as_kernel_array(a: Any, dtype: type = np.float64) -> np.ndarray:
-    """``a`` as a kernel's signature takes it: a C-contiguous array of ``dtype`` (a view of
-    ``a`` where it already is one)."""
-    return np.ascontiguousarray(a, dtype=dtype)
+    """``a`` as a kernel's signature takes it: a writeable C-contiguous array of ``dtype``
+    (``a`` itself where it already is one; a copy of a read-only view, e.g. a broadcast)."""
+    out: np.ndarray = np.ascontiguousarray(a, dtype=dtype)
+    return out if out.flags.writeable else out.copy()

@@ -31,10 +31,14 @@ Tangent escape (``robust``'s ``tangent_escape``)
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numpy.typing import NDArray
 
 from apf_mav.core.fields import RHO_FLOOR
 from apf_mav.core.geometry import FloatArray
+from apf_mav.core.jit import as_kernel_array, kernel
 
 #: Escape kinds recorded in the planner state.
 NONE, TYPE1, TYPE2, TANGENT, CLIMB = 0, 1, 2, 3, 4
@@ -141,13 +145,9 @@ class Breadcrumbs:
         self, positions: FloatArray, travelled: FloatArray, dropped: np.ndarray, spacing: float
     ) -> np.ndarray:
         """Drop a crumb for the ``dropped`` drones (in place); returns ``dropped``."""
-        idx = np.flatnonzero(dropped)
-        h = self.head[idx]
-        self.pos[idx, h] = positions[idx]
-        self.dist[idx, h] = travelled[idx]
-        self.head[idx] = (h + 1) % self.SLOTS
-        self.count[idx] = np.minimum(self.count[idx] + 1, self.SLOTS)
-        self.due[idx] = travelled[idx] + spacing
+        _drop(self.pos, self.dist, self.head, self.count, self.due,
+              as_kernel_array(positions), as_kernel_array(travelled),
+              as_kernel_array(dropped, np.bool_), float(spacing))  # fmt: skip
         return dropped
 
     def trapped(
@@ -163,18 +163,59 @@ class Breadcrumbs:
         ``only`` restricts the test to some drones (the others are reported not trapped).
         """
         n = len(positions)
-        stuck = np.zeros(n, dtype=bool)
-        full = self.count == self.SLOTS
-        rows = np.flatnonzero(full if only is None else full & only)
-        if len(rows) == 0:
-            return stuck
-        oldest = self.head[rows]  # the slot written next holds the oldest crumb
-        span = travelled[rows] - self.dist[rows, oldest]
-        diff = positions[rows] - self.pos[rows, oldest]
-        net = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-        stuck[rows] = (span >= window) & (net < ratio * span)
-        return stuck
+        return _trapped(
+            self.pos, self.dist, self.head, self.count, as_kernel_array(positions),
+            as_kernel_array(travelled),
+            np.ones(n, np.bool_) if only is None else as_kernel_array(only, np.bool_),
+            float(window), float(ratio),
+        )  # fmt: skip
 
     def reset(self, mask: np.ndarray) -> None:
         self.count[mask] = 0
         self.due[mask] = 0.0
+
+
+@kernel(
+    "void(float64[:, :, ::1], float64[:, ::1], intp[::1], intp[::1], float64[::1],"
+    " float64[:, ::1], float64[::1], boolean[::1], float64)"
+)
+def _drop(
+    pos: FloatArray, dist: FloatArray, head: NDArray[np.intp], count: NDArray[np.intp],
+    due: FloatArray, positions: FloatArray, travelled: FloatArray, dropped: np.ndarray,
+    spacing: float,
+) -> None:  # fmt: skip
+    """:meth:`Breadcrumbs.drop` on the ring's arrays, in place."""
+    slots = pos.shape[1]
+    for i in range(len(dropped)):
+        if not dropped[i]:
+            continue
+        h = head[i]
+        pos[i, h, 0], pos[i, h, 1], pos[i, h, 2] = positions[i, 0], positions[i, 1], positions[i, 2]
+        dist[i, h] = travelled[i]
+        head[i] = (h + 1) % slots
+        count[i] = min(count[i] + 1, slots)
+        due[i] = travelled[i] + spacing
+
+
+@kernel(
+    "boolean[::1](float64[:, :, ::1], float64[:, ::1], intp[::1], intp[::1], float64[:, ::1],"
+    " float64[::1], boolean[::1], float64, float64)"
+)
+def _trapped(
+    pos: FloatArray, dist: FloatArray, head: NDArray[np.intp], count: NDArray[np.intp],
+    positions: FloatArray, travelled: FloatArray, only: np.ndarray, window: float,
+    ratio: float,
+) -> np.ndarray:  # fmt: skip
+    """:meth:`Breadcrumbs.trapped`: the oldest crumb of a full ring is the one written next."""
+    n = len(positions)
+    stuck = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        if not only[i] or count[i] != pos.shape[1]:
+            continue
+        oldest = head[i]
+        span = travelled[i] - dist[i, oldest]
+        d0 = positions[i, 0] - pos[i, oldest, 0]
+        d1 = positions[i, 1] - pos[i, oldest, 1]
+        d2 = positions[i, 2] - pos[i, oldest, 2]
+        stuck[i] = span >= window and math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) < ratio * span
+    return stuck

@@ -192,7 +192,7 @@ def end_escapes(
         return
     done = esc & ~tick.away
     flown = new.escape_flown >= cfg.escape_distance
-    timed = esc & np.isin(new.escape, (minima.TYPE1, minima.TYPE2)) & flown
+    timed = ((new.escape == minima.TYPE1) | (new.escape == minima.TYPE2)) & flown
     done |= timed
     climb = esc & (new.escape == minima.CLIMB)
     if climb.any():
@@ -239,9 +239,9 @@ def apply_pair_escapes(
 ) -> FloatArray:
     """Type 1 rotation and Type 2 weighting act on the per-pair forces."""
     pi, pj, rho = tick.pi, tick.pj, tick.rho
-    mode = new.escape[pi]
-    if not (mode == minima.TYPE1).any() and not (mode == minima.TYPE2).any():
+    if not ((new.escape == minima.TYPE1) | (new.escape == minima.TYPE2)).any():
         return rep.force
+    mode = new.escape[pi]
     f = rep.force.copy()
     t1 = (mode == minima.TYPE1) & (pj == new.escape_obstacle[pi]) & rep.active
     if t1.any():

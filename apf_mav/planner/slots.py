@@ -13,10 +13,13 @@ formation.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from apf_mav.core import geometry
 from apf_mav.core.geometry import FloatArray, IntArray, Obstacles, PairIndex
+from apf_mav.core.jit import as_kernel_array, kernel
 
 __all__ = [
     "SLOT_FULL_WITHIN",
@@ -26,7 +29,9 @@ __all__ = [
     "SLOT_SEPARATION_MARGIN",
     "clear_scales",
     "floor_scales",
+    "look_ahead",
     "narrowed",
+    "shared_scales",
 ]
 
 #: The shares of its horizontal offset a slot may keep, widest first (the last one when
@@ -40,6 +45,13 @@ SLOT_MARGIN_RHO0 = 0.5
 SLOT_FULL_WITHIN = 2.0
 #: Sample spacing along the way from the leader to a slot (m).
 SLOT_SPACING = 0.5
+#: The run of a way's samples paired with an obstacle reaches this much (m, × the slant)
+#: beyond the margin, and one sample beyond at each end: slack against rounding only.
+SLOT_PAD = 0.25
+#: The ways are found near obstacles from points this far apart (m) along each follower's
+#: widest way (the narrower ones lie on it, horizontally).
+WAY_PROBE_SPACING = 4.0
+
 #: ``narrow_together``: two slots of a narrowed formation (or a slot and its leader) stay
 #: the flight's ``min_separation`` plus this apart (m), as the separation barrier holds
 #: vehicles off each other by more than ``min_separation``; SLOT_SEPARATION without one.
@@ -67,6 +79,82 @@ def floor_scales(
                 out[lead] = s
                 break
     return out
+
+
+@kernel(
+    "float64[:, ::1](float64[:, ::1], float64[:, ::1], intp[::1], float64[::1], float64)"
+)
+def look_ahead(
+    positions: FloatArray, previous: FloatArray, lead: IntArray, widest: FloatArray,
+    least: float,
+) -> FloatArray:  # fmt: skip
+    """(2F, 3) ``narrow_together``'s two points per follower q, whose ways are sampled: its
+    leader ``lead[q]`` now (rows 0 … F − 1) and ``widest[q]`` (its formation's widest
+    horizontal offset) ahead of it along its last step (rows F …), from ``previous`` (nan
+    before its first) to ``positions``; at the leader itself where it moved less than
+    ``least`` (at rest, a position's jitter is no heading)."""
+    f = len(lead)
+    out = np.empty((2 * f, 3))
+    for q in range(f):
+        i = lead[q]
+        d0, d1, d2 = 0.0, 0.0, 0.0
+        if not np.isnan(previous[i, 0]):
+            d0 = positions[i, 0] - previous[i, 0]
+            d1 = positions[i, 1] - previous[i, 1]
+            d2 = positions[i, 2] - previous[i, 2]
+        length = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        reach = widest[q] / length if length >= max(least, 1e-12) else 0.0
+        out[q, 0], out[q, 1], out[q, 2] = positions[i, 0], positions[i, 1], positions[i, 2]
+        out[f + q, 0] = positions[i, 0] + d0 * reach
+        out[f + q, 1] = positions[i, 1] + d1 * reach
+        out[f + q, 2] = positions[i, 2] + d2 * reach
+    return out
+
+
+@kernel(
+    "Tuple((float64[:, ::1], float64[::1]))(float64[:, ::1], float64[:, ::1], float64[:, ::1],"
+    " intp[::1], intp[::1], float64[::1], float64[::1], float64[::1], float64[::1],"
+    " float64[::1], float64)"
+)
+def shared_scales(
+    positions: FloatArray, goals: FloatArray, offsets: FloatArray, follower: IntArray,
+    lead: IntArray, clear: FloatArray, previous: FloatArray, floor: FloatArray,
+    widest: FloatArray, span: FloatArray, step: float,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """``narrow_together``: every drone's offset this step and its share (n,) (1 for
+    leaders), from the mission's ``offsets`` (n, 3), for the followers ``follower`` (F,)
+    of leaders ``lead`` with ``clear`` (2F,) the shares their ways allow from the leader
+    and from ahead of it (:func:`look_ahead`), ``previous`` (n,) the shares of the last
+    step, ``floor`` (n,) each leader's least (:func:`floor_scales`), ``widest`` and
+    ``span`` (F,) their formation's widest horizontal and longest offsets.
+
+    One share per leader: the least its followers need now and ahead, never under its
+    floor, changed by at most ``step`` a tick at its widest slot, in as out (the followers
+    can follow it); within SLOT_FULL_WITHIN spans of its goal it only widens."""
+    n, f = len(positions), len(follower)
+    need = np.ones(n)
+    was = np.ones(n)
+    for q in range(f):
+        i = lead[q]
+        need[i] = min(need[i], clear[q], clear[f + q])
+        was[i] = min(was[i], previous[follower[q]])
+    out = offsets.copy()
+    scales = np.ones(n)
+    for q in range(f):
+        i = lead[q]
+        rate = step / widest[q]
+        grown = min(was[i] + rate, 1.0)
+        share = max(min(max(need[i], was[i] - rate), grown), floor[i])
+        g0 = positions[i, 0] - goals[i, 0]
+        g1 = positions[i, 1] - goals[i, 1]
+        g2 = positions[i, 2] - goals[i, 2]
+        home = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) <= SLOT_FULL_WITHIN * span[q]
+        scale = grown if home else share
+        w = follower[q]
+        scales[w] = scale
+        out[w, 0] *= scale
+        out[w, 1] *= scale
+    return out, scales
 
 
 def narrowed(offsets: FloatArray, scale: FloatArray) -> FloatArray:
@@ -106,67 +194,16 @@ def clear_scales(
     fi, fj = _near_ways(leaders, offsets, comfort * slant_max, index, groups)
     if len(fi) == 0:
         return out
-    k = len(SLOT_SCALES)
-    cand = np.stack([narrowed(offsets, np.full(f, s)) for s in SLOT_SCALES], axis=1)  # (F, k, 3)
-    length = np.maximum(np.linalg.norm(cand, axis=2), 1e-12)  # (F, k)
-    # every (follower, obstacle) pair once per share: the way of share s is the segment from
-    # the leader to the leader + cand[f, s]; the circle its samples must stay out of
-    wf, wj = np.repeat(fi, k), np.repeat(fj, k)
-    ws = np.tile(np.arange(k), len(fi))
-    zlow = leaders[wf, 2] + np.minimum(offsets[wf, 2], 0.0)
-    widest = obstacles.rim[wj] + obstacles.slope[wj] * np.minimum(zlow - obstacles.height[wj], 0)
-    r = widest + (comfort + SLOT_PAD) * obstacles.slant[wj]
-    d = leaders[wf, :2] - obstacles.center[wj]
-    c = cand[wf, ws, :2]
-    a = np.einsum("ij,ij->i", c, c)
-    b = np.einsum("ij,ij->i", d, c)
-    e = np.einsum("ij,ij->i", d, d) - r * r
-    disc = b * b - a * e
-    flat = a < 1e-18  # a straight-up way: every sample at the leader's xy
-    with np.errstate(divide="ignore", invalid="ignore"):
-        root = np.sqrt(np.maximum(disc, 0.0))
-        t1 = np.where(flat, 0.0, (-b - root) / a)
-        t2 = np.where(flat, 1.0, (-b + root) / a)
-    inside = np.where(flat, e < 0, disc > 0) & (t2 >= 0.0) & (t1 <= 1.0)
-    if not inside.any():
-        return out
-    wf, wj, ws = wf[inside], wj[inside], ws[inside]
-    span = length[wf, ws] / SLOT_SPACING  # the way's samples: t = min(k / span, 1)
-    last = np.ceil(span).astype(np.intp)  # the first sample at the slot itself
-    k0 = np.clip(np.floor(np.clip(t1[inside], 0.0, 1.0) * span).astype(np.intp) - 1, 0, last)
-    k1 = np.clip(np.ceil(np.clip(t2[inside], 0.0, 1.0) * span).astype(np.intp) + 1, 0, last)
-    runs = k1 - k0 + 1
-    pair = np.repeat(np.arange(len(runs)), runs)
-    ks = k0[pair] + np.arange(int(runs.sum())) - np.repeat(np.cumsum(runs) - runs, runs)
-    pf, ps, pj = wf[pair], ws[pair], wj[pair]
-    # the samples exactly as a whole way's would be: leader + min(k · spacing / |cand|, 1) · cand
-    t = np.minimum(ks * SLOT_SPACING / length[pf, ps], 1.0)
-    pts = leaders[pf] + t[:, None] * cand[pf, ps]
-    every = np.arange(len(pts))
-    rho, _ = geometry.paper_distance(pts, obstacles, every, pj, cap=True)
-    bound = rho / obstacles.slant[pj]
-    way = pf * k + ps
-    # the leader's own clearance (sample 0 of every way) where it is less than the margin
-    need = np.full(f * k, comfort)
-    at_leader = ks == 0
-    if relieved is not None:
-        at_leader &= relieved[pf]
-    np.minimum.at(need, way[at_leader], bound[at_leader])
-    lowest = np.full(f * k, np.inf)
-    np.minimum.at(lowest, way, bound)
-    clear = (lowest >= need - 1e-9).reshape(f, k)
-    found = clear.any(axis=1)
-    out[:] = SLOT_SCALES[-1]
-    out[found] = np.asarray(SLOT_SCALES)[np.argmax(clear, axis=1)[found]]
-    return out
+    return geometry.clear_shares(
+        as_kernel_array(leaders), as_kernel_array(offsets),
+        as_kernel_array(fi, np.intp), as_kernel_array(fj, np.intp),
+        obstacles.center, obstacles.rim, obstacles.slope, obstacles.height, obstacles.slant,
+        comfort, as_kernel_array(np.ones(f, bool) if relieved is None else relieved, np.bool_),
+        _SCALES, SLOT_SPACING, SLOT_PAD,
+    )  # fmt: skip
 
 
-#: The run of a way's samples paired with an obstacle reaches this much (m, × the slant)
-#: beyond the margin, and one sample beyond at each end: slack against rounding only.
-SLOT_PAD = 0.25
-#: The ways are found near obstacles from points this far apart (m) along each follower's
-#: widest way (the narrower ones lie on it, horizontally).
-WAY_PROBE_SPACING = 4.0
+_SCALES = np.asarray(SLOT_SCALES)
 
 
 def _near_ways(
@@ -178,7 +215,7 @@ def _near_ways(
     the pad of the obstacle (a superset: every share's way lies on it)."""
     f, m = len(leaders), len(index.obs)
     if index.dense:
-        return geometry.dense_pairs(f, m)
+        return index.all_pairs(f)
     flat = np.linalg.norm(offsets[:, :2], axis=1)
     probes = np.ceil(flat / WAY_PROBE_SPACING).astype(np.intp) + 1  # ends included
     who = np.repeat(np.arange(f), probes)

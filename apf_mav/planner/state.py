@@ -115,7 +115,11 @@ class PlannerState:
 
     def successor(self) -> PlannerState:
         """A new state sharing this one's arrays; call :meth:`own` before writing one."""
-        return replace(self, _owned=set())
+        new = object.__new__(PlannerState)
+        for name in _SHARED_FIELDS:  # not dataclasses.replace: a tenth of the cost
+            setattr(new, name, getattr(self, name))
+        new._owned = set()
+        return new
 
     def own(self, *names: str) -> None:
         """Give this state its own copy of the named arrays (once) so it may write them."""
@@ -135,6 +139,10 @@ class PlannerState:
             if f.name not in ("step", "_owned")
         }
         return replace(self, **arrays, _owned=set())
+
+
+#: The fields :meth:`PlannerState.successor` shares (all but the copy-on-write bookkeeping).
+_SHARED_FIELDS = tuple(f.name for f in dataclasses.fields(PlannerState) if f.name != "_owned")
 
 
 @dataclass(frozen=True, slots=True)

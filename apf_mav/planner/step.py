@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from apf_mav.core import fields, formation, geometry, minima
 from apf_mav.core.geometry import FloatArray, ObstacleLike, Obstacles, PairIndex
+from apf_mav.core.jit import as_kernel_array, kernel
 from apf_mav.planner import escapes, guards, slots
 from apf_mav.planner.config import Method, PlannerConfig, Switches
 from apf_mav.planner.state import Commands, Event, FleetState, PlannerState, Tick
@@ -56,18 +57,6 @@ def ceiling_of(mission: PlanningProblem) -> float:
     flight = getattr(mission, "flight", None)
     fence = getattr(flight, "geofence", None)
     return math.inf if fence is None else float(fence.max[2]) - CEILING_MARGIN
-
-
-def _heading(X: FloatArray, previous: FloatArray, least: float) -> FloatArray:
-    """(k, 3) unit vectors from ``previous`` to ``X`` (each drone's last fresh sample to
-    now); 0 before its first, or where it moved less than ``least`` (at rest, a position's
-    jitter is no heading)."""
-    d = X - np.where(np.isnan(previous), X, previous)
-    length = np.linalg.norm(d, axis=1)
-    moving = length >= max(least, FORCE_EPS)
-    out = np.zeros_like(d)
-    out[moving] = d[moving] / length[moving, None]
-    return out
 
 
 def slot_separation_of(mission: PlanningProblem) -> float:
@@ -128,14 +117,39 @@ class Planner:
         self.n = len(offsets)
         self.leader_of = leader_of
         self.is_follower = leader_of != np.arange(self.n)
-        self.goals = np.array(goals, dtype=float)
-        self.offsets = np.where(self.is_follower[:, None], offsets, 0.0)
+        self.goals = as_kernel_array(np.array(goals, dtype=float))
+        self.offsets = as_kernel_array(np.where(self.is_follower[:, None], offsets, 0.0))
         self.tolerance = np.where(self.is_follower, config.slot_tolerance, config.goal_tolerance)
+        # narrow_slots, per follower: its leader, its formation's widest horizontal offset and
+        # longest offset; the ways narrow_together samples (from the leader, from ahead).
+        self._followers = np.flatnonzero(self.is_follower).astype(np.intp)
+        self._follower_lead = as_kernel_array(leader_of[self._followers], np.intp)
+        own = self.offsets[self._followers]
+        widest = np.full(self.n, FORCE_EPS)
+        np.maximum.at(widest, self._follower_lead, np.linalg.norm(own[:, :2], axis=1))
+        span = np.zeros(self.n)
+        np.maximum.at(span, self._follower_lead, np.linalg.norm(own, axis=1))
+        self._widest_of = widest[self._follower_lead]
+        self._span_of = span[self._follower_lead]
+        self._offsets_twice = np.concatenate((own, own))
+        self._groups_twice = (
+            None if drone_group is None else np.tile(drone_group[self._followers], 2)
+        )
+        self._relieved = np.arange(2 * len(own)) < len(own)  # ahead: the whole margin
         self._reach_floor = np.where(self.is_follower, config.rho_0, 0.0)
         self._dense_drones = self.n <= 64 and drone_group is None
         self._all_fresh = np.ones(self.n, dtype=bool)
-        self._no_repulsion = fields.Repulsion(np.zeros(0), np.zeros((0, 3)), np.zeros(0, bool))
         self._los_range = guards.LOS_RANGE_RHO0 * config.rho_0
+        # The pairs: every obstacle within rho_0 (repulsion) and, for the collision guard,
+        # within the keep-out distance plus the tick's longest step (catching up: more than
+        # d); every two drones two such steps could bring within the guard's keep-out.
+        longest = config.step * (CATCH_UP_MAX if self.switches.follower_catch_up else 1.0)
+        guard = config.vehicle_radius + guards.CLEARANCE_MARGIN + longest
+        self._pair_reach = max(config.rho_0, guard if self.switches.collision_guard else 0.0)
+        self._drone_reach = max(
+            config.rho_rep0,
+            2.0 * config.vehicle_radius + guards.CLEARANCE_MARGIN + 2.0 * longest,
+        )
         self._los_samples = guards.los_samples(config.rho_0)
         self._slant_max = float(obstacles.slant.max()) if len(obstacles) else 1.0
         # How high a climb-over escape may go: ∞ unless from_mission / batch set it.
@@ -228,7 +242,7 @@ class Planner:
     # ------------------------------------------------------------------------------------
     def step(self, fleet: FleetState, state: PlannerState) -> tuple[Commands, PlannerState]:
         cfg, sw = self.config, self.switches
-        X = fleet.positions
+        X = as_kernel_array(fleet.positions)
         n = self.n
         if X.shape != (n, 3):
             raise ValueError(f"positions must have shape ({n}, 3), got {X.shape}")
@@ -248,12 +262,11 @@ class Planner:
         fresh = self._all_fresh if fleet.fresh is None else fleet.fresh
         events: list[Event] = []
 
-        rho_g, grad_g = fields.goal_terms(X, T)
-        u_att, f_att = fields.attraction(X, T, cfg.k_att)
+        rho_g, grad_g, u_att, f_att = fields.goal_fields(X, T, cfg.k_att)
 
         # --- obstacle repulsion, per (drone, obstacle) pair ------------------------------
         obs = self.obstacles
-        pi, pj = self.index.pairs(X, cfg.rho_0, self.drone_group)
+        pi, pj = self.index.pairs(X, self._pair_reach, self.drone_group)
         rho, grad = geometry.paper_distance(X, obs, pi, pj, cap=sw.cap_repulsion)
         # With no obstacle within rho_0 of any drone (and no escape under way) the step is
         # attraction and inter-drone repulsion only: skip the obstacle machinery.
@@ -264,7 +277,7 @@ class Planner:
         dense_m = len(obs) if self.index.dense and has_pairs else None
         floor = self._reach_floor if sw.follower_reach_floor and not explicit else None
         rep = (
-            self._no_repulsion
+            fields.Repulsion.none(n)
             if not has_pairs
             else fields.obstacle_repulsion(
                 rho,
@@ -280,12 +293,7 @@ class Planner:
                 rho_g_cap=cfg.reach_cap if sw.bounded_reach else None,
             )
         )
-        if has_pairs:
-            u_obs = fields.sum_pairs(rep.potential, pi, n, dense_m)
-            n_active = fields.sum_pairs(rep.active.astype(float), pi, n, dense_m)
-            f_obs_plain = fields.sum_pairs(rep.force, pi, n, dense_m)
-        else:
-            u_obs, n_active, f_obs_plain = np.zeros(n), np.zeros(n), np.zeros((n, 3))
+        u_obs, n_active, f_obs_plain = rep.drone_potential, rep.drone_active, rep.drone_force
 
         # --- inter-drone repulsion --------------------------------------------------------
         sep: FloatArray | None = None
@@ -295,12 +303,7 @@ class Planner:
                 X, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0
             )
         else:
-            # every pair two steps (catching up: CATCH_UP_MAX × d each) could bring together
-            longest = cfg.step * (CATCH_UP_MAX if sw.follower_catch_up else 1.0)
-            reach = max(
-                cfg.rho_rep0, 2.0 * cfg.vehicle_radius + guards.CLEARANCE_MARGIN + 2.0 * longest
-            )
-            di, dk = geometry.drone_pairs(X, reach, self.drone_group)
+            di, dk = geometry.drone_pairs(X, self._drone_reach, self.drone_group)
             u_rep, f_rep = fields.drone_repulsion(X, di, dk, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0)
         u_all = u_att + u_obs + u_rep
 
@@ -400,22 +403,14 @@ class Planner:
                 f_all[clear] = f_att[clear] + f_rep[clear]
                 escapes.stop_escapes(new, clear, "line of sight to target", events)
 
-        norm = np.sqrt(np.einsum("ij,ij->i", f_all, f_all))
-        moving = norm > FORCE_EPS
-        direction = f_all / np.where(moving, norm, 1.0)[:, None]
-        direction[~moving] = 0.0
-        step_length = np.minimum(cfg.step, rho_g)
-        if sw.follower_catch_up and not explicit and follower.any():
-            # Out of its slot, in the open, a follower steps up to CATCH_UP_MAX × d, as in
-            # flight it flies up to max_speed (2 × cruise_speed by default) to catch up.
-            behind = np.clip(1.0 + (rho_g - cfg.slot_tolerance) / CATCH_UP_SPAN, 1.0, CATCH_UP_MAX)
-            catch = follower & (n_active == 0)
-            if sw.catch_up_past_obstacles:
-                # Past one obstacle too, when not escaping and the move brings it nearer its
-                # slot; between two or more (a gap, a trap) it keeps to d.
-                toward = np.einsum("ij,ij->i", f_all, f_att) > 0
-                catch |= follower & (n_active == 1) & toward & (new.escape == minima.NONE)
-            step_length = np.where(catch, np.minimum(cfg.step * behind, rho_g), step_length)
+        # Out of its slot, in the open (follower_catch_up) and past one obstacle
+        # (catch_up_past_obstacles), a follower steps up to CATCH_UP_MAX × d, as in flight
+        # it flies up to max_speed (2 × cruise_speed by default) to catch up.
+        direction, step_length = _directions(
+            f_all, f_att, rho_g, n_active, follower, new.escape == minima.NONE, cfg.step,
+            cfg.slot_tolerance,
+            sw.follower_catch_up and not explicit, sw.catch_up_past_obstacles,
+        )  # fmt: skip
         if sw.collision_guard:
             direction = guards.collision_guard(
                 X,
@@ -463,69 +458,87 @@ class Planner:
         (``narrow_slots``)."""
         if not self.switches.narrow_slots:
             return self.offsets
-        return self._slot_offsets(X, state)[0]
+        return self._slot_offsets(as_kernel_array(geometry.check_points(X)), state)[0]
 
     def _slot_offsets(self, X: FloatArray, state: PlannerState) -> tuple[FloatArray, FloatArray]:
         """``narrow_slots``: each follower's offset this step, its horizontal part pulled in
         as far as the way to it needs (``narrow_together``: the share its formation shares,
         see :class:`~apf_mav.planner.config.PlannerConfig`), and that share of it (the next
         state's ``slot_scale``; 1 for leaders)."""
-        out = self.offsets.copy()
-        scales = np.ones(self.n)
-        follower = self.is_follower
-        if not follower.any():
-            return out, scales
-        idx = np.flatnonzero(follower)
-        lead = self.leader_of[idx]
-        offsets = self.offsets[idx]
-        length = np.maximum(np.linalg.norm(offsets[:, :2], axis=1), FORCE_EPS)
-        groups = None if self.drone_group is None else self.drone_group[idx]
-        spans = np.zeros(self.n)  # per leader: its formation's longest offset
-        np.maximum.at(spans, lead, np.linalg.norm(offsets, axis=1))
-        goals = np.broadcast_to(self.goals, (self.n, 3))
-        home = np.linalg.norm(X[lead] - goals[lead], axis=1) <= slots.SLOT_FULL_WITHIN * spans[lead]
+        cfg, idx, lead = self.config, self._followers, self._follower_lead
+        if not len(idx):
+            return self.offsets.copy(), np.ones(self.n)
         if self.switches.narrow_together:
             # The ways from the leader now and one formation length ahead, in one call.
-            f = len(idx)
-            widest_of = np.full(self.n, FORCE_EPS)
-            np.maximum.at(widest_of, lead, length)
-            heading = _heading(X[lead], state.positions[lead], 0.5 * self.config.step)
-            ahead = X[lead] + heading * widest_of[lead, None]
             both = slots.clear_scales(
-                np.concatenate((X[lead], ahead)),
-                np.concatenate((offsets, offsets)),
-                rho_0=self.config.rho_0,
+                slots.look_ahead(X, as_kernel_array(state.positions), lead, self._widest_of,
+                                 0.5 * cfg.step),
+                self._offsets_twice,
+                rho_0=cfg.rho_0,
                 obstacles=self.obstacles,
                 index=self.index,
-                groups=None if groups is None else np.concatenate((groups, groups)),
+                groups=self._groups_twice,
                 slant_max=self._slant_max,
-                relieved=np.arange(2 * f) < f,  # ahead: the whole margin
-            )
-            clear = np.minimum(both[:f], both[f:])
-            # One share per leader: the least its followers need here and one formation
-            # length ahead, never under its floor, changed by at most one planner step a
-            # tick at its widest slot (in as out: the followers can follow it).
-            need = np.ones(self.n)
-            np.minimum.at(need, lead, clear)
-            was = np.ones(self.n)
-            np.minimum.at(was, lead, state.slot_scale[idx])
-            rate = self.config.step / widest_of
-            grown = np.minimum(was + rate, 1.0)
-            share = np.maximum(np.clip(need, was - rate, grown), self._slot_floor)
-            scale = np.where(home, grown[lead], share[lead])
-        else:
-            clear = slots.clear_scales(
-                X[lead],
-                offsets,
-                rho_0=self.config.rho_0,
-                obstacles=self.obstacles,
-                index=self.index,
-                groups=groups,
-                slant_max=self._slant_max,
-            )
-            # Pulled in at once, let out by one planner step a tick.
-            widest = np.minimum(state.slot_scale[idx] + self.config.step / length, 1.0)
-            scale = np.where(home, widest, np.minimum(clear, widest))
+                relieved=self._relieved,
+            )  # fmt: skip
+            return slots.shared_scales(
+                X, self.goals, self.offsets, idx, lead, both,
+                as_kernel_array(state.slot_scale), self._slot_floor, self._widest_of,
+                self._span_of, cfg.step,
+            )  # fmt: skip
+        offsets = self.offsets[idx]
+        clear = slots.clear_scales(
+            X[lead],
+            offsets,
+            rho_0=cfg.rho_0,
+            obstacles=self.obstacles,
+            index=self.index,
+            groups=None if self.drone_group is None else self.drone_group[idx],
+            slant_max=self._slant_max,
+        )
+        # Pulled in at once, let out by one planner step a tick; in full near the goal.
+        length = np.maximum(np.linalg.norm(offsets[:, :2], axis=1), FORCE_EPS)
+        widest = np.minimum(state.slot_scale[idx] + cfg.step / length, 1.0)
+        home = np.linalg.norm(X[lead] - self.goals[lead], axis=1) <= (
+            slots.SLOT_FULL_WITHIN * self._span_of
+        )
+        scale = np.where(home, widest, np.minimum(clear, widest))
+        scales = np.ones(self.n)
         scales[idx] = scale
+        out = self.offsets.copy()
         out[idx] = slots.narrowed(offsets, scale)
         return out, scales
+
+
+@kernel(
+    "Tuple((float64[:, ::1], float64[::1]))(float64[:, ::1], float64[:, ::1], float64[::1],"
+    " float64[::1], boolean[::1], boolean[::1], float64, float64, boolean, boolean)"
+)
+def _directions(
+    force: FloatArray, f_att: FloatArray, rho_g: FloatArray, n_active: FloatArray,
+    follower: NDArray[np.bool_], free: NDArray[np.bool_], step: float,
+    slot_tolerance: float, catch_up: bool, past_obstacles: bool,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """Each drone's unit direction (n, 3) along its force (0 where the force is shorter
+    than FORCE_EPS: it holds) and its step: d, less at the target, and for a follower out
+    of its slot up to CATCH_UP_MAX × d (``catch_up``) with no obstacle within ρ_0, or one
+    (``past_obstacles``) when ``free`` (not escaping) and the move brings it nearer its
+    slot; between two or more (a gap, a trap) it keeps to d."""
+    n = len(force)
+    direction = np.zeros((n, 3))
+    length = np.empty(n)
+    for i in range(n):
+        f0, f1, f2 = force[i, 0], force[i, 1], force[i, 2]
+        norm = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+        if norm > FORCE_EPS:
+            direction[i, 0], direction[i, 1], direction[i, 2] = f0 / norm, f1 / norm, f2 / norm
+        length[i] = min(step, rho_g[i])
+        if not (catch_up and follower[i]):
+            continue
+        catch = n_active[i] == 0
+        if past_obstacles and not catch and n_active[i] == 1 and free[i]:
+            catch = f0 * f_att[i, 0] + f1 * f_att[i, 1] + f2 * f_att[i, 2] > 0
+        if catch:
+            behind = min(max(1.0 + (rho_g[i] - slot_tolerance) / CATCH_UP_SPAN, 1.0), CATCH_UP_MAX)
+            length[i] = min(step * behind, rho_g[i])
+    return direction, length

@@ -66,6 +66,13 @@ def test_with_no_clear_way_the_slot_takes_the_narrowest_share() -> None:
     assert scales(obs, [0.0, 0.0, 5.0], [-6.0, 0.0, 0.0]) == SLOT_SCALES[-1]
 
 
+def test_a_leader_not_seen_yet_keeps_its_followers_slots() -> None:
+    """A nan leader position (no sample yet) has no way to sample: full share, as a clear
+    way, whatever the obstacles."""
+    obs = cylinders((-2.5, -2.0, 1.0))
+    assert scales(obs, [float("nan")] * 3, [-6.0, 0.0, 0.0]) == 1.0
+
+
 def test_narrowing_keeps_the_height_of_a_slot() -> None:
     out = narrowed(np.array([[-6.0, 2.0, 3.0]]), np.array([0.25]))
     np.testing.assert_allclose(out, [[-1.5, 0.5, 3.0]])

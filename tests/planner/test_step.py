@@ -561,6 +561,24 @@ def test_robust_steps_never_end_inside_the_keep_out_zones() -> None:
             assert clear >= radius and sep >= 2 * radius
 
 
+def test_the_collision_guard_sees_obstacles_beyond_rho_0_with_a_pruned_index() -> None:
+    """With rho_0 shorter than a step the pruned (k-d tree) pairs within rho_0 miss the
+    obstacle a step may reach: the guard's pairs reach as far as the tick's longest step."""
+    cfg = config(method="robust", step=0.5, rho_0=0.3)
+    radius = cfg.vehicle_radius
+    far = [ref.Obstacle(cx=100.0 + 5.0 * k, cy=50.0, r=1.0, h=10.0, cone=False)
+           for k in range(DENSE_MAX_OBSTACLES + 2)]  # fmt: skip
+    wall = ref.Obstacle(cx=3.07, cy=0.0, r=1.0, h=10.0, cone=False)
+    planner = Planner(cfg, to_obstacles([wall, *far]), [20.0, 0.0, 5.0], np.zeros((1, 3)))
+    assert not planner.index.dense
+    X = np.array([[0.0, 0.0, 5.0]])
+    state = planner.initial_state()
+    for _ in range(30):
+        c, state = planner.step(FleetState(X), state)
+        X = X + c.displacement
+        assert ref.clearance(X[0].tolist(), wall)[0] >= radius
+
+
 @pytest.mark.parametrize("still_slot", [True, False])
 def test_a_follower_keeping_pace_with_its_slot_is_not_trapped(still_slot: bool) -> None:
     """A follower flying with its moving slot holds its distance to it: ΔU ≈ 0 although it
