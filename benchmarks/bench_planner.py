@@ -6,8 +6,9 @@ first, the compiled kernels' cold compile and cached load (apf_mav.core.jit).
 
     python benchmarks/bench_planner.py [--quick]
 
-Targets: 6 × 6 ≤ 100 µs, 100 × 1000 ≤ 3 ms per step, paper formation ≤ 0.2 s, and
-``simulate`` per step at 100 × 1000 ≤ 1.5 × the planner step inside it.
+Targets: 6 × 6 ≤ 100 µs and at most half the loop's (a speed-up ≥ 2×), 100 × 1000 ≤ 3 ms
+per step, the paper formation ≤ 0.2 s and at most half the loop's, and ``simulate`` per step
+at 100 × 1000 ≤ 1.5 × the planner step inside it.
 The loop baseline computes only the paper's forces (attraction, improved repulsion,
 inter-drone repulsion) with no detector, escape or fix, so the ratio understates the work
 the vectorised step does.
@@ -240,14 +241,23 @@ def bench_flight_steps(mission: Mission, method: str) -> tuple[float, float, int
 
 
 #: The modules whose import compiles every kernel (apf_mav.core.jit).
-KERNEL_MODULES = ("apf_mav.core.projection", "apf_mav.control.barrier")
+KERNEL_MODULES = (
+    "apf_mav.core.geometry",
+    "apf_mav.core.fields",
+    "apf_mav.core.formation",
+    "apf_mav.core.minima",
+    "apf_mav.core.projection",
+    "apf_mav.planner.slots",
+    "apf_mav.planner.step",
+    "apf_mav.control.barrier",
+)
 
 
 def import_seconds(env: dict[str, str]) -> float:
     """Seconds a fresh interpreter takes to import :data:`KERNEL_MODULES` (numpy, scipy and
     numba already imported, so only the kernels' compile or cache load is counted)."""
     code = (
-        "import time, numpy, scipy.spatial, numba, apf_mav.core.geometry\n"
+        "import time, numpy, scipy.sparse.csgraph, scipy.spatial, numba, apf_mav.core.jit\n"
         "t = time.perf_counter()\n"
         + "".join(f"import {m}\n" for m in KERNEL_MODULES)
         + "print(time.perf_counter() - t)"
@@ -285,7 +295,8 @@ def main() -> None:
         vec, loop, steps = bench_flight_steps(mission, method)
         print(
             f"step    6 ×     6 {method:10s}      {vec * 1e6:9.0f} µs {loop * 1e6:9.0f} µs "
-            f"{loop / vec:8.1f}×  ≤ 100 µs{' ok' if vec <= 100e-6 else ' MISSED'}"
+            f"{loop / vec:8.1f}×  ≤ 100 µs{' ok' if vec <= 100e-6 else ' MISSED'}, "
+            f"≥ 2×{' ok' if loop >= 2 * vec else ' MISSED'}"
             f"  (mean over the {steps} steps of the paper formation)"
         )
     for n, m, target in ((6, 6, None), (100, 1000, 3e-3), (1000, 1000, None), (1000, 10000, None)):
@@ -294,8 +305,10 @@ def main() -> None:
             vec, loop = bench_step(
                 n, m, method, reps if n < 1000 else max(5, reps // 100), 1 if big else 3
             )
-            goal = f"≤ {target * 1e6:.0f} µs" if target else ""
+            goal = f"≤ {target * 1e6:.0f} µs" if target else ("≥ 2×" if n == 6 else "")
             ok = "" if target is None else (" ok" if vec <= target else " MISSED")
+            if n == 6:
+                ok = " ok" if loop >= 2 * vec else " MISSED"
             print(
                 f"step {n:4d} × {m:5d} {method:10s}      {vec * 1e6:9.0f} µs {loop * 1e6:9.0f} µs "
                 f"{loop / vec:8.1f}×  {goal}{ok}" + ("  (random field, one step)" if n == 6 else "")
@@ -315,7 +328,7 @@ def main() -> None:
         print(
             f"paper formation, {method:6s} ({result.steps} steps, {result.outcome}) "
             f"{sim * 1e3:7.0f} ms {loop * 1e3:9.0f} ms {loop / sim:8.1f}×  ≤ 200 ms"
-            f"{' ok' if sim <= 0.2 else ' MISSED'}"
+            f"{' ok' if sim <= 0.2 else ' MISSED'}, ≥ 2×{' ok' if loop >= 2 * sim else ' MISSED'}"
         )
     print(f"\n{'case':34s} {'simulate':>12s} {'planner':>12s} {'ratio':>9s}  target")
     sim, plan, setup, steps, outcome = bench_simulate(
