@@ -79,6 +79,7 @@ def velocity_commands(
     vehicle_radius: float = 0.2,
     active: np.ndarray | None = None,
     motion: Motion | None = None,
+    leader_velocity: FloatArray | None = None,
 ) -> FloatArray:
     """ENU velocity setpoints (n, 3) from one planner tick.
 
@@ -95,6 +96,9 @@ def velocity_commands(
         the vehicles commanded, the others are only kept away from; ``motion``: the model
         of where their velocities are going, vehicles at rest with :data:`DEFAULT_LAG` if
         not given)
+    leader_velocity : (3,) the leader's measured ENU velocity: what the followers fly on
+        with where another process commands the leader (``motion`` says so), so that its
+        setpoint is not known here; without it they fly their speed along the direction
     """
     rho = commands.goal_distance
     speed = np.minimum(flight.cruise_speed, np.sqrt(2.0 * DECEL * rho))
@@ -108,12 +112,17 @@ def velocity_commands(
         closing = np.minimum(CATCH_GAIN * rho, np.sqrt(2.0 * DECEL * rho))
         lead = previous[leader]
         # The slots move with the leader: its last setpoint is fed forward whole where this
-        # process sent it and the follower is not escaping (an escape's direction is its
-        # own: straight up, round the obstacle); otherwise only its speed, along D, and
-        # less of it near the slot, where D turns with every tick.
+        # process sent it (its measured velocity where another did) and the follower is not
+        # escaping (an escape's direction is its own: straight up, round the obstacle);
+        # otherwise only its speed, along D, and less of it near the slot, where D turns
+        # with every tick.
         whole = followers & (commands.escape == 0)
         if motion is not None and motion.response[leader] < 0:
-            whole[:] = False  # another companion's leader: its setpoint is not known here
+            # another companion's leader: its setpoint is not known here, its velocity is
+            if leader_velocity is None:
+                whole[:] = False
+            else:
+                lead = np.asarray(leader_velocity, dtype=float)
         share = np.clip(rho / (CATCH_RADIUS_SHARE * flight.slot_tolerance), 0.0, 1.0)
         along = np.minimum(flight.max_speed, vector_length(lead) * share + CATCH_GAIN * rho)
         speed = np.where(whole, closing, np.where(followers, along, speed))
@@ -226,9 +235,15 @@ class SetpointLaw:
         dt: float,
         active: np.ndarray,
         motion: Motion,
+        leader_velocity: FloatArray | None = None,
     ) -> FloatArray:
-        """ENU setpoints (n, 3) of a mission-phase tick; ``active``: the vehicles commanded."""
-        return self._tick(commands, positions, previous, dt, active, motion, formation=True)
+        """ENU setpoints (n, 3) of a mission-phase tick; ``active``: the vehicles commanded;
+        ``leader_velocity``: the leader's measured ENU velocity (see
+        :func:`velocity_commands`)."""
+        return self._tick(
+            commands, positions, previous, dt, active, motion, formation=True,
+            leader_velocity=leader_velocity,
+        )  # fmt: skip
 
     def explicit(
         self,
@@ -252,6 +267,7 @@ class SetpointLaw:
         motion: Motion,
         *,
         formation: bool,
+        leader_velocity: FloatArray | None = None,
     ) -> FloatArray:
         return velocity_commands(
             commands,
@@ -267,4 +283,5 @@ class SetpointLaw:
             vehicle_radius=self.vehicle_radius,
             active=active,
             motion=motion,
+            leader_velocity=leader_velocity,
         )

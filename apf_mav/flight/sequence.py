@@ -53,7 +53,7 @@ from apf_mav.flight.result import (
 from apf_mav.flight.watchdog import Watchdog
 from apf_mav.logs import events as log_events
 from apf_mav.logs.tlog import GOAL_DISTANCE_DIAGNOSTIC, LATE_TICK_DIAGNOSTIC, TlogWriter
-from apf_mav.mavlink import enu_to_ned, geodetic_to_enu
+from apf_mav.mavlink import enu_to_ned, geodetic_to_enu, ned_to_enu
 from apf_mav.mission import Mission, Policy
 from apf_mav.planner import Commands, FleetState, FreshSamples, Planner, PlannerState
 
@@ -255,6 +255,15 @@ class Flight:
         coast = lag.dead_time + lag.tau
         rest = self._last_pos[i, :2] + coast * np.array([ve, vn])
         return geometry.vector_length(rest - target[:2]) <= LAND_TOLERANCE
+
+    def _measured_velocity(self, i: int) -> FloatArray | None:
+        """Vehicle ``i``'s last reported ENU velocity where another process commands it
+        (a peer's, as published); ``None`` where this one does (its setpoint is known) or
+        before its first sample."""
+        s = self.links[i].state.sample
+        if self.flown[i] or s is None:
+            return None
+        return np.array(ned_to_enu(s.velocity_ned))
 
     def positions(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
         """(n, 3) last positions, (n,) fresh since the last call, (n,) sample ages (s)."""
@@ -644,8 +653,9 @@ class Flight:
                 self.motion = self.motion.later(self._late)
         if targets is None:
             v = self.law.mission(
-                cmds, pos, self.setpoint, self.period, self.commanded, self.motion
-            )
+                cmds, pos, self.setpoint, self.period, self.commanded, self.motion,
+                leader_velocity=self._measured_velocity(self.leader),
+            )  # fmt: skip
             followers = self.is_follower & self.commanded
             if followers.any():
                 # to the slots the planner flies them to (narrowed past obstacles) and to

@@ -234,10 +234,11 @@ def test_yaw_policy() -> None:
 
 
 @pytest.mark.timeout(10)
-def test_an_escaping_follower_or_another_companions_leader_gets_no_feed_forward() -> None:
+def test_feed_forward_none_escaping_the_measured_velocity_of_another_companions_leader() -> None:
     """A follower climbing out of a trap flies straight up, not on with its leader; under a
     leader another companion commands (``fly --vehicle``) the leader's setpoint here is only
-    this process's guess: the follower flies its speed along the planner's direction."""
+    this process's guess: the follower flies on with the leader's measured velocity, or,
+    not given one, its speed along the planner's direction."""
     flight = FlightConfig(geofence=None)
     pos = np.array([[0.0, 0, 10], [-3.0, 0, 10]])
     east = np.array([[3.0, 0, 0], [3.0, 0, 0]])
@@ -258,3 +259,8 @@ def test_an_escaping_follower_or_another_companions_leader_gets_no_feed_forward(
     other = velocity_commands(cmds, pos, east, flight, 0.0, 10.0, followers=np.array([False, True]),
                               leader=0, motion=elsewhere)  # fmt: skip
     assert other[1] == pytest.approx([0.0, 0.0, 3.0 + 2.0])
+    measured = velocity_commands(cmds, pos, east, flight, 0.0, 10.0,
+                                 followers=np.array([False, True]), leader=0, motion=elsewhere,
+                                 leader_velocity=np.array([2.0, 1.0, 0.0]))  # fmt: skip
+    assert measured[1] == pytest.approx([2.0, 1.0, 2.0])  # the leader's as measured, and up
+    assert measured[0] == pytest.approx(other[0])  # the leader's own setpoint: unchanged

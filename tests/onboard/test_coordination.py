@@ -50,9 +50,16 @@ class OwnLink:
         self.state.armed = armed
 
 
-def _hear(table: PeerTable, sid: int, phase: Phase, reason: str | None = None) -> None:
+def _hear(
+    table: PeerTable,
+    sid: int,
+    phase: Phase,
+    reason: str | None = None,
+    velocity_ned: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> None:
     dec = PeerDecoder([sid])
-    report = OwnReport(phase, True, 2, (ORIGIN.lat, ORIGIN.lon, ORIGIN.alt + 4), (0, 0, 0), reason)
+    at = (ORIGIN.lat, ORIGIN.lon, ORIGIN.alt + 4)
+    report = OwnReport(phase, True, 2, at, velocity_ned, reason)
     for p in PeerEncoder(sid).encode(report):
         for pm in dec.feed(p):
             table.apply(pm)
@@ -230,6 +237,21 @@ async def test_a_return_leg_waits_for_every_returning_peer(monkeypatch: pytest.M
     legs.clear()
     await flight._fly_to(targets, 10.0, "return (home)", [0, 2])  # f1 is not returning
     assert legs == []
+
+
+def test_a_follower_flies_on_with_the_velocity_its_leader_publishes() -> None:
+    """A follower's companion does not know its leader's setpoint, only what the leader
+    publishes: the leader's measured velocity (ENU) is what its slot moves with. The
+    leader's own companion flies its setpoints: no measured velocity for it there."""
+    follower, table, _ = _flight(1)
+    assert follower._measured_velocity(0) is None  # nothing heard yet
+    _hear(table, SIDS[0], Phase.MISSION, velocity_ned=(1.0, 2.0, -0.5))  # north, east, up
+    v = follower._measured_velocity(0)
+    assert v is not None
+    assert v == pytest.approx([2.0, 1.0, 0.5], abs=0.01)  # east, north, up
+    leader, _, own = _flight(0)
+    own.at(np.array([0.0, 0.0, 4.0]))
+    assert leader._measured_velocity(0) is None
 
 
 def test_every_companion_orders_the_layers_alike_on_its_own_view() -> None:
