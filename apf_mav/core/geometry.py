@@ -239,7 +239,7 @@ def paper_distance(
     grad : (P, 3) ∂ρ_obs/∂X (zero where ρ is infinite)
     """
     return _paper_pairs(
-        as_kernel_array(points), as_kernel_array(obs.center), obs.rim, obs.slope, obs.height,
+        as_kernel_array(points), obs.center, obs.rim, obs.slope, obs.height,
         as_kernel_array(pi, np.intp), as_kernel_array(pj, np.intp), cap,
     )  # fmt: skip
 
