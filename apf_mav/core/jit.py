@@ -10,34 +10,113 @@ for its workers too, which then load the cache instead of racing to write it.
 The kernels keep the GIL (no ``nogil``): the control loop's thread gives it up only where it
 waits, not to MAVSDK's callback threads in the middle of a tick.
 
-A kernel reads numpy, math and its own module's names only, never a function or constant
-imported from another module of the package: numba checks only the kernel's own file to
-see whether its cached code is stale, so a kernel that inlined another module's function
-would keep the old copy after that module changed (``tests/core/test_jit.py`` checks the
-rule).
+A kernel reads numpy, math and the names of the package's kernel modules
+(:data:`KERNEL_MODULES`) only, so it may call another module's kernel or read its
+constants: a compiled kernel holds a copy of every kernel it calls, so its cache is stamped
+with the sources of every kernel module, not only its own file as numba's own stamp would
+be, and editing any of them recompiles them all (``tests/core/test_jit.py`` checks both).
 
 ``NUMBA_DISABLE_JIT=1`` runs every kernel as the Python it is written in (for a debugger).
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
+from functools import cache
+from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numba
 import numpy as np
+from numba.core import caching, typeinfer
 
-__all__ = ["as_kernel_array", "kernel"]
+__all__ = ["KERNEL_MODULES", "as_kernel_array", "kernel", "kernel_sources_stamp"]
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+#: Every module of the package that compiles kernels (a kernel may read these only).
+KERNEL_MODULES = (
+    "apf_mav.control.barrier",
+    "apf_mav.core.fields",
+    "apf_mav.core.formation",
+    "apf_mav.core.geometry",
+    "apf_mav.core.minima",
+    "apf_mav.core.projection",
+    "apf_mav.planner.slots",
+    "apf_mav.planner.step",
+)
+
+_PACKAGE = Path(__file__).resolve().parent.parent
+
+
+def _module_path(module: str) -> Path:
+    return _PACKAGE.parent.joinpath(*module.split(".")).with_suffix(".py")
+
+
+def sources_stamp(paths: tuple[Path, ...]) -> bytes:
+    """The SHA-256 of the files' names and contents, in order."""
+    digest = hashlib.sha256()
+    for path in paths:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.digest()
+
+
+@cache
+def kernel_sources_stamp() -> bytes:
+    """Every kernel's cache stamp: the sources of all :data:`KERNEL_MODULES`, read once
+    per process (numba's own stamp is the kernel's file alone)."""
+    return sources_stamp(tuple(_module_path(m) for m in KERNEL_MODULES))
+
+
+class _PackageStamp:
+    def get_source_stamp(self) -> bytes:
+        return kernel_sources_stamp()
+
+
+# numba's locators, in numba's order (NUMBA_CACHE_DIR, __pycache__, the user cache), with
+# the package-wide stamp.
+class _UserProvided(_PackageStamp, caching.UserProvidedCacheLocator):
+    pass
+
+
+class _InTree(_PackageStamp, caching.InTreeCacheLocator):
+    pass
+
+
+class _UserWide(_PackageStamp, caching.UserWideCacheLocator):
+    pass
+
+
+class _CacheImpl(caching.CompileResultCacheImpl):
+    _locator_classes = [_UserProvided, _InTree, _UserWide]  # noqa: RUF012 (numba's name)
+
+
+class _Cache(caching.FunctionCache):
+    _impl_class = _CacheImpl
+
+
+def _jit_disabled() -> bool:
+    """``NUMBA_DISABLE_JIT``: njit returns the function itself."""
+    return bool(getattr(numba.config, "DISABLE_JIT", False))
 
 
 def kernel(signature: str) -> Callable[[F], F]:
     """Compile the decorated function now, for ``signature`` only (numba's notation, e.g.
-    ``"float64[:, ::1](float64[:, ::1], intp[::1])"``), and cache the result on disk."""
+    ``"float64[:, ::1](float64[:, ::1], intp[::1])"``), and cache the result on disk under
+    the package-wide stamp (:func:`kernel_sources_stamp`)."""
 
     def wrap(fn: F) -> F:
-        return cast(F, numba.njit(signature, cache=True, nogil=False, boundscheck=False)(fn))
+        disp = numba.njit(nogil=False, boundscheck=False)(fn)
+        if _jit_disabled():
+            return cast(F, disp)
+        # What njit(signature, cache=True) does, with this package's cache.
+        disp._cache = _Cache(fn)  # type: ignore[attr-defined, no-untyped-call]
+        with typeinfer.register_dispatcher(disp):
+            disp.compile(signature)
+        disp.disable_compile()
+        return cast(F, disp)
 
     return wrap
 

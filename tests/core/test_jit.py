@@ -5,16 +5,19 @@ from __future__ import annotations
 
 import ast
 import importlib
+import importlib.util
 import inspect
 import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from numba.core.registry import CPUDispatcher
 
+from apf_mav.core import jit
 from apf_mav.core.jit import as_kernel_array
 from tests.support.paths import ROOT
 
@@ -69,31 +72,72 @@ def test_kernel_arrays_are_writeable_and_c_contiguous() -> None:
     assert as_kernel_array([1, 2], np.intp).dtype == np.intp
 
 
-def _imported_from_the_package(source: str) -> set[str]:
-    """The names a module binds by importing from apf_mav (modules and their names)."""
-    names: set[str] = set()
+def _imported_from_the_package(source: str) -> dict[str, str]:
+    """The names a module binds by importing from apf_mav, each with the module it is (a
+    module imported from a package) or was imported from."""
+    names: dict[str, str] = {}
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("apf_mav"):
-            names |= {a.asname or a.name for a in node.names}
+            origin = node.module or ""
+            for a in node.names:
+                whole = f"{origin}.{a.name}"
+                names[a.asname or a.name] = whole if _is_module(whole) else origin
         elif isinstance(node, ast.Import):
-            names |= {a.asname or a.name.split(".")[0] for a in node.names
+            names |= {a.asname or a.name.split(".")[0]: a.name for a in node.names
                       if a.name.startswith("apf_mav")}  # fmt: skip
     return names
 
 
+def _is_module(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ModuleNotFoundError:  # name's parent is a module, not a package
+        return False
+
+
+def test_every_kernel_module_is_listed() -> None:
+    assert list(KERNEL_MODULES) == sorted(jit.KERNEL_MODULES)
+
+
 @pytest.mark.parametrize("module", KERNEL_MODULES)
-def test_a_kernel_reads_only_its_own_modules_globals(module: str) -> None:
-    """numba's cache checks only the kernel's own file: a kernel that calls or reads
-    another module's function or constant would keep its stale compiled copy after that
-    module changes. So a kernel reads numpy, math and its own module's names only."""
+def test_a_kernel_reads_only_kernel_modules(module: str) -> None:
+    """A kernel may read another module's kernel or constant only where that module's
+    source is part of every kernel's cache stamp: else its compiled copy would go stale."""
     mod = importlib.import_module(module)
     foreign = _imported_from_the_package(inspect.getsource(mod))
     kernels = [k for k in vars(mod).values()
                if isinstance(k, CPUDispatcher) and k.py_func.__module__ == module]  # fmt: skip
     assert kernels, f"{module} compiles no kernel of its own"
     for k in kernels:
-        used = set(inspect.getclosurevars(k.py_func).globals)
-        assert not used & foreign, f"{module}.{k.py_func.__name__} reads {sorted(used & foreign)}"
+        used = set(inspect.getclosurevars(k.py_func).globals) & set(foreign)
+        outside = {name: foreign[name] for name in used
+                   if foreign[name] not in jit.KERNEL_MODULES}  # fmt: skip
+        assert not outside, f"{module}.{k.py_func.__name__} reads {outside}"
+
+
+@pytest.mark.skipif(jit._jit_disabled(), reason="NUMBA_DISABLE_JIT: nothing cached")
+@pytest.mark.parametrize("module", KERNEL_MODULES)
+def test_every_kernel_is_cached_under_the_stamp_of_all_kernel_modules(module: str) -> None:
+    mod = importlib.import_module(module)
+    stamp = jit.sources_stamp(tuple(ROOT.joinpath(*m.split(".")).with_suffix(".py")
+                                    for m in jit.KERNEL_MODULES))  # fmt: skip
+    for k in vars(mod).values():
+        if isinstance(k, CPUDispatcher) and k.py_func.__module__ == module:
+            locator = k._cache._impl.locator  # type: ignore[attr-defined]
+            assert locator.get_source_stamp() == stamp, k.py_func.__name__
+
+
+def test_the_stamp_changes_with_any_of_its_sources(tmp_path: Path) -> None:
+    paths = tuple(tmp_path / f"{name}.py" for name in ("a", "b", "c"))
+    for p in paths:
+        p.write_text("x = 1\n")
+    before = jit.sources_stamp(paths)
+    assert jit.sources_stamp(paths) == before
+    for p in paths:
+        p.write_text("x = 2\n")
+        assert jit.sources_stamp(paths) != before, p.name
+        p.write_text("x = 1\n")
+    assert jit.sources_stamp(paths[::-1]) != before  # the order is part of it
 
 
 def test_read_only_obstacle_arrays_are_taken() -> None:
