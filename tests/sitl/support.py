@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 from pymavlink import mavutil
 
-from apf_mav.mission import Vehicle
-from tests.flight.helpers import TlogFlight
+from apf_mav.mission import Mission, Vehicle
+from tests.flight.helpers import TlogFlight, read_flight
 from tests.support.paths import ROOT
 from tests.support.tlog import tlog_messages
 
@@ -220,3 +220,44 @@ def resume(pid: int) -> None:
     """SIGCONT, if the process is still there."""
     with contextlib.suppress(ProcessLookupError):
         os.kill(pid, signal.SIGCONT)
+
+
+#: Where the companions' peer buses listen in the onboard flights: BUS_PORT + k for the
+#: mission's k-th vehicle (loopback, clear of the autopilots' 14540-14580, 18570+ and
+#: ArduPilot's 5501-5783).
+BUS_PORT = 14601
+
+
+def fly_onboard(mission_path: Path, mission: Mission, logs: Path) -> None:
+    """One ``apf-mav fly --vehicle`` process per vehicle, each with its own connection to
+    its own autopilot only, the peers over loopback UDP. Every process exits 0; from each
+    one's .tlog (its own autopilot's telemetry): the formation at the goal at the leader's
+    arrival, each vehicle landed at its own home."""
+    bus = {v.id: BUS_PORT + k for k, v in enumerate(mission.vehicles)}
+    flights: dict[str, CliFlight] = {}
+    for v in mission.vehicles:
+        peers = [f"udpout://127.0.0.1:{bus[w.id]}" for w in mission.vehicles if w.id != v.id]
+        folder = logs / v.id
+        folder.mkdir()
+        flights[v.id] = CliFlight(
+            mission_path, folder, "--vehicle", v.id, "--bus", f"udpin://127.0.0.1:{bus[v.id]}",
+            "--peers", *peers,
+        )  # fmt: skip
+    codes = {name: f.finish(timeout=450) for name, f in flights.items()}
+    report = "\n".join(f"--- {n}\n{f.out[-2000:]}{f.err[-1000:]}" for n, f in flights.items())
+    assert set(codes.values()) == {0}, report
+    flown: dict[str, TlogFlight] = {}
+    for v in mission.vehicles:
+        tlog = flights[v.id].tlog()
+        assert tlog is not None, v.id
+        flown[v.id] = read_flight(tlog, mission)
+    leader = mission.vehicles[mission.leader_index]
+    t_arr = flown[leader.id].event_time("arrived")
+    pos = np.array([flown[v.id].position_at(v.system_id, t_arr) for v in mission.vehicles])
+    lead = pos[mission.leader_index]
+    assert np.linalg.norm(lead - mission.goal_array) <= mission.flight.goal_tolerance
+    for i, v in enumerate(mission.vehicles):
+        if not v.is_leader:
+            err = np.linalg.norm(pos[i] - (lead + mission.slot_offsets[i]))
+            assert err <= mission.flight.slot_tolerance, (v.id, err)
+        assert_landed_at_home(flown[v.id], v)

@@ -7,8 +7,9 @@ Run inside the launcher::
         --sitl-root "$(ardupilot-sitl root)"
 
 The first flight waits for ArduCopter's estimator (~45 s after boot). The tests share the
-three instances and run in file order: the end-to-end flight first, then the flights cut
-short (which leave the vehicles landed where they were).
+three instances and run in file order: the end-to-end flight first, the same mission flown
+by one ``apf-mav fly --vehicle`` process per copter, then the flights cut short (Ctrl-C,
+the controller killed, an instance frozen), which leave the vehicles landed where they were.
 """
 
 from __future__ import annotations
@@ -20,10 +21,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pymavlink import mavutil
 
 from apf_mav.mission import Mission
 from tests.flight.helpers import read_flight
-from tests.sitl.support import CliFlight, Observer, assert_landed_at_home, pid_of, resume
+from tests.sitl.support import (
+    CliFlight,
+    Observer,
+    assert_landed_at_home,
+    fly_onboard,
+    pid_of,
+    resume,
+)
 from tests.support.paths import MISSIONS
 
 pytestmark = [pytest.mark.sitl("ardupilot"), pytest.mark.timeout(480)]
@@ -79,6 +88,29 @@ def test_the_formation_flies_end_to_end(sitl: str, tmp_path: Path) -> None:
     assert any("Disarming motors" in t for t in texts), sorted(texts)[:10]
 
 
+def test_three_companion_processes_fly_the_formation(sitl: str, tmp_path: Path) -> None:
+    """As on PX4 (tests/sitl/test_px4_onboard.py): each copter's own companion, its own
+    link only, the peers over loopback UDP."""
+    fly_onboard(MISSION_PATH, MISSION, tmp_path)
+
+
+def test_sigint_lands_everyone_and_exits_130(
+    sitl: str, tmp_path: Path, observer: Observer
+) -> None:
+    """Ctrl-C mid-mission: exit 130, and (on_abort land, no vehicle above another) every
+    copter lands and disarms, as a passive observer of ArduPilot's own ports sees it."""
+    flight = CliFlight(MISSION_PATH, tmp_path)
+    stopped = flight.cut_short(signal.SIGINT)
+    code = flight.finish(timeout=200)
+    assert code == 130, flight.out[-2000:] + flight.err[-2000:]
+    assert observer.wait(lambda: _all_down(observer), 120.0), {
+        NAMES[s]: observer.seen[s].heartbeats[-1] for s in observer.seen if s in NAMES
+    }
+    for s in SIDS:
+        modes = [c for t, _, c in observer.seen[s].heartbeats if t >= stopped]
+        assert LAND in modes, (NAMES[s], sorted(set(modes)))
+
+
 def test_a_killed_controller_leaves_the_gcs_failsafe_in_charge(
     sitl: str, tmp_path: Path, observer: Observer
 ) -> None:
@@ -127,3 +159,50 @@ def test_a_frozen_instance_aborts_the_flight_the_others_land(
     assert code == 1, flight.out[-2000:] + flight.err[-2000:]
     assert "f1" in flight.err and "link lost" in flight.err, flight.err
     assert observer.wait(lambda: _all_down(observer), 120.0)
+
+
+def _set_param(system_id: int, name: str, value: float) -> None:
+    """Set one ArduPilot parameter on the instance's first TCP port and wait for its echo."""
+    url = f"tcp:127.0.0.1:{5762 + 10 * (system_id - 1)}"
+    link = mavutil.mavlink_connection(url, source_system=254)
+    try:
+        if link.wait_heartbeat(timeout=20) is None:
+            raise AssertionError(f"no heartbeat on {url}")
+        for _ in range(10):
+            link.mav.param_set_send(
+                system_id, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32
+            )
+            msg = link.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
+            if msg is not None and msg.param_id == name and msg.param_value == value:
+                return
+        raise AssertionError(f"{name} = {value} not confirmed on {url}")
+    finally:
+        link.close()
+
+
+def test_an_arming_refusal_names_the_vehicle_and_ardupilots_reason(
+    sitl: str, tmp_path: Path, observer: Observer
+) -> None:
+    """BATT_ARM_VOLT above SITL's 12.6 V pack on f2's instance (a check ArduCopter makes
+    before arming): one line naming f2 and ArduPilot's own reason; nobody is left armed or
+    in the air. (The mission's ready timeout is cut to 45 s: ArduCopter repeats its PreArm
+    reasons every 30 s.) Last in the file: the parameter change is the one thing these
+    tests do to an instance that a later flight could feel."""
+    f2 = next(v for v in MISSION.vehicles if v.id == "f2")
+    mission = tmp_path / "short_ready.yaml"
+    mission.write_text(
+        MISSION_PATH.read_text().replace("ready_timeout_s: 120", "ready_timeout_s: 45")
+    )
+    _set_param(f2.system_id, "BATT_ARM_VOLT", 20.0)
+    try:
+        flight = CliFlight(mission, tmp_path)
+        code = flight.finish(timeout=200)
+    finally:
+        _set_param(f2.system_id, "BATT_ARM_VOLT", 0.0)
+    assert code == 1, flight.out[-2000:]
+    lines = [line for line in flight.err.splitlines() if line.strip()]
+    assert len(lines) == 1, flight.err
+    assert lines[0].startswith("error: vehicle f2: "), lines[0]
+    assert "(ArduPilot: " in lines[0], lines[0]
+    assert "below minimum arming voltage" in lines[0], lines[0]
+    assert observer.wait(lambda: _all_down(observer), 30.0), observer.seen
