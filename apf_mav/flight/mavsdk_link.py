@@ -84,6 +84,13 @@ PARAM_TOLERANCE = 1e-4
 LANDED_STATE_HZ = 5.0
 #: MAV_CMD_DO_SET_MODE.
 MAV_CMD_DO_SET_MODE = 176
+#: MAV_CMD_REQUEST_MESSAGE, and HOME_POSITION's message id: ArduCopter sends HOME_POSITION
+#: once, when home is set (and at every arming), and otherwise only when asked, so a
+#: companion that connects later has it only by asking, and an ask can be lost; it is asked
+#: for every HOME_RETRY_S (s) while missing, once the vehicle has a global position.
+MAV_CMD_REQUEST_MESSAGE = 512
+MAVLINK_MSG_ID_HOME_POSITION = 242
+HOME_RETRY_S = 2.0
 #: MAV_CMD_RUN_PREARM_CHECKS: PX4 and ArduCopter answer with their failing checks
 #: (STATUSTEXT "Preflight Fail: …" / "PreArm: …").
 MAV_CMD_RUN_PREARM_CHECKS = 401
@@ -119,7 +126,6 @@ class MavsdkVehicleLink:
         self._executor = executor
         self._record = record
         self._controller = controller
-        self._telemetry = Telemetry(raw)
         self._action = Action(raw)
         self._offboard = Offboard(raw)
         self._param = ParamPlugin(raw)
@@ -134,6 +140,9 @@ class MavsdkVehicleLink:
         self._subs: list[Any] = []
         for name_ in RECORDED:
             self._subs.append(self._direct.subscribe_message(name_, self._on_message))
+        # Only now: the telemetry plugin asks for HOME_POSITION at once, and stops asking
+        # when it has it; an answer before the subscriptions would be missed here.
+        self._telemetry = Telemetry(raw)
 
     # -- telemetry ---------------------------------------------------------------------------
     def _on_message(self, msg: Any, _user: Any) -> None:
@@ -218,16 +227,25 @@ class MavsdkVehicleLink:
         return self.state.reason_since(count)
 
     async def wait_ready(self, within: float) -> None:
-        """Ready to arm and fly: connected, sensors and GPS healthy, home set, landed state
-        known, in a mode it can arm in (the autopilot's ``arm_in_mode``, switched to here),
-        armable there, and what the autopilot itself needs (ArduCopter: booted)."""
+        """Ready to arm and fly: connected, sensors and GPS healthy, home set (asked for
+        while missing), landed state known, in a mode it can arm in (the autopilot's
+        ``arm_in_mode``, switched to here), armable there, and what the autopilot itself
+        needs (ArduCopter: booted)."""
         missing = ["telemetry"]
-        asked = -math.inf
+        asked = home_asked = -math.inf
         said_before = self.state.texts_heard
         try:
             async with asyncio.timeout(within):
                 while True:
                     missing = self._not_ready()
+                    no_home = self.state.home is None and self.state.gps_ok
+                    if no_home and time.monotonic() - home_asked > HOME_RETRY_S:
+                        home_asked = time.monotonic()
+                        with contextlib.suppress(CommandError):
+                            await self._command_long(
+                                "home position", MAV_CMD_REQUEST_MESSAGE,
+                                (MAVLINK_MSG_ID_HOME_POSITION,),
+                            )  # fmt: skip
                     arm_mode = self.autopilot.arm_in_mode
                     if self.state.custom_mode < 0:
                         missing.append("heartbeat")  # which autopilot it is, its mode

@@ -20,7 +20,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from apf_mav.errors import FlightError
 from apf_mav.flight import Flight, FlightLimits, FlightResult, fly
-from apf_mav.mission import Mission
+from apf_mav.flight.mavsdk_link import MavsdkFleet
+from apf_mav.mission import Mission, Origin
 from apf_mav.planner import Commands, FleetState, PlannerState
 from sitl_mock.testing import MockFleet
 from sitl_mock.vehicle import Mode, VehicleConfig
@@ -442,6 +443,23 @@ async def test_not_ready_names_what_is_missing(
     assert_landed(fleet)
     assert not any(fleet.state(s).flight_time > 0 for s in SIDS)
     await asyncio.sleep(0)
+
+
+@pytest.mark.timeout(60)
+async def test_a_missed_arducopter_home_is_asked_for_until_it_comes() -> None:
+    """ArduCopter sends HOME_POSITION once, when home is set, and then only when asked, and
+    MAVSDK stops asking once its own telemetry has it: an answer that reached MAVSDK before
+    the link listened was missed for good (real ArduCopter SITL once left a companion
+    120 s without home). Home forgotten after MAVSDK has it, the link asks for it itself."""
+    async with MockFleet.start(1, autopilot="ardupilot", fast=True) as fleet:
+        vehicles = [("copter", 1, fleet.url(1))]
+        origin = Origin(lat=47.397742, lon=8.545594, alt=489.4)
+        async with MavsdkFleet(origin, 245, vehicles) as links:
+            link = links.links[0]
+            await link.wait_ready(30.0)
+            link.state.home = None  # as if its one answer had come before the link listened
+            await link.wait_ready(10.0)
+            assert link.state.home is not None
 
 
 @pytest.mark.timeout(60)

@@ -189,23 +189,27 @@ class Observer:
             link.close()
 
 
-def set_int_param(url: str, system_id: int, name: str, value: int) -> None:
-    """Set one INT32 parameter of a PX4 vehicle with pymavlink on ``url`` (when no one else
-    holds the port) and wait for its echo. PX4 encodes integers bytewise in the float."""
-    link = mavutil.mavlink_connection(url, source_system=CONTROLLER, source_component=190)
-    encoded = struct.unpack("<f", struct.pack("<i", value))[0]
+def set_param(
+    url: str, system_id: int, name: str, value: float, *, px4_int: bool = False,
+    source_system: int = CONTROLLER,
+) -> None:  # fmt: skip
+    """Set one parameter with pymavlink on ``url`` (when no one else holds the port) and
+    wait for its echo: a REAL32, or with ``px4_int`` an INT32 as PX4 encodes it (bytewise
+    in the float)."""
+    link = mavutil.mavlink_connection(url, source_system=source_system, source_component=190)
+    if px4_int:
+        wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+        kind = mavutil.mavlink.MAV_PARAM_TYPE_INT32
+    else:
+        wire, kind = float(value), mavutil.mavlink.MAV_PARAM_TYPE_REAL32
     try:
         if link.wait_heartbeat(timeout=20) is None:
             raise AssertionError(f"no heartbeat on {url}")
         for _ in range(10):
-            link.mav.param_set_send(
-                system_id, 1, name.encode(), encoded, mavutil.mavlink.MAV_PARAM_TYPE_INT32
-            )
+            link.mav.param_set_send(system_id, 1, name.encode(), wire, kind)
             msg = link.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
-            if msg is not None and msg.param_id == name:
-                got = struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
-                if got == value:
-                    return
+            if msg is not None and msg.param_id == name and msg.param_value == wire:
+                return
         raise AssertionError(f"{name} = {value} not confirmed on {url}")
     finally:
         link.close()

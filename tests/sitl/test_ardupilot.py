@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pymavlink import mavutil
 
 from apf_mav.mission import Mission
 from tests.flight.helpers import read_flight
@@ -32,6 +31,7 @@ from tests.sitl.support import (
     fly_onboard,
     pid_of,
     resume,
+    set_param,
 )
 from tests.support.paths import MISSIONS
 
@@ -162,22 +162,9 @@ def test_a_frozen_instance_aborts_the_flight_the_others_land(
 
 
 def _set_param(system_id: int, name: str, value: float) -> None:
-    """Set one ArduPilot parameter on the instance's first TCP port and wait for its echo."""
+    """Set one ArduPilot parameter on the instance's first TCP port (the flight holds UDP)."""
     url = f"tcp:127.0.0.1:{5762 + 10 * (system_id - 1)}"
-    link = mavutil.mavlink_connection(url, source_system=254)
-    try:
-        if link.wait_heartbeat(timeout=20) is None:
-            raise AssertionError(f"no heartbeat on {url}")
-        for _ in range(10):
-            link.mav.param_set_send(
-                system_id, 1, name.encode(), value, mavutil.mavlink.MAV_PARAM_TYPE_REAL32
-            )
-            msg = link.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
-            if msg is not None and msg.param_id == name and msg.param_value == value:
-                return
-        raise AssertionError(f"{name} = {value} not confirmed on {url}")
-    finally:
-        link.close()
+    set_param(url, system_id, name, value, source_system=254)
 
 
 def test_an_arming_refusal_names_the_vehicle_and_ardupilots_reason(

@@ -29,7 +29,7 @@ from tests.sitl.support import (
     assert_landed_at_home,
     pid_of,
     resume,
-    set_int_param,
+    set_param,
 )
 from tests.support.paths import MISSIONS
 
@@ -153,12 +153,12 @@ def test_an_arming_refusal_names_the_vehicle_and_px4s_reason(
     mission.write_text(
         MISSION_PATH.read_text().replace("ready_timeout_s: 60", "ready_timeout_s: 20")
     )
-    set_int_param(url, f2.system_id, "COM_ARMABLE", 0)
+    set_param(url, f2.system_id, "COM_ARMABLE", 0, px4_int=True)
     try:
         flight = CliFlight(mission, tmp_path)
         code = flight.finish(timeout=200)
     finally:
-        set_int_param(url, f2.system_id, "COM_ARMABLE", 1)
+        set_param(url, f2.system_id, "COM_ARMABLE", 1, px4_int=True)
     assert code == 1, flight.out[-2000:]
     lines = [line for line in flight.err.splitlines() if line.strip()]
     assert len(lines) == 1, flight.err
