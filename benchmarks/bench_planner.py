@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from apf_mav.core.geometry import FloatArray, Obstacles, min_clearance
+from apf_mav.core.jit import KERNEL_MODULES
 from apf_mav.mission import Mission
 from apf_mav.planner import FleetState, Planner
 from apf_mav.planner.config import PlannerConfig
@@ -238,19 +239,6 @@ def bench_flight_steps(mission: Mission, method: str) -> tuple[float, float, int
             loop_step(planner.config, planner.obstacles, x, t)
 
     return per_step, timed(loop, 1, budget=5.0) / len(positions), len(positions)
-
-
-#: The modules whose import compiles every kernel (apf_mav.core.jit).
-KERNEL_MODULES = (
-    "apf_mav.core.geometry",
-    "apf_mav.core.fields",
-    "apf_mav.core.formation",
-    "apf_mav.core.minima",
-    "apf_mav.core.projection",
-    "apf_mav.planner.slots",
-    "apf_mav.planner.step",
-    "apf_mav.control.barrier",
-)
 
 
 def import_seconds(env: dict[str, str]) -> float:

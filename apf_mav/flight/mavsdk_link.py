@@ -87,7 +87,7 @@ MAV_CMD_DO_SET_MODE = 176
 #: MAV_CMD_REQUEST_MESSAGE, and HOME_POSITION's message id: ArduCopter sends HOME_POSITION
 #: once, when home is set (and at every arming), and otherwise only when asked, so a
 #: companion that connects later has it only by asking, and an ask can be lost; it is asked
-#: for every HOME_RETRY_S (s) while missing, once the vehicle has a global position.
+#: for every HOME_RETRY_S (s) while missing, once the vehicle's GPS is healthy.
 MAV_CMD_REQUEST_MESSAGE = 512
 MAVLINK_MSG_ID_HOME_POSITION = 242
 HOME_RETRY_S = 2.0
