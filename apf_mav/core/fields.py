@@ -98,12 +98,6 @@ class Repulsion:
     drone_force: FloatArray
     drone_active: FloatArray
 
-    @classmethod
-    def none(cls, n: int) -> Repulsion:
-        """No pair: zero sums for ``n`` drones."""
-        return cls(np.zeros(0), np.zeros((0, 3)), np.zeros(0, bool), np.zeros(n),
-                   np.zeros((n, 3)), np.zeros(n))  # fmt: skip
-
 
 def obstacle_repulsion(
     rho: FloatArray,
@@ -200,6 +194,36 @@ def _repulsion(
     return potential, force, active, u_sum, f_sum, count
 
 
+@kernel(
+    "float64(float64[:, ::1], intp, intp, float64, float64, float64[::1], float64[:, ::1])"
+)
+def _add_drone_pair(
+    positions: FloatArray, i: int, k: int, k_rep: float, rho_rep0: float,
+    potential: FloatArray, force: FloatArray,
+) -> float:  # fmt: skip
+    """Add the repulsion of drones ``i`` and ``k`` to both (in place); returns their
+    distance (nan for a drone not seen yet, which repels nothing)."""
+    d0 = positions[i, 0] - positions[k, 0]
+    d1 = positions[i, 1] - positions[k, 1]
+    d2 = positions[i, 2] - positions[k, 2]
+    d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if not d <= rho_rep0:
+        return d
+    r = max(d, RHO_FLOOR)
+    inv_gap = 1.0 / r - 1.0 / rho_rep0
+    u = 0.5 * k_rep * inv_gap * inv_gap
+    c = k_rep * inv_gap / (r * r * r)  # zero direction for coincident drones
+    potential[i] += u
+    potential[k] += u
+    force[i, 0] += c * d0
+    force[i, 1] += c * d1
+    force[i, 2] += c * d2
+    force[k, 0] -= c * d0
+    force[k, 1] -= c * d1
+    force[k, 2] -= c * d2
+    return d
+
+
 def drone_repulsion(
     positions: FloatArray,
     pi: IntArray,
@@ -215,25 +239,28 @@ def drone_repulsion(
     Coincident drones have no defined direction: their pair contributes zero force (and the
     floored, finite potential).
     """
+    return _drone_repulsion_pairs(
+        as_kernel_array(positions), as_kernel_array(pi, np.intp), as_kernel_array(pk, np.intp),
+        float(k_rep), float(rho_rep0),
+    )  # fmt: skip
+
+
+@kernel(
+    "Tuple((float64[::1], float64[:, ::1]))(float64[:, ::1], intp[::1], intp[::1], float64,"
+    " float64)"
+)
+def _drone_repulsion_pairs(
+    positions: FloatArray, pi: IntArray, pk: IntArray, k_rep: float, rho_rep0: float
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`drone_repulsion`: each pair's terms added to both drones."""
     n = len(positions)
     potential = np.zeros(n)
     force = np.zeros((n, 3))
-    if len(pi) == 0:
-        return potential, force
-    diff = positions[pi] - positions[pk]
-    dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-    active = dist <= rho_rep0
-    if not active.any():
-        return potential, force
-    pi, pk, diff, dist = pi[active], pk[active], diff[active], dist[active]
-    r = np.maximum(dist, RHO_FLOOR)
-    inv_gap = 1.0 / r - 1.0 / rho_rep0
-    u = 0.5 * k_rep * inv_gap * inv_gap
-    # Zero direction for coincident drones: diff is exactly 0 there.
-    f = (k_rep * inv_gap / (r * r * r))[:, None] * diff
-    potential += np.bincount(pi, u, n) + np.bincount(pk, u, n)
-    for axis in range(3):
-        force[:, axis] += np.bincount(pi, f[:, axis], n) - np.bincount(pk, f[:, axis], n)
+    for p in range(len(pi)):
+        i, k = pi[p], pk[p]
+        if i < 0 or i >= n or k < 0 or k >= n:
+            raise IndexError("drone_repulsion: a pair's drone index is out of range")
+        _add_drone_pair(positions, i, k, k_rep, rho_rep0, potential, force)
     return potential, force
 
 
@@ -262,25 +289,9 @@ def _drone_repulsion_dense(
     for i in range(n):
         dist[i, i] = np.inf
         for k in range(i + 1, n):
-            d0 = positions[i, 0] - positions[k, 0]
-            d1 = positions[i, 1] - positions[k, 1]
-            d2 = positions[i, 2] - positions[k, 2]
-            d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            dist[i, k] = dist[k, i] = d
-            if not d <= rho_rep0:  # nan (a drone not seen yet) too: no pair
-                continue
-            r = max(d, RHO_FLOOR)
-            inv_gap = 1.0 / r - 1.0 / rho_rep0
-            u = 0.5 * k_rep * inv_gap * inv_gap
-            c = k_rep * inv_gap / (r * r * r)  # zero direction for coincident drones
-            potential[i] += u
-            potential[k] += u
-            force[i, 0] += c * d0
-            force[i, 1] += c * d1
-            force[i, 2] += c * d2
-            force[k, 0] -= c * d0
-            force[k, 1] -= c * d1
-            force[k, 2] -= c * d2
+            dist[i, k] = dist[k, i] = _add_drone_pair(
+                positions, i, k, k_rep, rho_rep0, potential, force
+            )
     return potential, force, dist
 
 

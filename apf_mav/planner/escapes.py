@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from apf_mav.core import fields, minima
+from apf_mav.core import minima
 from apf_mav.core.geometry import FloatArray, IntArray, Obstacles
 from apf_mav.planner.config import PlannerConfig, Switches
 from apf_mav.planner.state import BoolArray, Event, PlannerState, Tick
@@ -235,15 +235,16 @@ def stop_escapes(new: PlannerState, mask: BoolArray, why: str, events: list[Even
 
 
 def apply_pair_escapes(
-    new: PlannerState, tick: Tick, rep: fields.Repulsion, obstacles: Obstacles
+    new: PlannerState, tick: Tick, force: FloatArray, obstacles: Obstacles
 ) -> FloatArray:
-    """Type 1 rotation and Type 2 weighting act on the per-pair forces."""
+    """Type 1 rotation and Type 2 weighting act on the per-pair forces ``force`` (P, 3):
+    ``force`` itself when no drone escapes that way, else a changed copy."""
     pi, pj, rho = tick.pi, tick.pj, tick.rho
     if not ((new.escape == minima.TYPE1) | (new.escape == minima.TYPE2)).any():
-        return rep.force
+        return force
     mode = new.escape[pi]
-    f = rep.force.copy()
-    t1 = (mode == minima.TYPE1) & (pj == new.escape_obstacle[pi]) & rep.active
+    f = force.copy()
+    t1 = (mode == minima.TYPE1) & (pj == new.escape_obstacle[pi]) & tick.active
     if t1.any():
         r_eff = obstacles.effective_radius(tick.positions[pi[t1], 2], pj[t1])
         rho_axis = rho[t1] + r_eff
@@ -251,7 +252,7 @@ def apply_pair_escapes(
         f[t1] = minima.rotate_z(f[t1], new.escape_sign[pi[t1]] * theta)
     t2 = mode == minima.TYPE2
     if t2.any():
-        w = minima.type2_weights(rho, pi, len(tick.positions), rep.active & t2)
+        w = minima.type2_weights(rho, pi, len(tick.positions), tick.active & t2)
         f[t2] *= w[t2, None]
     return f
 

@@ -32,6 +32,9 @@ CATCH_UP_MAX = 2.0
 CATCH_UP_SPAN = 2.0
 
 
+_NO_PAIRS = np.zeros(0, dtype=np.intp)
+
+
 class PlanningProblem(Protocol):
     """What the planner needs of a mission (:class:`apf_mav.mission.Mission` is one)."""
 
@@ -139,6 +142,7 @@ class Planner:
         self._reach_floor = np.where(self.is_follower, config.rho_0, 0.0)
         self._dense_drones = self.n <= 64 and drone_group is None
         self._all_fresh = np.ones(self.n, dtype=bool)
+        self._no_floor = np.zeros(self.n)
         self._los_range = guards.LOS_RANGE_RHO0 * config.rho_0
         # The pairs: every obstacle within rho_0 (repulsion) and, for the collision guard,
         # within the keep-out distance plus the tick's longest step (catching up: more than
@@ -248,64 +252,46 @@ class Planner:
             raise ValueError(f"positions must have shape ({n}, 3), got {X.shape}")
         explicit = fleet.targets is not None
         slot_scale: FloatArray | None = None
+        offsets = self.offsets
         if fleet.targets is not None:
-            T = geometry.check_points(fleet.targets, "targets")
+            T = as_kernel_array(geometry.check_points(fleet.targets, "targets"))
+            if T.shape != (n, 3):
+                raise ValueError(f"targets must have shape ({n}, 3), got {T.shape}")
             follower = np.zeros(n, dtype=bool)
             tol = np.full(n, cfg.goal_tolerance)
         else:
+            T = X  # not read: the kernel makes the targets from the offsets
             follower = self.is_follower
             tol = self.tolerance
-            offsets, slot_scale = (
-                self._slot_offsets(X, state) if sw.narrow_slots else (self.offsets, None)
-            )
-            T = formation.targets(X, self.goals, offsets, self.leader_of)
+            if sw.narrow_slots:
+                offsets, slot_scale = self._slot_offsets(X, state)
         fresh = self._all_fresh if fleet.fresh is None else fleet.fresh
         events: list[Event] = []
 
-        rho_g, grad_g, u_att, f_att = fields.goal_fields(X, T, cfg.k_att)
-
-        # --- obstacle repulsion, per (drone, obstacle) pair ------------------------------
+        # --- the fields: attraction, obstacle repulsion per (drone, obstacle) pair, and
+        # inter-drone repulsion (every pair of a small fleet, else the pruned pairs) --------
         obs = self.obstacles
         pi, pj = self.index.pairs(X, self._pair_reach, self.drone_group)
-        rho, grad = geometry.paper_distance(X, obs, pi, pj, cap=sw.cap_repulsion)
+        di = dk = _NO_PAIRS
+        if not self._dense_drones:
+            di, dk = geometry.drone_pairs(X, self._drone_reach, self.drone_group)
+        floor = self._reach_floor if sw.follower_reach_floor and not explicit else self._no_floor
+        T, rho_g, f_att, rho, f_pair0, active, f_obs_plain, n_active, f_rep, dist, u_all, near = (
+            _fields(
+                X, T, explicit, self.goals, offsets, self.leader_of,
+                obs.center, obs.rim, obs.slope, obs.height,
+                as_kernel_array(pi, np.intp), as_kernel_array(pj, np.intp), di, dk, floor,
+                cfg.k_att, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, sw.improved_repulsion,
+                sw.cap_repulsion, cfg.reach_cap if sw.bounded_reach else -1.0, cfg.k_rep,
+                cfg.rho_rep0, self._dense_drones,
+            )
+        )  # fmt: skip
+        sep = dist if self._dense_drones else None
         # With no obstacle within rho_0 of any drone (and no escape under way) the step is
         # attraction and inter-drone repulsion only: skip the obstacle machinery.
         # An escape under way is always carried on (and ended) here, even with no pair left.
-        has_pairs = bool((state.escape != minima.NONE).any()) or (
-            len(pi) > 0 and float(rho.min()) <= cfg.rho_0
-        )
+        has_pairs = near or bool((state.escape != minima.NONE).any())
         dense_m = len(obs) if self.index.dense and has_pairs else None
-        floor = self._reach_floor if sw.follower_reach_floor and not explicit else None
-        rep = (
-            fields.Repulsion.none(n)
-            if not has_pairs
-            else fields.obstacle_repulsion(
-                rho,
-                grad,
-                pi,
-                rho_g,
-                grad_g,
-                k_obs=cfg.k_obs,
-                rho_0=cfg.rho_0,
-                reach_exponent=cfg.reach_exponent,
-                improved=sw.improved_repulsion,
-                rho_g_floor=floor,
-                rho_g_cap=cfg.reach_cap if sw.bounded_reach else None,
-            )
-        )
-        u_obs, n_active, f_obs_plain = rep.drone_potential, rep.drone_active, rep.drone_force
-
-        # --- inter-drone repulsion --------------------------------------------------------
-        sep: FloatArray | None = None
-        di = dk = np.zeros(0, dtype=np.intp)
-        if self._dense_drones:
-            u_rep, f_rep, sep = fields.drone_repulsion_dense(
-                X, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0
-            )
-        else:
-            di, dk = geometry.drone_pairs(X, self._drone_reach, self.drone_group)
-            u_rep, f_rep = fields.drone_repulsion(X, di, dk, k_rep=cfg.k_rep, rho_rep0=cfg.rho_rep0)
-        u_all = u_att + u_obs + u_rep
 
         # --- memory: distance flown on fresh samples --------------------------------------
         new = state.successor()
@@ -335,7 +321,7 @@ class Planner:
                 dropped = new.crumbs.drop(X, new.travelled, due, spacing)
         away = rho_g > tol
 
-        f_pair = rep.force
+        f_pair = f_pair0
         if sw.escapes and has_pairs:
             tick = Tick(
                 positions=X,
@@ -343,7 +329,7 @@ class Planner:
                 rho=rho,
                 pi=pi,
                 pj=pj,
-                active=rep.active,
+                active=active,
                 n_active=n_active,
                 potential=u_all,
                 goal_distance=rho_g,
@@ -354,8 +340,8 @@ class Planner:
             )
             escapes.end_escapes(new, tick, f_obs_plain, cfg, sw, events)
             escapes.detect(new, state, tick, cfg, sw, obs, events, self.ceiling, self._walls)
-            f_pair = escapes.apply_pair_escapes(new, tick, rep, obs)
-        changed = f_pair is not rep.force
+            f_pair = escapes.apply_pair_escapes(new, tick, f_pair0, obs)
+        changed = f_pair is not f_pair0
         f_obs = fields.sum_pairs(f_pair, pi, n, dense_m) if changed else f_obs_plain
         f_all = f_att + f_obs + f_rep
 
@@ -370,7 +356,7 @@ class Planner:
         tangent = new.escape == minima.TANGENT
         if tangent.any():
             idx = np.flatnonzero(tangent)
-            gap = escapes.nearest_gap(rho, pi, rep.active, n)[idx]
+            gap = escapes.nearest_gap(rho, pi, active, n)[idx]
             along = minima.tangent_direction(
                 f_obs_plain[idx], new.escape_sign[idx], gap, 0.5 * cfg.rho_0
             )
@@ -542,3 +528,49 @@ def _directions(
             behind = min(max(1.0 + (rho_g[i] - slot_tolerance) / CATCH_UP_SPAN, 1.0), CATCH_UP_MAX)
             length[i] = min(step * behind, rho_g[i])
     return direction, length
+
+
+@kernel(
+    "Tuple((float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], float64[:, ::1],"
+    " boolean[::1], float64[:, ::1], float64[::1], float64[:, ::1], float64[:, ::1],"
+    " float64[::1], boolean))"
+    "(float64[:, ::1], float64[:, ::1], boolean, float64[:, ::1], float64[:, ::1], intp[::1],"
+    " float64[:, ::1], float64[::1], float64[::1], float64[::1], intp[::1], intp[::1],"
+    " intp[::1], intp[::1], float64[::1], float64, float64, float64, float64, boolean,"
+    " boolean, float64, float64, float64, boolean)"
+)
+def _fields(
+    X: FloatArray, targets: FloatArray, explicit: bool, goals: FloatArray, offsets: FloatArray,
+    leader_of: NDArray[np.intp], center: FloatArray, rim: FloatArray, slope: FloatArray,
+    height: FloatArray, pi: NDArray[np.intp], pj: NDArray[np.intp], di: NDArray[np.intp],
+    dk: NDArray[np.intp], floor: FloatArray, k_att: float, k_obs: float, rho_0: float,
+    reach_exponent: float, improved: bool, cap: bool, reach_cap: float, k_rep: float,
+    rho_rep0: float, dense_drones: bool,
+) -> tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.bool_], FloatArray,
+    FloatArray, FloatArray, FloatArray, FloatArray, bool,
+]:  # fmt: skip
+    """One step's fields in one call (no array handed back to Python on the way): the
+    targets (``targets`` where ``explicit``, else goals for leaders and leader + offset for
+    followers); ρ_g and F_att; ρ_obs, the per-pair force and activity of the (drone
+    ``pi``, obstacle ``pj``) pairs and per drone their summed force and active count
+    (:func:`~apf_mav.core.fields.obstacle_repulsion`, ``floor`` its reach floor, 0 binds
+    nowhere; ``reach_cap`` < 0: none); F_rep over every drone pair (``dense_drones``,
+    returning their distances, inf on the diagonal) or over ``di``, ``dk`` (returning a
+    0 × 0 array); U_all; and whether any pair is within ρ_0."""
+    T = targets if explicit else formation._targets(X, goals, offsets, leader_of)
+    rho_g, grad_g, u_att, f_att = fields._goal_fields(X, T, k_att)
+    rho, grad = geometry._paper_pairs(X, center, rim, slope, height, pi, pj, cap)
+    _, force, active, u_obs, f_obs, count = fields._repulsion(
+        rho, grad, pi, rho_g, grad_g, floor, k_obs, rho_0, reach_exponent, improved, reach_cap
+    )
+    if dense_drones:
+        u_rep, f_rep, dist = fields._drone_repulsion_dense(X, k_rep, rho_rep0)
+    else:
+        u_rep, f_rep = fields._drone_repulsion_pairs(X, di, dk, k_rep, rho_rep0)
+        dist = np.empty((0, 0))
+    near = False
+    for p in range(len(rho)):
+        near = near or rho[p] <= rho_0
+    u_all = u_att + u_obs + u_rep
+    return T, rho_g, f_att, rho, force, active, f_obs, count, f_rep, dist, u_all, near
