@@ -293,24 +293,3 @@ def _drone_repulsion_dense(
                 positions, i, k, k_rep, rho_rep0, potential, force
             )
     return potential, force, dist
-
-
-def sum_pairs(values: FloatArray, pi: IntArray, n: int, dense_m: int | None) -> FloatArray:
-    """Sum per-pair values (P,) or (P, 3) into per-drone sums (n,) or (n, 3).
-
-    ``dense_m`` is the obstacle count when the pairs are the dense drone-major layout, which
-    turns the sum into a cheap reshape.
-    """
-    out: FloatArray
-    if dense_m is not None:
-        if values.ndim == 1:
-            out = values.reshape(n, dense_m).sum(axis=1)
-        else:
-            out = values.reshape(n, dense_m, values.shape[1]).sum(axis=1)
-    elif values.ndim == 1:
-        out = np.bincount(pi, values, n).astype(float)
-    else:
-        out = np.stack(
-            [np.bincount(pi, values[:, a], n) for a in range(values.shape[1])], axis=1
-        ).astype(float)
-    return out

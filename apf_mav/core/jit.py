@@ -43,6 +43,8 @@ KERNEL_MODULES = (
     "apf_mav.core.geometry",
     "apf_mav.core.minima",
     "apf_mav.core.projection",
+    "apf_mav.planner.escapes",
+    "apf_mav.planner.guards",
     "apf_mav.planner.slots",
     "apf_mav.planner.step",
 )

@@ -50,17 +50,41 @@ DIR_EPS = 1e-12
 
 def rotate_z(vectors: FloatArray, angles: FloatArray) -> FloatArray:
     """Rotate (k, 3) vectors about the vertical by (k,) angles (counter-clockwise > 0)."""
-    c, s = np.cos(angles), np.sin(angles)
+    return _rotate_z(as_kernel_array(vectors), as_kernel_array(angles))
+
+
+@kernel("UniTuple(float64, 2)(float64, float64, float64)")
+def rotate_z_at(x: float, y: float, angle: float) -> tuple[float, float]:
+    """The horizontal part (x, y) of a vector rotated about the vertical by ``angle``."""
+    c, s = math.cos(angle), math.sin(angle)
+    return c * x - s * y, s * x + c * y
+
+
+@kernel("float64[:, ::1](float64[:, ::1], float64[::1])")
+def _rotate_z(vectors: FloatArray, angles: FloatArray) -> FloatArray:
     out = vectors.copy()
-    out[:, 0] = c * vectors[:, 0] - s * vectors[:, 1]
-    out[:, 1] = s * vectors[:, 0] + c * vectors[:, 1]
+    for k in range(len(vectors)):
+        out[k, 0], out[k, 1] = rotate_z_at(vectors[k, 0], vectors[k, 1], angles[k])
     return out
 
 
 def type1_angle(rho_axis: FloatArray, radius_at_z: FloatArray) -> FloatArray:
     """θ = arcsin(r_j / ρ_axis), ρ_axis the horizontal distance to the axis (≥ r inside: π/2)."""
-    ratio = np.clip(radius_at_z / np.maximum(rho_axis, DIR_EPS), 0.0, 1.0)
-    return np.arcsin(ratio)
+    return _type1_angles(as_kernel_array(rho_axis), as_kernel_array(radius_at_z))
+
+
+@kernel("float64(float64, float64)")
+def type1_angle_at(rho_axis: float, radius_at_z: float) -> float:
+    """:func:`type1_angle` of one pair (a negative radius, above a cone's apex: 0)."""
+    return math.asin(min(max(radius_at_z / max(rho_axis, DIR_EPS), 0.0), 1.0))
+
+
+@kernel("float64[::1](float64[::1], float64[::1])")
+def _type1_angles(rho_axis: FloatArray, radius_at_z: FloatArray) -> FloatArray:
+    out = np.empty(len(rho_axis))
+    for k in range(len(rho_axis)):
+        out[k] = type1_angle_at(rho_axis[k], radius_at_z[k])
+    return out
 
 
 def side_sign(positions: FloatArray, targets: FloatArray, centers: FloatArray) -> FloatArray:
@@ -73,11 +97,25 @@ def side_sign(positions: FloatArray, targets: FloatArray, centers: FloatArray) -
 
 def type2_weights(rho: FloatArray, pi: np.ndarray, n: int, active: np.ndarray) -> FloatArray:
     """The paper's weights ρ_j / Σ_k ρ_k over active pairs of each drone (0 for inactive)."""
+    return _type2_weights(
+        as_kernel_array(rho), as_kernel_array(pi, np.intp), int(n),
+        as_kernel_array(active, np.bool_),
+    )  # fmt: skip
+
+
+@kernel("float64[::1](float64[::1], intp[::1], intp, boolean[::1])")
+def _type2_weights(rho: FloatArray, pi: NDArray[np.intp], n: int, active: np.ndarray) -> FloatArray:
     # Floored like the potentials: inside an obstacle (ρ ≤ 0) a weight must not turn negative
     # and flip that obstacle's push inwards.
-    r = np.where(active, np.maximum(rho, RHO_FLOOR), 0.0)
-    total = np.bincount(pi, r, n)[pi]
-    return np.where(active & (total > 0), r / np.where(total > 0, total, 1.0), 0.0)
+    total = np.zeros(n)
+    for p in range(len(rho)):
+        if active[p]:
+            total[pi[p]] += max(rho[p], RHO_FLOOR)
+    out = np.zeros(len(rho))
+    for p in range(len(rho)):
+        if active[p] and total[pi[p]] > 0:
+            out[p] = max(rho[p], RHO_FLOOR) / total[pi[p]]
+    return out
 
 
 def tangent_direction(
@@ -95,16 +133,32 @@ def tangent_direction(
     nearest_gap : (k,) paper distance to the nearest active obstacle
     keep : the distance from the surface the escape holds (ρ_0 / 2)
     """
-    nx, ny = repulsion[:, 0], repulsion[:, 1]
-    norm = np.hypot(nx, ny)
-    ok = norm > DIR_EPS
-    inv = np.where(ok, 1.0 / np.where(ok, norm, 1.0), 0.0)
+    return _tangents(
+        as_kernel_array(repulsion), as_kernel_array(sign), as_kernel_array(nearest_gap),
+        float(keep),
+    )  # fmt: skip
+
+
+@kernel("UniTuple(float64, 2)(float64, float64, float64, float64, float64)")
+def tangent_at(nx: float, ny: float, sign: float, gap: float, keep: float) -> tuple[float, float]:
+    """:func:`tangent_direction` of one drone: (x, y) from its repulsion's ``nx, ny``."""
+    norm = math.hypot(nx, ny)
+    inv = 1.0 / norm if norm > DIR_EPS else 0.0
     nx, ny = nx * inv, ny * inv
     # Push out when closer than `keep`, pull in when farther: holds the boundary.
-    c = np.clip((keep - nearest_gap) / keep, -1.0, 1.0)
+    c = min(max((keep - gap) / keep, -1.0), 1.0)
+    return -sign * ny + c * nx, sign * nx + c * ny
+
+
+@kernel("float64[:, ::1](float64[:, ::1], float64[::1], float64[::1], float64)")
+def _tangents(
+    repulsion: FloatArray, sign: FloatArray, nearest_gap: FloatArray, keep: float
+) -> FloatArray:
     out = np.zeros_like(repulsion)
-    out[:, 0] = -sign * ny + c * nx
-    out[:, 1] = sign * nx + c * ny
+    for k in range(len(repulsion)):
+        out[k, 0], out[k, 1] = tangent_at(
+            repulsion[k, 0], repulsion[k, 1], sign[k], nearest_gap[k], keep
+        )
     return out
 
 

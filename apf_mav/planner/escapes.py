@@ -9,10 +9,13 @@ rotation (one obstacle within ρ_0) and Type 2 weighting (several), or, with
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from apf_mav.core import minima
 from apf_mav.core.geometry import FloatArray, IntArray, Obstacles
+from apf_mav.core.jit import kernel
 from apf_mav.planner.config import PlannerConfig, Switches
 from apf_mav.planner.state import BoolArray, Event, PlannerState, Tick
 
@@ -22,7 +25,6 @@ __all__ = [
     "apply_pair_escapes",
     "detect",
     "end_escapes",
-    "nearest_gap",
     "nearest_obstacle",
     "stop_escapes",
 ]
@@ -51,33 +53,18 @@ def detect(
     ``ceiling`` (n,): how high a climb-over escape may take each drone (∞: no limit);
     ``walls`` (m,): each obstacle's wall (:func:`apf_mav.core.geometry.walls`)."""
     cfg, sw = config, switches
-    free = tick.away & tick.fresh & (new.escape == minima.NONE)
-    if not free.any():
-        return
     follower, n_active = tick.follower, tick.n_active
-    trig = np.abs(tick.potential - old.potential) < cfg.u_min  # ∞ on the first sample → False
-    if sw.follower_slot_progress:
-        # A follower's ΔU moves with its slot: only trust it while it is not closing in.
-        closing = tick.goal_distance < old.goal_distance
-        trig &= ~follower | ~closing
-    if sw.follower_still_slot:
-        # A follower keeping pace with a moving slot holds its distance, and ΔU ≈ 0: that
-        # is progress. Its ΔU test counts only while the slot stands still.
-        slot_moved = np.linalg.norm(tick.targets - old.targets, axis=1) > 0.5 * cfg.step
-        trig &= ~follower | ~slot_moved
-    if tick.dropped is not None:
-        # The progress test only changes when a crumb drops (every trap_window / 16).
-        trig |= new.crumbs.trapped(
-            tick.positions,
-            new.travelled,
-            cfg.trap_window,
-            cfg.trap_ratio,
-            only=tick.dropped & free,
-        )
-    if sw.follower_slot_progress:
-        trig &= ~follower | (n_active >= 1)
-    trig &= free
-    if not trig.any():
+    dropped = tick.dropped is not None
+    only = tick.fresh if tick.dropped is None else tick.dropped  # read only if dropped
+    crumbs = new.crumbs
+    trig, any_trig = _triggered(
+        tick.potential, old.potential, tick.goal_distance, old.goal_distance, tick.targets,
+        old.targets, tick.positions, new.travelled, tick.away, tick.fresh, new.escape,
+        follower, n_active, only, dropped, crumbs.pos,
+        crumbs.dist, crumbs.head, crumbs.count, cfg.u_min, 0.5 * cfg.step, cfg.trap_window,
+        cfg.trap_ratio, sw.follower_slot_progress, sw.follower_still_slot,
+    )  # fmt: skip
+    if not any_trig:
         return
     idx = np.flatnonzero(trig)
     new.own_escapes()
@@ -187,37 +174,16 @@ def end_escapes(
     """End the escapes that are over: target reached, escape distance flown (Type 1 / 2),
     or, for a tangent escape, gained on the trap with a clear way ahead (writes ``new``)."""
     cfg = config
-    esc = new.escape != minima.NONE
-    if not esc.any():
-        return
-    done = esc & ~tick.away
-    flown = new.escape_flown >= cfg.escape_distance
-    timed = ((new.escape == minima.TYPE1) | (new.escape == minima.TYPE2)) & flown
-    done |= timed
-    climb = esc & (new.escape == minima.CLIMB)
-    if climb.any():
-        over = tick.positions[:, 2] >= new.escape_top - 1e-9
-        done |= climb & (over | (new.escape_flown >= TANGENT_LIMIT * cfg.escape_distance))
-    tan = esc & (new.escape == minima.TANGENT)
-    if tan.any():
-        X, T, n_active = tick.positions, tick.targets, tick.n_active
-        to_goal = T[:, :2] - X[:, :2]
-        into = np.einsum("ij,ij->i", f_obs[:, :2], to_goal) < 0
-        clear_way = (n_active == 0) | ~into
-        # A drone must also have gained on where it was trapped. A follower's target
-        # moves with the leader, so after FOLLOWER_ESCAPE_SPAN escape distances (one with
-        # follower_short_escape) a clear way is enough for it.
-        closer = tick.goal_distance < new.escape_goal_distance - cfg.step
-        span = 1.0 if switches.follower_short_escape else FOLLOWER_ESCAPE_SPAN
-        long_enough = new.escape_flown >= span * cfg.escape_distance
-        closer |= tick.follower & long_enough
-        done |= tan & flown & closer & clear_way
-        # With no obstacle within rho_0 there is no boundary to follow: the escape is over
-        # (it would otherwise stand still, its tangent undefined).
-        done |= tan & (n_active == 0)
-        gave_up = tan & (new.escape_flown >= TANGENT_LIMIT * cfg.escape_distance)
+    span = 1.0 if switches.follower_short_escape else FOLLOWER_ESCAPE_SPAN
+    done, gave_up, any_done, any_gave_up = _ended(
+        new.escape, new.escape_flown, new.escape_goal_distance, new.escape_top,
+        tick.positions, tick.targets, f_obs, tick.n_active, tick.goal_distance, tick.away,
+        tick.follower, cfg.escape_distance, cfg.step, span,
+    )  # fmt: skip
+    if any_gave_up:
         new.escape_gave_up = new.escape_gave_up | gave_up
-        done |= gave_up
+    if not any_done:
+        return
     stop_escapes(new, done, "escape complete", events)
 
 
@@ -236,32 +202,15 @@ def stop_escapes(new: PlannerState, mask: BoolArray, why: str, events: list[Even
 
 def apply_pair_escapes(
     new: PlannerState, tick: Tick, force: FloatArray, obstacles: Obstacles
-) -> FloatArray:
-    """Type 1 rotation and Type 2 weighting act on the per-pair forces ``force`` (P, 3):
-    ``force`` itself when no drone escapes that way, else a changed copy."""
-    pi, pj, rho = tick.pi, tick.pj, tick.rho
-    if not ((new.escape == minima.TYPE1) | (new.escape == minima.TYPE2)).any():
-        return force
-    mode = new.escape[pi]
-    f = force.copy()
-    t1 = (mode == minima.TYPE1) & (pj == new.escape_obstacle[pi]) & tick.active
-    if t1.any():
-        r_eff = obstacles.effective_radius(tick.positions[pi[t1], 2], pj[t1])
-        rho_axis = rho[t1] + r_eff
-        theta = minima.type1_angle(rho_axis, r_eff)
-        f[t1] = minima.rotate_z(f[t1], new.escape_sign[pi[t1]] * theta)
-    t2 = mode == minima.TYPE2
-    if t2.any():
-        w = minima.type2_weights(rho, pi, len(tick.positions), tick.active & t2)
-        f[t2] *= w[t2, None]
-    return f
-
-
-def nearest_gap(rho: FloatArray, pi: IntArray, active: BoolArray, n: int) -> FloatArray:
-    """(n,) each drone's smallest ρ_obs among its active pairs (∞ without one)."""
-    gap = np.full(n, np.inf)
-    np.minimum.at(gap, pi[active], rho[active])
-    return gap
+) -> FloatArray | None:
+    """F_obs (n, 3) with the Type 1 rotation and Type 2 weighting applied to the per-pair
+    forces ``force`` (P, 3); ``None`` when no drone escapes that way (F_obs is unchanged)."""
+    f_obs, changed = _pair_escapes(
+        force, tick.rho, tick.pi, tick.pj, tick.active, tick.positions, new.escape,
+        new.escape_obstacle, new.escape_sign, obstacles.rim, obstacles.slope,
+        obstacles.height,
+    )  # fmt: skip
+    return f_obs if changed else None
 
 
 def nearest_obstacle(
@@ -275,3 +224,143 @@ def nearest_obstacle(
     rows = order[first]
     nearest[pi[rows]] = np.where(active[rows], pj[rows], -1)
     return nearest
+
+
+@kernel(
+    "Tuple((boolean[::1], boolean))(float64[::1], float64[::1], float64[::1], float64[::1],"
+    " float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1], boolean[::1],"
+    " boolean[::1], intp[::1], boolean[::1], float64[::1], boolean[::1], boolean,"
+    " float64[:, :, ::1], float64[:, ::1], intp[::1], intp[::1], float64, float64, float64,"
+    " float64, boolean, boolean)"
+)
+def _triggered(
+    potential: FloatArray, old_potential: FloatArray, goal_distance: FloatArray,
+    old_goal_distance: FloatArray, targets: FloatArray, old_targets: FloatArray,
+    positions: FloatArray, travelled: FloatArray, away: BoolArray, fresh: BoolArray,
+    escape: IntArray, follower: BoolArray, n_active: FloatArray, dropped: BoolArray,
+    progress: bool, crumb_pos: FloatArray, crumb_dist: FloatArray, crumb_head: IntArray,
+    crumb_count: IntArray, u_min: float, still: float, window: float, ratio: float,
+    slot_progress: bool, still_slot: bool,
+) -> tuple[BoolArray, bool]:  # fmt: skip
+    """:func:`detect`'s test: the free drones (away from their target, fresh, not escaping)
+    the detectors call trapped, and whether there is one.
+
+    |ΔU| < ``u_min`` (∞ on the first sample: never), for a follower only while it is not
+    closing in (``slot_progress``) and its slot moved no more than ``still``
+    (``still_slot``); or, where a crumb was ``dropped`` (``progress``), the breadcrumb test;
+    with ``slot_progress`` a follower only with an obstacle within ρ_0."""
+    n = len(potential)
+    free = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        free[i] = away[i] and fresh[i] and escape[i] == minima.NONE
+    trig = np.zeros(n, dtype=np.bool_)
+    if not free.any():
+        return trig, False
+    stuck = np.zeros(n, dtype=np.bool_)
+    if progress:
+        stuck = minima._trapped(
+            crumb_pos, crumb_dist, crumb_head, crumb_count, positions, travelled,
+            dropped & free, window, ratio,
+        )  # fmt: skip
+    hit = False
+    for i in range(n):
+        t = abs(potential[i] - old_potential[i]) < u_min
+        if slot_progress and follower[i] and goal_distance[i] < old_goal_distance[i]:
+            t = False
+        if still_slot and follower[i]:
+            d0 = targets[i, 0] - old_targets[i, 0]
+            d1 = targets[i, 1] - old_targets[i, 1]
+            d2 = targets[i, 2] - old_targets[i, 2]
+            if math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) > still:
+                t = False
+        t = t or stuck[i]
+        if slot_progress and follower[i] and not n_active[i] >= 1:
+            t = False
+        trig[i] = t and free[i]
+        hit = hit or trig[i]
+    return trig, hit
+
+
+@kernel(
+    "Tuple((boolean[::1], boolean[::1], boolean, boolean))(intp[::1], float64[::1],"
+    " float64[::1], float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1],"
+    " float64[::1], float64[::1], boolean[::1], boolean[::1], float64, float64, float64)"
+)
+def _ended(
+    escape: IntArray, flown: FloatArray, trapped_at: FloatArray, top: FloatArray,
+    positions: FloatArray, targets: FloatArray, f_obs: FloatArray, n_active: FloatArray,
+    goal_distance: FloatArray, away: BoolArray, follower: BoolArray, escape_distance: float,
+    step: float, span: float,
+) -> tuple[BoolArray, BoolArray, bool, bool]:  # fmt: skip
+    """:func:`end_escapes`' test: the escapes that are over, the tangent ones that gave up
+    (over too), and whether there is any of each. ``span``: the escape distances after
+    which a follower's tangent escape may end on a clear way alone."""
+    n = len(escape)
+    done = np.zeros(n, dtype=np.bool_)
+    gave_up = np.zeros(n, dtype=np.bool_)
+    any_done = any_gave_up = False
+    for i in range(n):
+        kind = escape[i]
+        if kind == minima.NONE:
+            continue
+        over = flown[i] >= escape_distance
+        limit = flown[i] >= TANGENT_LIMIT * escape_distance
+        end = not away[i]
+        if kind == minima.TYPE1 or kind == minima.TYPE2:
+            end = end or over
+        elif kind == minima.CLIMB:
+            end = end or positions[i, 2] >= top[i] - 1e-9 or limit
+        elif kind == minima.TANGENT:
+            into = (
+                f_obs[i, 0] * (targets[i, 0] - positions[i, 0])
+                + f_obs[i, 1] * (targets[i, 1] - positions[i, 1])
+            ) < 0
+            clear_way = n_active[i] == 0 or not into
+            closer = goal_distance[i] < trapped_at[i] - step
+            closer = closer or (follower[i] and flown[i] >= span * escape_distance)
+            end = end or (over and closer and clear_way) or n_active[i] == 0 or limit
+            gave_up[i] = limit
+            any_gave_up = any_gave_up or limit
+        done[i] = end
+        any_done = any_done or end
+    return done, gave_up, any_done, any_gave_up
+
+
+@kernel(
+    "Tuple((float64[:, ::1], boolean))(float64[:, ::1], float64[::1], intp[::1], intp[::1],"
+    " boolean[::1], float64[:, ::1], intp[::1], intp[::1], float64[::1], float64[::1],"
+    " float64[::1], float64[::1])"
+)
+def _pair_escapes(
+    force: FloatArray, rho: FloatArray, pi: IntArray, pj: IntArray, active: BoolArray,
+    positions: FloatArray, escape: IntArray, obstacle: IntArray, sign: FloatArray,
+    rim: FloatArray, slope: FloatArray, height: FloatArray,
+) -> tuple[FloatArray, bool]:  # fmt: skip
+    """:func:`apply_pair_escapes`: each drone's F_obs, its pairs' forces with the Type 1
+    rotation (its escape obstacle's force turned by ± arcsin(r_eff / ρ_axis) about the
+    vertical) and the Type 2 weights ρ_j / Σ_k ρ_k over its active pairs (ρ floored at
+    RHO_FLOOR); and whether any drone escapes that way."""
+    n = len(escape)
+    f_obs = np.zeros((n, 3))
+    changed = False
+    for i in range(n):
+        changed = changed or escape[i] == minima.TYPE1 or escape[i] == minima.TYPE2
+    if not changed:
+        return f_obs, False
+    weighted = np.zeros(len(pi), dtype=np.bool_)
+    for p in range(len(pi)):
+        weighted[p] = active[p] and escape[pi[p]] == minima.TYPE2
+    weight = minima._type2_weights(rho, pi, n, weighted)
+    for p in range(len(pi)):
+        i, j = pi[p], pj[p]
+        f0, f1, f2 = force[p, 0], force[p, 1], force[p, 2]
+        if escape[i] == minima.TYPE1 and j == obstacle[i] and active[p]:
+            r_eff = rim[j] + slope[j] * (positions[i, 2] - height[j])
+            theta = minima.type1_angle_at(rho[p] + r_eff, r_eff)
+            f0, f1 = minima.rotate_z_at(f0, f1, sign[i] * theta)
+        elif escape[i] == minima.TYPE2:
+            f0, f1, f2 = f0 * weight[p], f1 * weight[p], f2 * weight[p]
+        f_obs[i, 0] += f0
+        f_obs[i, 1] += f1
+        f_obs[i, 2] += f2
+    return f_obs, True

@@ -4,10 +4,13 @@ near an obstacle (``goal_line_of_sight``) and the collision guard (``collision_g
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from apf_mav.core import fields, geometry
 from apf_mav.core.geometry import FloatArray, IntArray, Obstacles, PairIndex
+from apf_mav.core.jit import kernel
 from apf_mav.core.projection import project_halfspaces
 from apf_mav.planner.config import PlannerConfig
 from apf_mav.planner.state import BoolArray
@@ -129,7 +132,6 @@ def collision_guard(
     config: PlannerConfig,
     obstacles: Obstacles,
     capped: bool,
-    slant_max: float,
 ) -> FloatArray:
     """Make the least change to each step that keeps it out of the keep-out zones.
 
@@ -146,37 +148,26 @@ def collision_guard(
     """
     cfg = config
     keep = cfg.vehicle_radius + CLEARANCE_MARGIN
-    # The longest step this tick: a follower catching up steps more than d.
-    longest = max(cfg.step, float(step_length.max(initial=0.0)))
-    reach = keep + longest
+    keep2 = 2.0 * cfg.vehicle_radius + CLEARANCE_MARGIN
+    dense = sep is not None
+    cand, ii, kk, reach, any_cand = _candidates(
+        X, step_length, rho, pj, obstacles.slant, _NO_SEPARATIONS if sep is None else sep, di, dk,
+        dense, cfg.step, keep, keep2, capped,
+    )  # fmt: skip
+    if not any_cand:
+        return direction
     rows: list[int] = []
     units: list[FloatArray] = []
     gaps: list[float] = []
     keeps: list[float] = []
-    if len(pi) and (rho.min() < reach * slant_max or (not capped and np.isinf(rho).any())):
-        # rho / slant bounds the true clearance from below.
-        cand = (rho < reach * obstacles.slant[pj]) | np.isinf(rho)
-        if cand.any():
-            ci, cj = pi[cand], pj[cand]
-            dist, normal = geometry.clearance(X, obstacles, ci, cj)
-            for p in np.flatnonzero(dist < reach):
-                rows.append(int(ci[p]))
-                units.append(normal[p])
-                gaps.append(float(dist[p]))
-                keeps.append(keep)
-    keep2 = 2.0 * cfg.vehicle_radius + CLEARANCE_MARGIN
-    limit = keep2 + 2.0 * longest
-    if sep is not None:
-        if sep.min() < limit:
-            ii, kk = np.nonzero(sep < limit)
-            upper = ii < kk
-            ii, kk = ii[upper], kk[upper]
-        else:
-            ii = kk = np.zeros(0, dtype=np.intp)
-    else:
-        diff = X[di] - X[dk]
-        near = np.einsum("ij,ij->i", diff, diff) < limit * limit
-        ii, kk = di[near], dk[near]
+    if cand.any():
+        ci, cj = pi[cand], pj[cand]
+        dist, normal = geometry.clearance(X, obstacles, ci, cj)
+        for p in np.flatnonzero(dist < reach):
+            rows.append(int(ci[p]))
+            units.append(normal[p])
+            gaps.append(float(dist[p]))
+            keeps.append(keep)
     for i, k in zip(ii.tolist(), kk.tolist(), strict=True):
         d = X[i] - X[k]
         dist_ik = geometry.vector_length(d)
@@ -195,3 +186,56 @@ def collision_guard(
     return project_halfspaces(
         direction, who, np.array(units), least, passes=GUARD_PASSES, tolerance=GUARD_TOLERANCE
     )
+
+
+_NO_SEPARATIONS = np.zeros((0, 0))
+
+
+@kernel(
+    "Tuple((boolean[::1], intp[::1], intp[::1], float64, boolean))(float64[:, ::1], float64[::1],"
+    " float64[::1], intp[::1], float64[::1], float64[:, ::1], intp[::1], intp[::1], boolean,"
+    " float64, float64, float64, boolean)"
+)
+def _candidates(
+    X: FloatArray, step_length: FloatArray, rho: FloatArray, pj: IntArray, slant: FloatArray,
+    sep: FloatArray, di: IntArray, dk: IntArray, dense: bool, step: float, keep: float,
+    keep2: float, capped: bool,
+) -> tuple[np.ndarray, IntArray, IntArray, float, bool]:  # fmt: skip
+    """:func:`collision_guard`'s candidates: the (drone, obstacle) pairs whose ρ / slant
+    (a lower bound of the true clearance) is within the reach, ``keep`` plus the tick's
+    longest step (a follower catching up steps more than ``step``), or, not ``capped``,
+    infinite (above a top); the drone pairs (i < k) within ``keep2`` plus twice that step
+    (of every pair by ``sep`` where ``dense``, else of ``di``, ``dk``); the reach; and
+    whether there is any candidate."""
+    longest = step
+    for i in range(len(step_length)):
+        longest = max(longest, step_length[i])
+    reach = keep + longest
+    cand = np.zeros(len(rho), dtype=np.bool_)
+    found = False
+    for p in range(len(rho)):
+        cand[p] = rho[p] < reach * slant[pj[p]] or (not capped and math.isinf(rho[p]))
+        found = found or cand[p]
+    limit = keep2 + 2.0 * longest
+    ii = np.empty(0, dtype=np.intp)
+    kk = np.empty(0, dtype=np.intp)
+    near = []
+    if dense:
+        for i in range(len(sep)):
+            for k in range(i + 1, len(sep)):
+                if sep[i, k] < limit:
+                    near.append((i, k))
+    else:
+        for q in range(len(di)):
+            i, k = di[q], dk[q]
+            d0 = X[i, 0] - X[k, 0]
+            d1 = X[i, 1] - X[k, 1]
+            d2 = X[i, 2] - X[k, 2]
+            if d0 * d0 + d1 * d1 + d2 * d2 < limit * limit:
+                near.append((i, k))
+    if len(near):
+        ii = np.empty(len(near), dtype=np.intp)
+        kk = np.empty(len(near), dtype=np.intp)
+        for q in range(len(near)):
+            ii[q], kk[q] = near[q]
+    return cand, ii, kk, reach, found or len(near) > 0

@@ -32,6 +32,7 @@ __all__ = [
     "look_ahead",
     "narrowed",
     "shared_scales",
+    "together",
 ]
 
 #: The shares of its horizontal offset a slot may keep, widest first (the last one when
@@ -204,6 +205,49 @@ def clear_scales(
 
 
 _SCALES = np.asarray(SLOT_SCALES)
+
+
+def together(
+    ways: FloatArray, twice: FloatArray, positions: FloatArray, goals: FloatArray,
+    offsets: FloatArray, follower: IntArray, lead: IntArray, previous: FloatArray,
+    floor: FloatArray, widest: FloatArray, span: FloatArray, *, step: float, rho_0: float,
+    obstacles: Obstacles, index: PairIndex, groups: IntArray | None, slant_max: float,
+    relieved: np.ndarray,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """``narrow_together`` in one call: :func:`shared_scales` of the shares
+    :func:`clear_scales` finds for the ways from ``ways`` (:func:`look_ahead`'s points)
+    along ``twice``, the followers' offsets twice over (from the leader, from ahead)."""
+    fi, fj = _near_ways(ways, twice, SLOT_MARGIN_RHO0 * rho_0 * slant_max, index, groups)
+    return _together(
+        ways, twice, as_kernel_array(fi, np.intp), as_kernel_array(fj, np.intp),
+        obstacles.center, obstacles.rim, obstacles.slope, obstacles.height, obstacles.slant,
+        SLOT_MARGIN_RHO0 * rho_0, relieved, _SCALES, SLOT_SPACING, SLOT_PAD, positions, goals,
+        offsets, follower, lead, previous, floor, widest, span, step,
+    )  # fmt: skip
+
+
+@kernel(
+    "Tuple((float64[:, ::1], float64[::1]))(float64[:, ::1], float64[:, ::1], intp[::1],"
+    " intp[::1], float64[:, ::1], float64[::1], float64[::1], float64[::1], float64[::1],"
+    " float64, boolean[::1], float64[::1], float64, float64, float64[:, ::1], float64[:, ::1],"
+    " float64[:, ::1], intp[::1], intp[::1], float64[::1], float64[::1], float64[::1],"
+    " float64[::1], float64)"
+)
+def _together(
+    ways: FloatArray, twice: FloatArray, fi: IntArray, fj: IntArray, center: FloatArray,
+    rim: FloatArray, slope: FloatArray, height: FloatArray, slant: FloatArray, comfort: float,
+    relieved: np.ndarray, scales: FloatArray, spacing: float, pad: float,
+    positions: FloatArray, goals: FloatArray, offsets: FloatArray, follower: IntArray,
+    lead: IntArray, previous: FloatArray, floor: FloatArray, widest: FloatArray,
+    span: FloatArray, step: float,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    clear = geometry.clear_shares(
+        ways, twice, fi, fj, center, rim, slope, height, slant, comfort, relieved, scales,
+        spacing, pad,
+    )  # fmt: skip
+    return shared_scales(
+        positions, goals, offsets, follower, lead, clear, previous, floor, widest, span, step
+    )
 
 
 def _near_ways(

@@ -133,8 +133,8 @@ class Planner:
         span = np.zeros(self.n)
         np.maximum.at(span, self._follower_lead, np.linalg.norm(own, axis=1))
         self._widest_of = widest[self._follower_lead]
-        self._span_of = span[self._follower_lead]
         self._offsets_twice = np.concatenate((own, own))
+        self._span_of = span[self._follower_lead]
         self._groups_twice = (
             None if drone_group is None else np.tile(drone_group[self._followers], 2)
         )
@@ -265,13 +265,14 @@ class Planner:
             tol = self.tolerance
             if sw.narrow_slots:
                 offsets, slot_scale = self._slot_offsets(X, state)
-        fresh = self._all_fresh if fleet.fresh is None else fleet.fresh
+        fresh = self._all_fresh if fleet.fresh is None else as_kernel_array(fleet.fresh, np.bool_)
         events: list[Event] = []
 
         # --- the fields: attraction, obstacle repulsion per (drone, obstacle) pair, and
         # inter-drone repulsion (every pair of a small fleet, else the pruned pairs) --------
         obs = self.obstacles
         pi, pj = self.index.pairs(X, self._pair_reach, self.drone_group)
+        pi, pj = as_kernel_array(pi, np.intp), as_kernel_array(pj, np.intp)
         di = dk = _NO_PAIRS
         if not self._dense_drones:
             di, dk = geometry.drone_pairs(X, self._drone_reach, self.drone_group)
@@ -280,7 +281,7 @@ class Planner:
             _fields(
                 X, T, explicit, self.goals, offsets, self.leader_of,
                 obs.center, obs.rim, obs.slope, obs.height,
-                as_kernel_array(pi, np.intp), as_kernel_array(pj, np.intp), di, dk, floor,
+                pi, pj, di, dk, floor,
                 cfg.k_att, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, sw.improved_repulsion,
                 sw.cap_repulsion, cfg.reach_cap if sw.bounded_reach else -1.0, cfg.k_rep,
                 cfg.rho_rep0, self._dense_drones,
@@ -291,37 +292,26 @@ class Planner:
         # attraction and inter-drone repulsion only: skip the obstacle machinery.
         # An escape under way is always carried on (and ended) here, even with no pair left.
         has_pairs = near or bool((state.escape != minima.NONE).any())
-        dense_m = len(obs) if self.index.dense and has_pairs else None
 
         # --- memory: distance flown on fresh samples --------------------------------------
         new = state.successor()
         new.step = state.step + 1
-        if state.step == 0:
-            moved = np.zeros(n)
-        else:
-            # A drone not seen yet has nan positions: it has flown nothing so far.
-            unseen = np.isnan(state.positions[:, 0])
-            if unseen.any():
-                prev = np.where(unseen[:, None], X, state.positions)
-            else:
-                prev = state.positions
-            step_len = np.sqrt(np.einsum("ij,ij->i", X - prev, X - prev))
-            moved = step_len if fleet.fresh is None else np.where(fresh, step_len, 0.0)
-        new.travelled = state.travelled + moved
-        escaping = new.escape != minima.NONE
-        if escaping.any():
-            new.escape_flown = new.escape_flown + np.where(escaping, moved, 0.0)
+        progress = sw.progress_detector
+        new.travelled, flown, escaping, due, any_due = _flown(
+            X, state.positions, fresh, state.travelled, state.escape, state.escape_flown,
+            state.crumbs.due, state.step == 0, progress,
+        )  # fmt: skip
+        if escaping:
+            new.escape_flown = flown
             new._owned.add("escape_flown")
         dropped = None
-        if sw.progress_detector:
-            due = fresh & (new.travelled >= new.crumbs.due)
-            if due.any():
-                new.own("crumbs")
-                spacing = cfg.trap_window / (minima.Breadcrumbs.SLOTS - 1)
-                dropped = new.crumbs.drop(X, new.travelled, due, spacing)
+        if progress and any_due:
+            new.own("crumbs")
+            spacing = cfg.trap_window / (minima.Breadcrumbs.SLOTS - 1)
+            dropped = new.crumbs.drop(X, new.travelled, due, spacing)
         away = rho_g > tol
 
-        f_pair = f_pair0
+        f_obs: FloatArray | None = None
         if sw.escapes and has_pairs:
             tick = Tick(
                 positions=X,
@@ -340,38 +330,21 @@ class Planner:
             )
             escapes.end_escapes(new, tick, f_obs_plain, cfg, sw, events)
             escapes.detect(new, state, tick, cfg, sw, obs, events, self.ceiling, self._walls)
-            f_pair = escapes.apply_pair_escapes(new, tick, f_pair0, obs)
-        changed = f_pair is not f_pair0
-        f_obs = fields.sum_pairs(f_pair, pi, n, dense_m) if changed else f_obs_plain
-        f_all = f_att + f_obs + f_rep
-
-        climbing = new.escape == minima.CLIMB
-        if climbing.any():
-            # Straight up, at least as fast as the obstacles push it sideways.
-            idx = np.flatnonzero(climbing)
-            side = f_obs_plain[idx, :2]
-            lift = np.linalg.norm(f_att[idx], axis=1) + np.linalg.norm(side, axis=1)
-            f_all[idx] = np.column_stack((side, lift)) + f_rep[idx]
-
-        tangent = new.escape == minima.TANGENT
-        if tangent.any():
-            idx = np.flatnonzero(tangent)
-            gap = escapes.nearest_gap(rho, pi, active, n)[idx]
-            along = minima.tangent_direction(
-                f_obs_plain[idx], new.escape_sign[idx], gap, 0.5 * cfg.rho_0
-            )
-            mag = np.linalg.norm(f_att[idx, :2], axis=1)
-            f_all[idx] = mag[:, None] * along + f_rep[idx]
-            f_all[idx, 2] += f_att[idx, 2]
-
-        if sw.goal_line_of_sight and has_pairs and rho_g.min() <= self._los_range:
-            # Only where the obstacles hold the drone back from its target.
-            held = np.einsum("ij,ij->i", f_obs, f_att) < 0
-            if follower.any():
-                # A follower's slot moves with its leader and may skim an obstacle the leader
-                # passes: its way in is only taken once the leader has arrived.
-                arrived = rho_g[self.leader_of] <= cfg.goal_tolerance
-                held &= ~follower | arrived
+            f_obs = escapes.apply_pair_escapes(new, tick, f_pair0, obs)
+        if f_obs is None:
+            f_obs = f_obs_plain
+        # Climbing: straight up, at least as fast as the obstacles push it sideways. Along a
+        # boundary (tangent): its tangent, as fast as the attraction pulls it horizontally.
+        # held: where the obstacles hold a drone back from its target near it (and, for a
+        # follower, its leader has arrived: its slot moves with the leader and may skim an
+        # obstacle the leader passes), its line of sight is worth a look.
+        look = sw.goal_line_of_sight and has_pairs
+        f_all, held, sighted = _total(
+            f_att, f_obs, f_rep, f_obs_plain, new.escape, new.escape_sign, rho, pi, active,
+            0.5 * cfg.rho_0, rho_g, n_active, follower, self.leader_of, cfg.goal_tolerance,
+            self._los_range if look else -1.0,
+        )  # fmt: skip
+        if sighted:
             clear = guards.line_of_sight(
                 X,
                 T,
@@ -393,7 +366,7 @@ class Planner:
         # (catch_up_past_obstacles), a follower steps up to CATCH_UP_MAX × d, as in flight
         # it flies up to max_speed (2 × cruise_speed by default) to catch up.
         direction, step_length = _directions(
-            f_all, f_att, rho_g, n_active, follower, new.escape == minima.NONE, cfg.step,
+            f_all, f_att, rho_g, n_active, follower, new.escape, cfg.step,
             cfg.slot_tolerance,
             sw.follower_catch_up and not explicit, sw.catch_up_past_obstacles,
         )  # fmt: skip
@@ -411,7 +384,6 @@ class Planner:
                 config=cfg,
                 obstacles=obs,
                 capped=sw.cap_repulsion,
-                slant_max=self._slant_max,
             )
 
         if fleet.fresh is None:
@@ -456,21 +428,14 @@ class Planner:
             return self.offsets.copy(), np.ones(self.n)
         if self.switches.narrow_together:
             # The ways from the leader now and one formation length ahead, in one call.
-            both = slots.clear_scales(
+            return slots.together(
                 slots.look_ahead(X, as_kernel_array(state.positions), lead, self._widest_of,
                                  0.5 * cfg.step),
-                self._offsets_twice,
-                rho_0=cfg.rho_0,
-                obstacles=self.obstacles,
-                index=self.index,
-                groups=self._groups_twice,
-                slant_max=self._slant_max,
-                relieved=self._relieved,
-            )  # fmt: skip
-            return slots.shared_scales(
-                X, self.goals, self.offsets, idx, lead, both,
-                as_kernel_array(state.slot_scale), self._slot_floor, self._widest_of,
-                self._span_of, cfg.step,
+                self._offsets_twice, X, self.goals, self.offsets, idx, lead,
+                as_kernel_array(state.slot_scale),
+                self._slot_floor, self._widest_of, self._span_of, step=cfg.step,
+                rho_0=cfg.rho_0, obstacles=self.obstacles, index=self.index,
+                groups=self._groups_twice, slant_max=self._slant_max, relieved=self._relieved,
             )  # fmt: skip
         offsets = self.offsets[idx]
         clear = slots.clear_scales(
@@ -498,17 +463,17 @@ class Planner:
 
 @kernel(
     "Tuple((float64[:, ::1], float64[::1]))(float64[:, ::1], float64[:, ::1], float64[::1],"
-    " float64[::1], boolean[::1], boolean[::1], float64, float64, boolean, boolean)"
+    " float64[::1], boolean[::1], intp[::1], float64, float64, boolean, boolean)"
 )
 def _directions(
     force: FloatArray, f_att: FloatArray, rho_g: FloatArray, n_active: FloatArray,
-    follower: NDArray[np.bool_], free: NDArray[np.bool_], step: float,
+    follower: NDArray[np.bool_], escape: NDArray[np.intp], step: float,
     slot_tolerance: float, catch_up: bool, past_obstacles: bool,
 ) -> tuple[FloatArray, FloatArray]:  # fmt: skip
     """Each drone's unit direction (n, 3) along its force (0 where the force is shorter
     than FORCE_EPS: it holds) and its step: d, less at the target, and for a follower out
     of its slot up to CATCH_UP_MAX × d (``catch_up``) with no obstacle within ρ_0, or one
-    (``past_obstacles``) when ``free`` (not escaping) and the move brings it nearer its
+    (``past_obstacles``) when not escaping (``escape``) and the move brings it nearer its
     slot; between two or more (a gap, a trap) it keeps to d."""
     n = len(force)
     direction = np.zeros((n, 3))
@@ -522,7 +487,7 @@ def _directions(
         if not (catch_up and follower[i]):
             continue
         catch = n_active[i] == 0
-        if past_obstacles and not catch and n_active[i] == 1 and free[i]:
+        if past_obstacles and not catch and n_active[i] == 1 and escape[i] == minima.NONE:
             catch = f0 * f_att[i, 0] + f1 * f_att[i, 1] + f2 * f_att[i, 2] > 0
         if catch:
             behind = min(max(1.0 + (rho_g[i] - slot_tolerance) / CATCH_UP_SPAN, 1.0), CATCH_UP_MAX)
@@ -574,3 +539,92 @@ def _fields(
         near = near or rho[p] <= rho_0
     u_all = u_att + u_obs + u_rep
     return T, rho_g, f_att, rho, force, active, f_obs, count, f_rep, dist, u_all, near
+
+
+@kernel(
+    "Tuple((float64[:, ::1], boolean[::1], boolean))(float64[:, ::1], float64[:, ::1],"
+    " float64[:, ::1], float64[:, ::1], intp[::1], float64[::1], float64[::1], intp[::1],"
+    " boolean[::1], float64, float64[::1], float64[::1], boolean[::1], intp[::1], float64,"
+    " float64)"
+)
+def _total(
+    f_att: FloatArray, f_obs: FloatArray, f_rep: FloatArray, f_plain: FloatArray,
+    escape: NDArray[np.intp], sign: FloatArray, rho: FloatArray, pi: NDArray[np.intp],
+    active: NDArray[np.bool_], keep: float, rho_g: FloatArray, n_active: FloatArray,
+    follower: NDArray[np.bool_], leader_of: NDArray[np.intp], goal_tolerance: float,
+    los_range: float,
+) -> tuple[FloatArray, NDArray[np.bool_], bool]:  # fmt: skip
+    """F_all = F_att + F_obs + F_rep (F_obs after the pair escapes), but for a climbing
+    drone (its plain obstacle force ``f_plain`` sideways, up by |F_att| + that) and one
+    following a boundary (:func:`~apf_mav.core.minima.tangent_at` held ``keep`` off its
+    nearest active obstacle, × |F_att| horizontally, F_att's vertical part kept); then the
+    drones within ``los_range`` (< 0: none) of their target, with an obstacle within ρ_0,
+    held back by the obstacles (F_obs · F_att < 0) and, a follower, with its leader
+    arrived (its slot moves with the leader); and whether there is one."""
+    n = len(f_att)
+    f_all = np.empty((n, 3))
+    gap = np.full(n, np.inf)
+    for p in range(len(pi)):
+        if active[p]:
+            gap[pi[p]] = min(gap[pi[p]], rho[p])
+    for i in range(n):
+        for c in range(3):
+            f_all[i, c] = f_att[i, c] + f_obs[i, c] + f_rep[i, c]
+        if escape[i] == minima.CLIMB:
+            s0, s1 = f_plain[i, 0], f_plain[i, 1]
+            a0, a1, a2 = f_att[i, 0], f_att[i, 1], f_att[i, 2]
+            lift = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2) + math.sqrt(s0 * s0 + s1 * s1)
+            f_all[i, 0], f_all[i, 1] = s0 + f_rep[i, 0], s1 + f_rep[i, 1]
+            f_all[i, 2] = lift + f_rep[i, 2]
+        elif escape[i] == minima.TANGENT:
+            t0, t1 = minima.tangent_at(f_plain[i, 0], f_plain[i, 1], sign[i], gap[i], keep)
+            a0, a1 = f_att[i, 0], f_att[i, 1]
+            mag = math.sqrt(a0 * a0 + a1 * a1)
+            f_all[i, 0] = mag * t0 + f_rep[i, 0]
+            f_all[i, 1] = mag * t1 + f_rep[i, 1]
+            f_all[i, 2] = f_rep[i, 2] + f_att[i, 2]
+    held = np.zeros(n, dtype=np.bool_)
+    sighted = False
+    if los_range < 0.0:
+        return f_all, held, False
+    for i in range(n):
+        push = f_obs[i, 0] * f_att[i, 0] + f_obs[i, 1] * f_att[i, 1] + f_obs[i, 2] * f_att[i, 2]
+        held[i] = push < 0 and (not follower[i] or rho_g[leader_of[i]] <= goal_tolerance)
+        sighted = sighted or (held[i] and rho_g[i] <= los_range and n_active[i] > 0)
+    return f_all, held, sighted
+
+
+@kernel(
+    "Tuple((float64[::1], float64[::1], boolean, boolean[::1], boolean))(float64[:, ::1],"
+    " float64[:, ::1], boolean[::1], float64[::1], intp[::1], float64[::1], float64[::1],"
+    " boolean, boolean)"
+)
+def _flown(
+    X: FloatArray, previous: FloatArray, fresh: NDArray[np.bool_], travelled: FloatArray,
+    escape: NDArray[np.intp], escape_flown: FloatArray, crumb_due: FloatArray, first: bool,
+    progress: bool,
+) -> tuple[FloatArray, FloatArray, bool, NDArray[np.bool_], bool]:  # fmt: skip
+    """The memory's distances: each drone's metres flown and metres flown in its escape,
+    with this step's move (a fresh sample's distance from the last one; nothing on the
+    ``first`` step or for a drone not seen yet, whose ``previous`` is nan); whether any
+    drone escapes; and (``progress``) the fresh drones due a breadcrumb, and whether any."""
+    n = len(X)
+    out = travelled.copy()
+    flown = escape_flown.copy()
+    due = np.zeros(n, dtype=np.bool_)
+    escaping = any_due = False
+    for i in range(n):
+        moved = 0.0
+        if not first and fresh[i] and not np.isnan(previous[i, 0]):
+            d0 = X[i, 0] - previous[i, 0]
+            d1 = X[i, 1] - previous[i, 1]
+            d2 = X[i, 2] - previous[i, 2]
+            moved = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        out[i] += moved
+        if escape[i] != minima.NONE:
+            escaping = True
+            flown[i] += moved
+        if progress and fresh[i] and out[i] >= crumb_due[i]:
+            due[i] = True
+            any_due = True
+    return out, flown, escaping, due, any_due

@@ -305,9 +305,10 @@ def test_obstacle_repulsion_matches_scalar_reference(
         assert rep.potential[p] == pytest.approx(want_u, rel=1e-10, abs=1e-12)
         np.testing.assert_allclose(rep.force[p], want_f, rtol=1e-10, atol=1e-12)
     assert n_active > 20 and not clean.all()
-    # Per-drone sums: the dense reshape and the generic bincount agree with the reference.
-    dense = fields.sum_pairs(rep.force, pi, n, m)
-    generic = fields.sum_pairs(rep.force, pi, n, None)
+    # Per-drone sums: the kernel's agree with the pairs' and with the reference.
+    dense = rep.drone_force
+    generic = np.zeros((n, 3))
+    np.add.at(generic, pi, rep.force)
     np.testing.assert_allclose(dense, generic, rtol=1e-12, atol=1e-12)
     for i in np.flatnonzero(clean).tolist():
         want = np.zeros(3)
@@ -333,22 +334,19 @@ def test_pruned_pairs_give_the_dense_sums(cap: bool) -> None:
     assert not index.dense
     rho_g, grad_g = fields.goal_terms(points, targets)
 
-    def sums(pi: NDArray[np.intp], pj: NDArray[np.intp], dense_m: int | None) -> FloatArray:
+    def sums(pi: NDArray[np.intp], pj: NDArray[np.intp]) -> FloatArray:
         rho, grad = geometry.paper_distance(points, o, pi, pj, cap=cap)
         rep = fields.obstacle_repulsion(
             rho, grad, pi, rho_g, grad_g, k_obs=K_OBS, rho_0=RHO_0, reach_exponent=RE,
             improved=True,
         )  # fmt: skip
-        u = fields.sum_pairs(rep.potential, pi, n, dense_m)
-        f = fields.sum_pairs(rep.force, pi, n, dense_m)
-        act = fields.sum_pairs(rep.active.astype(float), pi, n, dense_m)
-        return np.column_stack([u, f, act])
+        return np.column_stack([rep.drone_potential, rep.drone_force, rep.drone_active])
 
     pi, pj = index.pairs(points, RHO_0)
     assert len(pi) < n * m
-    pruned = sums(pi, pj, None)
+    pruned = sums(pi, pj)
     di, dj = geometry.dense_pairs(n, m)
-    dense = sums(di, dj, m)
+    dense = sums(di, dj)
     assert dense[:, 4].sum() > 10  # many active pairs
     np.testing.assert_allclose(pruned, dense, rtol=1e-12, atol=1e-12)
 
@@ -463,7 +461,7 @@ def test_no_obstacles_and_empty_fleet() -> None:
             improved=improved,
         )  # fmt: skip
         assert rep.force.shape == (0, 3) and rep.potential.shape == (0,)
-        np.testing.assert_array_equal(fields.sum_pairs(rep.force, pi, 2, None), 0.0)
+        np.testing.assert_array_equal(rep.drone_force, 0.0)
     none = np.zeros((0, 3))
     u, f = fields.attraction(none, none, K_ATT)
     assert u.shape == (0,) and f.shape == (0, 3)
