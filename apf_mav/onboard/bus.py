@@ -127,8 +127,8 @@ class PeerEncoder:
         return packet
 
     def encode(self, report: OwnReport) -> list[bytes]:
-        """The datagrams of one period: position (with a fix), heartbeat, landed state, and
-        the abort's reason while aborting."""
+        """The datagrams of one period: position (with a fix), the abort's reason while
+        aborting, heartbeat, landed state."""
         boot_ms = int((time.monotonic() - self._boot) * 1000) & 0xFFFFFFFF
         out = []
         if report.geodetic is not None:
@@ -139,13 +139,8 @@ class PeerEncoder:
                 0, _cm_s(vn), _cm_s(ve), _cm_s(vd), 65535,
             )  # fmt: skip
             out.append(self._pack(position))
-        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED * report.armed)
-        heartbeat = mavlink.MAVLink_heartbeat_message(
-            MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, base,
-            int(report.phase), report.phase.health, 3,
-        )  # fmt: skip
-        out.append(self._pack(heartbeat))
-        out.append(self._pack(mavlink.MAVLink_extended_sys_state_message(0, report.landed_state)))
+        # The reason before the heartbeat that says ABORTING: a peer acting on the heartbeat
+        # has already heard why.
         if report.phase is Phase.ABORTING and report.reason:
             data = report.reason.encode("utf-8", "replace")[: TEXT_BYTES * TEXT_CHUNKS]
             chunks = [data[i : i + TEXT_BYTES] for i in range(0, len(data), TEXT_BYTES)]
@@ -156,6 +151,13 @@ class PeerEncoder:
             for k, chunk in enumerate(chunks):
                 text = mavlink.MAVLink_statustext_message(SEVERITY_CRITICAL, chunk, ident, k)
                 out.append(self._pack(text))
+        base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (MAV_MODE_FLAG_SAFETY_ARMED * report.armed)
+        heartbeat = mavlink.MAVLink_heartbeat_message(
+            MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, base,
+            int(report.phase), report.phase.health, 3,
+        )  # fmt: skip
+        out.append(self._pack(heartbeat))
+        out.append(self._pack(mavlink.MAVLink_extended_sys_state_message(0, report.landed_state)))
         return out
 
 

@@ -94,12 +94,15 @@ def test_health_is_the_heartbeats_system_status(phase: Phase, status: int) -> No
 
 
 def test_an_abort_carries_its_reason_and_the_table_keeps_it() -> None:
+    """The reason comes before the heartbeat that announces the abort: a peer's failsafe
+    that sees ABORTING between two datagrams has heard why already."""
     reason = "f3: link lost (no telemetry for 1.0 s); leader lost: followers hold"
     report = OwnReport(Phase.ABORTING, True, 2, GEO, (0, 0, 0), reason=reason)
     packets = PeerEncoder(3).encode(report)
-    *_, first, second = _parse(packets)
-    for text in (first, second):
-        assert text.get_type() == "STATUSTEXT"  # type: ignore[attr-defined]
+    texts = [m for m in _parse(packets) if m.get_type() == "STATUSTEXT"]  # type: ignore[attr-defined]
+    assert len(texts) == 2
+    first, second = texts
+    for text in texts:
         assert text.severity == mavlink.MAV_SEVERITY_CRITICAL  # type: ignore[attr-defined]
     assert first.id == second.id != 0  # type: ignore[attr-defined]
     assert (first.chunk_seq, second.chunk_seq) == (0, 1)  # type: ignore[attr-defined]
@@ -108,6 +111,8 @@ def test_an_abort_carries_its_reason_and_the_table_keeps_it() -> None:
     for p in packets:
         for pm in dec.feed(p):
             table.apply(pm)
+        if table.phases[3] is Phase.ABORTING:
+            assert table.states[3].statustexts and table.states[3].statustexts[-1] == reason
     assert table.phases[3] is Phase.ABORTING
     assert table.states[3].mode == "ABORTING"
     assert table.states[3].statustexts[-1] == reason
