@@ -37,6 +37,7 @@ from apf_mav.flight.link import POLL_S, Record, Sample, VehicleState, poll_until
 from apf_mav.mavlink import PX4, Autopilot, Param, autopilot_for
 from apf_mav.mavlink.protocol import (
     CONTROLLER_COMPONENT,
+    HOME_POSITION,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MAV_MODE_FLAG_SAFETY_ARMED,
     SENSOR_GPS,
@@ -84,12 +85,11 @@ PARAM_TOLERANCE = 1e-4
 LANDED_STATE_HZ = 5.0
 #: MAV_CMD_DO_SET_MODE.
 MAV_CMD_DO_SET_MODE = 176
-#: MAV_CMD_REQUEST_MESSAGE, and HOME_POSITION's message id: ArduCopter sends HOME_POSITION
+#: MAV_CMD_REQUEST_MESSAGE (of HOME_POSITION): ArduCopter sends HOME_POSITION
 #: once, when home is set (and at every arming), and otherwise only when asked, so a
 #: companion that connects later has it only by asking, and an ask can be lost; it is asked
 #: for every HOME_RETRY_S (s) while missing, once the vehicle's GPS is healthy.
 MAV_CMD_REQUEST_MESSAGE = 512
-MAVLINK_MSG_ID_HOME_POSITION = 242
 HOME_RETRY_S = 2.0
 #: MAV_CMD_RUN_PREARM_CHECKS: PX4 and ArduCopter answer with their failing checks
 #: (STATUSTEXT "Preflight Fail: …" / "PreArm: …").
@@ -244,7 +244,7 @@ class MavsdkVehicleLink:
                         with contextlib.suppress(CommandError):
                             await self._command_long(
                                 "home position", MAV_CMD_REQUEST_MESSAGE,
-                                (MAVLINK_MSG_ID_HOME_POSITION,),
+                                (HOME_POSITION,),
                             )  # fmt: skip
                     arm_mode = self.autopilot.arm_in_mode
                     if self.state.custom_mode < 0:

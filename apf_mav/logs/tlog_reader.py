@@ -48,6 +48,7 @@ from apf_mav.logs.series import (
 )
 from apf_mav.mavlink.autopilots import decode_mode
 from apf_mav.mavlink.protocol import (
+    HOME_POSITION,
     MAV_AUTOPILOT_INVALID,
     MAV_MODE_FLAG_SAFETY_ARMED,
     NOT_VEHICLE_TYPES,
@@ -70,7 +71,6 @@ GPS_GLOBAL_ORIGIN = 49
 SET_POSITION_TARGET_LOCAL_NED = 84
 POSITION_TARGET_LOCAL_NED = 85
 EXTENDED_SYS_STATE = 245
-HOME_POSITION = 242
 DEBUG_VECT = 250
 NAMED_VALUE_FLOAT = 251
 STATUSTEXT = 253

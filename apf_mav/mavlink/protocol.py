@@ -1,14 +1,15 @@
 """The MAVLink enum values and bits the project reads and writes, named once.
 
 From MAVLink's ``common.xml``: ``MAV_AUTOPILOT``, ``MAV_MODE_FLAG``,
-``MAV_SYS_STATUS_SENSOR``, ``MAV_LANDED_STATE`` and the ``MAV_TYPE`` values of things that
-are not vehicles.
+``MAV_SYS_STATUS_SENSOR``, ``MAV_LANDED_STATE``, the ``MAV_TYPE`` values of things that
+are not vehicles, and the ids of the messages more than one layer names.
 """
 
 from __future__ import annotations
 
 __all__ = [
     "CONTROLLER_COMPONENT",
+    "HOME_POSITION",
     "LANDED_IN_AIR",
     "LANDED_ON_GROUND",
     "LANDED_UNDEFINED",
@@ -54,3 +55,6 @@ NOT_VEHICLE_TYPES = frozenset({6, 18, 26, 27, 30, 31, 32, 33, 34, 35, 36, 37, 38
 #: does, and autopilots send their STATUSTEXT reasons to ground stations only (PX4).
 CONTROLLER_COMPONENT = 190
 MAV_TYPE_GCS = 6
+
+#: Message ids: HOME_POSITION (requested by the flight's link, decoded by the log reader).
+HOME_POSITION = 242
