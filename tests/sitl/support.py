@@ -119,6 +119,19 @@ class CliFlight:
         return self.proc.returncode
 
 
+def assert_refused(
+    flight: CliFlight, code: int, vehicle: str, autopilot: str, reason: str
+) -> None:
+    """A flight the autopilot refused: exit 1 and exactly one error line, naming
+    ``vehicle`` and carrying the autopilot's own ``reason`` as "(``autopilot``: …)"."""
+    assert code == 1, flight.out[-2000:]
+    lines = [line for line in flight.err.splitlines() if line.strip()]
+    assert len(lines) == 1, flight.err
+    assert lines[0].startswith(f"error: vehicle {vehicle}: "), lines[0]
+    assert f"({autopilot}: " in lines[0], lines[0]
+    assert reason in lines[0], lines[0]
+
+
 @dataclass
 class Seen:
     """What an observer saw of one vehicle: (monotonic s, base_mode, custom_mode)."""

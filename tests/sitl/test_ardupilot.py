@@ -28,6 +28,7 @@ from tests.sitl.support import (
     CliFlight,
     Observer,
     assert_landed_at_home,
+    assert_refused,
     fly_onboard,
     pid_of,
     resume,
@@ -186,10 +187,5 @@ def test_an_arming_refusal_names_the_vehicle_and_ardupilots_reason(
         code = flight.finish(timeout=200)
     finally:
         _set_param(f2.system_id, "BATT_ARM_VOLT", 0.0)
-    assert code == 1, flight.out[-2000:]
-    lines = [line for line in flight.err.splitlines() if line.strip()]
-    assert len(lines) == 1, flight.err
-    assert lines[0].startswith("error: vehicle f2: "), lines[0]
-    assert "(ArduPilot: " in lines[0], lines[0]
-    assert "below minimum arming voltage" in lines[0], lines[0]
+    assert_refused(flight, code, "f2", "ArduPilot", "below minimum arming voltage")
     assert observer.wait(lambda: _all_down(observer), 30.0), observer.seen

@@ -27,6 +27,7 @@ from tests.sitl.support import (
     CliFlight,
     Observer,
     assert_landed_at_home,
+    assert_refused,
     pid_of,
     resume,
     set_param,
@@ -159,10 +160,5 @@ def test_an_arming_refusal_names_the_vehicle_and_px4s_reason(
         code = flight.finish(timeout=200)
     finally:
         set_param(url, f2.system_id, "COM_ARMABLE", 1, px4_int=True)
-    assert code == 1, flight.out[-2000:]
-    lines = [line for line in flight.err.splitlines() if line.strip()]
-    assert len(lines) == 1, flight.err
-    assert lines[0].startswith("error: vehicle f2: "), lines[0]
-    assert "(PX4: " in lines[0], lines[0]
-    assert "Preflight Fail: Vehicle is in safety configuration" in lines[0], lines[0]
+    assert_refused(flight, code, "f2", "PX4", "Preflight Fail: Vehicle is in safety configuration")
     assert observer.wait(lambda: _all_down(observer), 30.0), observer.seen
