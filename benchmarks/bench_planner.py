@@ -11,7 +11,8 @@ per step, the paper formation ≤ 0.2 s and at most half the loop's, and ``simul
 at 100 × 1000 ≤ 1.5 × the planner step inside it.
 The loop baseline computes only the paper's forces (attraction, improved repulsion,
 inter-drone repulsion) with no detector, escape or fix, so the ratio understates the work
-the vectorised step does.
+the vectorised step does. The 6 × 6 floor is what a step costs before any maths: taking
+the FleetState and returning the Commands and the next PlannerState (:func:`step_floor`).
 
 A mission has at most 254 vehicles (MAVLink system ids), so the simulator at 1000 drones
 is ``simulate_batch`` of ten 100-drone missions, each on its own field of 1000 obstacles:
@@ -35,7 +36,7 @@ import numpy as np
 from apf_mav.core.geometry import FloatArray, Obstacles, min_clearance
 from apf_mav.core.jit import KERNEL_MODULES
 from apf_mav.mission import Mission
-from apf_mav.planner import FleetState, Planner
+from apf_mav.planner import Commands, FleetState, Planner
 from apf_mav.planner.config import PlannerConfig
 from apf_mav.sim.simulate import simulate, simulate_batch
 
@@ -241,6 +242,31 @@ def bench_flight_steps(mission: Mission, method: str) -> tuple[float, float, int
     return per_step, timed(loop, 1, budget=5.0) / len(positions), len(positions)
 
 
+def step_floor(planner: Planner, calls: int = 1000) -> float:
+    """Seconds per step of what every :meth:`Planner.step` does besides its maths: take a
+    FleetState, make the successor state with its own copies of the four arrays it keeps,
+    and return the Commands (with its own copy of the escapes). No step, however it is
+    compiled, costs less behind this API."""
+    n = planner.n
+    state = planner.initial_state()
+    x, v, kinds = np.zeros((n, 3)), np.zeros(n), np.zeros(n, dtype=np.intp)
+
+    def run() -> None:
+        for _ in range(calls):
+            fleet = FleetState(x)
+            new = state.successor()
+            new.step = state.step + 1
+            new.potential, new.positions = v.copy(), fleet.positions.copy()
+            new.goal_distance, new.targets = v.copy(), x.copy()
+            Commands(
+                direction=x, step_length=v, force=x, potential=v, targets=x, goal_distance=v,
+                escape=kinds.copy(),
+            )  # fmt: skip
+            new._owned.clear()
+
+    return timed(run, 3) / calls
+
+
 def import_seconds(env: dict[str, str]) -> float:
     """Seconds a fresh interpreter takes to import :data:`KERNEL_MODULES` (numpy, scipy and
     numba already imported, so only the kernels' compile or cache load is counted)."""
@@ -287,6 +313,11 @@ def main() -> None:
             f"≥ 2×{' ok' if loop >= 2 * vec else ' MISSED'}"
             f"  (mean over the {steps} steps of the paper formation)"
         )
+    floor = step_floor(Planner.from_mission(mission))
+    print(
+        f"step    6 ×     6 floor           {floor * 1e6:9.0f} µs"
+        "                          (the step's FleetState, Commands and next state alone)"
+    )
     for n, m, target in ((6, 6, None), (100, 1000, 3e-3), (1000, 1000, None), (1000, 10000, None)):
         for method in ("paper", "robust"):
             big = n * m >= 10**7
