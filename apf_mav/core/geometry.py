@@ -173,13 +173,6 @@ class Obstacles:
         widening = float(np.max(-self.slope))
         return float(np.max(self.radius)) + widening * np.maximum(-z, 0.0)
 
-    def effective_radius(self, z: FloatArray, pj: IntArray) -> FloatArray:
-        """Radius of obstacle ``pj[k]`` at height ``z[k]`` (r, or r(h − z)/h for a cone).
-
-        Above a cone's apex this is negative; callers only use it for z ≤ h.
-        """
-        return self.rim[pj] + self.slope[pj] * (z - self.height[pj])
-
 
 def check_points(points: object, name: str = "positions") -> FloatArray:
     """Coerce to a float (n, 3) array or raise ``ValueError`` naming the shape."""
@@ -244,6 +237,13 @@ def paper_distance(
     )  # fmt: skip
 
 
+@kernel("float64(float64, float64, float64, float64)")
+def radius_at(rim: float, slope: float, height: float, z: float) -> float:
+    """An obstacle's radius at height ``z`` (radius at the top ``rim``, d r/d z ``slope``,
+    top ``height``): r for a cylinder, r(h − z)/h for a cone, negative above its apex."""
+    return rim + slope * (z - height)
+
+
 @kernel(
     "UniTuple(float64, 4)"
     "(float64, float64, float64, float64, float64, float64, float64, float64, boolean)"
@@ -269,7 +269,7 @@ def paper_distance_at(
     uy = dy * inv
     dz = z - height
     if dz <= 0.0:
-        return rho_xy - (rim + slope * dz), ux, uy, -slope
+        return rho_xy - radius_at(rim, slope, height, z), ux, uy, -slope
     if not cap:
         return math.inf, 0.0, 0.0, 0.0
     over = max(rho_xy - rim, 0.0)

@@ -49,8 +49,10 @@ DIR_EPS = 1e-12
 
 
 def rotate_z(vectors: FloatArray, angles: FloatArray) -> FloatArray:
-    """Rotate (k, 3) vectors about the vertical by (k,) angles (counter-clockwise > 0)."""
-    return _rotate_z(as_kernel_array(vectors), as_kernel_array(angles))
+    """Rotate (k, 3) vectors about the vertical by (k,) angles (counter-clockwise > 0;
+    broadcast)."""
+    v = as_kernel_array(vectors)
+    return _rotate_z(v, as_kernel_array(np.broadcast_to(angles, (len(v),))))
 
 
 @kernel("UniTuple(float64, 2)(float64, float64, float64)")
@@ -69,8 +71,11 @@ def _rotate_z(vectors: FloatArray, angles: FloatArray) -> FloatArray:
 
 
 def type1_angle(rho_axis: FloatArray, radius_at_z: FloatArray) -> FloatArray:
-    """θ = arcsin(r_j / ρ_axis), ρ_axis the horizontal distance to the axis (≥ r inside: π/2)."""
-    return _type1_angles(as_kernel_array(rho_axis), as_kernel_array(radius_at_z))
+    """θ = arcsin(r_j / ρ_axis), ρ_axis the horizontal distance to the axis (≥ r inside: π/2;
+    broadcast)."""
+    a, r = np.broadcast_arrays(np.asarray(rho_axis, dtype=float), np.asarray(radius_at_z, float))
+    out: FloatArray = _type1_angles(as_kernel_array(a.ravel()), as_kernel_array(r.ravel()))
+    return out.reshape(a.shape)
 
 
 @kernel("float64(float64, float64)")
@@ -109,6 +114,8 @@ def _type2_weights(rho: FloatArray, pi: NDArray[np.intp], n: int, active: np.nda
     # and flip that obstacle's push inwards.
     total = np.zeros(n)
     for p in range(len(rho)):
+        if pi[p] < 0 or pi[p] >= n:
+            raise IndexError("type2_weights: a pair's drone index is out of range")
         if active[p]:
             total[pi[p]] += max(rho[p], RHO_FLOOR)
     out = np.zeros(len(rho))
@@ -133,9 +140,11 @@ def tangent_direction(
     nearest_gap : (k,) paper distance to the nearest active obstacle
     keep : the distance from the surface the escape holds (ρ_0 / 2)
     """
+    rep = as_kernel_array(repulsion)
+    k = len(rep)
     return _tangents(
-        as_kernel_array(repulsion), as_kernel_array(sign), as_kernel_array(nearest_gap),
-        float(keep),
+        rep, as_kernel_array(np.broadcast_to(sign, (k,))),
+        as_kernel_array(np.broadcast_to(nearest_gap, (k,))), float(keep),
     )  # fmt: skip
 
 

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from apf_mav.core import minima
+from apf_mav.core import geometry, minima
 from apf_mav.core.geometry import FloatArray, IntArray, Obstacles
 from apf_mav.core.jit import kernel
 from apf_mav.planner.config import PlannerConfig, Switches
@@ -355,7 +355,7 @@ def _pair_escapes(
         i, j = pi[p], pj[p]
         f0, f1, f2 = force[p, 0], force[p, 1], force[p, 2]
         if escape[i] == minima.TYPE1 and j == obstacle[i] and active[p]:
-            r_eff = rim[j] + slope[j] * (positions[i, 2] - height[j])
+            r_eff = geometry.radius_at(rim[j], slope[j], height[j], positions[i, 2])
             theta = minima.type1_angle_at(rho[p] + r_eff, r_eff)
             f0, f1 = minima.rotate_z_at(f0, f1, sign[i] * theta)
         elif escape[i] == minima.TYPE2:

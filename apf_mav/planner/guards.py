@@ -62,9 +62,7 @@ def los_samples(rho_0: float) -> FloatArray:
 def line_of_sight(
     X: FloatArray,
     T: FloatArray,
-    rho_g: FloatArray,
-    n_active: FloatArray,
-    held: BoolArray,
+    near: BoolArray,
     *,
     config: PlannerConfig,
     obstacles: Obstacles,
@@ -73,7 +71,9 @@ def line_of_sight(
     samples: FloatArray,
     slant_max: float,
 ) -> BoolArray | None:
-    """Drones near their target whose straight way in is clear (goal_line_of_sight).
+    """The drones of ``near`` whose straight way in to their target is clear
+    (goal_line_of_sight): those within LOS_RANGE_RHO0 · ρ_0 of their target with an
+    obstacle within ρ_0 that holds them back, as the planner's step finds them.
 
     The segment is sampled at ``samples`` (see :func:`los_samples`). A sample's clearance
     is bounded from below by its paper distance (capped above the top) divided by the
@@ -82,7 +82,6 @@ def line_of_sight(
     closer to an obstacle than that, never inside ``vehicle_radius``).
     """
     cfg = config
-    near = (rho_g <= LOS_RANGE_RHO0 * cfg.rho_0) & (n_active > 0) & held
     if not near.any():
         return None
     idx = np.flatnonzero(near)

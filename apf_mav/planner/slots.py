@@ -188,18 +188,14 @@ def clear_scales(
     gap to that radius, capped or not), so each (way, obstacle) pair keeps the run of its
     samples inside that circle, and most of a flight, in the open, evaluates none."""
     f = len(leaders)
-    out = np.full(f, SLOT_SCALES[0])
-    if f == 0 or len(obstacles) == 0:
-        return out
     comfort = SLOT_MARGIN_RHO0 * rho_0
-    fi, fj = _near_ways(leaders, offsets, comfort * slant_max, index, groups)
+    fi, fj = _way_pairs(leaders, offsets, comfort, obstacles, index, groups, slant_max)
     if len(fi) == 0:
-        return out
+        return np.full(f, SLOT_SCALES[0])
     return geometry.clear_shares(
-        as_kernel_array(leaders), as_kernel_array(offsets),
-        as_kernel_array(fi, np.intp), as_kernel_array(fj, np.intp),
-        obstacles.center, obstacles.rim, obstacles.slope, obstacles.height, obstacles.slant,
-        comfort, as_kernel_array(np.ones(f, bool) if relieved is None else relieved, np.bool_),
+        as_kernel_array(leaders), as_kernel_array(offsets), fi, fj, obstacles.center,
+        obstacles.rim, obstacles.slope, obstacles.height, obstacles.slant, comfort,
+        as_kernel_array(np.ones(f, bool) if relieved is None else relieved, np.bool_),
         _SCALES, SLOT_SPACING, SLOT_PAD,
     )  # fmt: skip
 
@@ -214,15 +210,16 @@ def together(
     obstacles: Obstacles, index: PairIndex, groups: IntArray | None, slant_max: float,
     relieved: np.ndarray,
 ) -> tuple[FloatArray, FloatArray]:  # fmt: skip
-    """``narrow_together`` in one call: :func:`shared_scales` of the shares
-    :func:`clear_scales` finds for the ways from ``ways`` (:func:`look_ahead`'s points)
-    along ``twice``, the followers' offsets twice over (from the leader, from ahead)."""
-    fi, fj = _near_ways(ways, twice, SLOT_MARGIN_RHO0 * rho_0 * slant_max, index, groups)
+    """``narrow_together`` in one call: :func:`shared_scales` of the shares found as
+    :func:`clear_scales` finds them, for the ways from ``ways`` (:func:`look_ahead`'s
+    points) along ``twice``, the followers' offsets twice over (from the leader, from
+    ahead)."""
+    comfort = SLOT_MARGIN_RHO0 * rho_0
+    fi, fj = _way_pairs(ways, twice, comfort, obstacles, index, groups, slant_max)
     return _together(
-        ways, twice, as_kernel_array(fi, np.intp), as_kernel_array(fj, np.intp),
-        obstacles.center, obstacles.rim, obstacles.slope, obstacles.height, obstacles.slant,
-        SLOT_MARGIN_RHO0 * rho_0, relieved, _SCALES, SLOT_SPACING, SLOT_PAD, positions, goals,
-        offsets, follower, lead, previous, floor, widest, span, step,
+        ways, twice, fi, fj, obstacles.center, obstacles.rim, obstacles.slope,
+        obstacles.height, obstacles.slant, comfort, relieved, _SCALES, SLOT_SPACING, SLOT_PAD,
+        positions, goals, offsets, follower, lead, previous, floor, widest, span, step,
     )  # fmt: skip
 
 
@@ -248,6 +245,21 @@ def _together(
     return shared_scales(
         positions, goals, offsets, follower, lead, clear, previous, floor, widest, span, step
     )
+
+
+def _way_pairs(
+    leaders: FloatArray, offsets: FloatArray, comfort: float, obstacles: Obstacles,
+    index: PairIndex, groups: IntArray | None, slant_max: float,
+) -> tuple[IntArray, IntArray]:  # fmt: skip
+    """The (way, obstacle) pairs :func:`~apf_mav.core.geometry.clear_shares` samples, as
+    kernel arrays: none without ways or obstacles."""
+    if len(leaders) == 0 or len(obstacles) == 0:
+        return _NO_PAIRS, _NO_PAIRS
+    fi, fj = _near_ways(leaders, offsets, comfort * slant_max, index, groups)
+    return as_kernel_array(fi, np.intp), as_kernel_array(fj, np.intp)
+
+
+_NO_PAIRS = np.zeros(0, dtype=np.intp)
 
 
 def _near_ways(

@@ -266,6 +266,8 @@ class Planner:
             if sw.narrow_slots:
                 offsets, slot_scale = self._slot_offsets(X, state)
         fresh = self._all_fresh if fleet.fresh is None else as_kernel_array(fleet.fresh, np.bool_)
+        if fresh.shape != (n,):
+            raise ValueError(f"fresh must have shape ({n},), got {fresh.shape}")
         events: list[Event] = []
 
         # --- the fields: attraction, obstacle repulsion per (drone, obstacle) pair, and
@@ -289,7 +291,7 @@ class Planner:
         )  # fmt: skip
         sep = dist if self._dense_drones else None
         # With no obstacle within rho_0 of any drone (and no escape under way) the step is
-        # attraction and inter-drone repulsion only: skip the obstacle machinery.
+        # attraction and inter-drone repulsion only: no detector, escape or line of sight.
         # An escape under way is always carried on (and ended) here, even with no pair left.
         has_pairs = near or bool((state.escape != minima.NONE).any())
 
@@ -335,11 +337,11 @@ class Planner:
             f_obs = f_obs_plain
         # Climbing: straight up, at least as fast as the obstacles push it sideways. Along a
         # boundary (tangent): its tangent, as fast as the attraction pulls it horizontally.
-        # held: where the obstacles hold a drone back from its target near it (and, for a
+        # Where the obstacles hold a drone back from its target near it (and, for a
         # follower, its leader has arrived: its slot moves with the leader and may skim an
         # obstacle the leader passes), its line of sight is worth a look.
         look = sw.goal_line_of_sight and has_pairs
-        f_all, held, sighted = _total(
+        f_all, near_target, sighted = _total(
             f_att, f_obs, f_rep, f_obs_plain, new.escape, new.escape_sign, rho, pi, active,
             0.5 * cfg.rho_0, rho_g, n_active, follower, self.leader_of, cfg.goal_tolerance,
             self._los_range if look else -1.0,
@@ -348,9 +350,7 @@ class Planner:
             clear = guards.line_of_sight(
                 X,
                 T,
-                rho_g,
-                n_active,
-                held,
+                near_target,
                 config=cfg,
                 obstacles=obs,
                 index=self.index,
@@ -558,9 +558,10 @@ def _total(
     drone (its plain obstacle force ``f_plain`` sideways, up by |F_att| + that) and one
     following a boundary (:func:`~apf_mav.core.minima.tangent_at` held ``keep`` off its
     nearest active obstacle, × |F_att| horizontally, F_att's vertical part kept); then the
-    drones within ``los_range`` (< 0: none) of their target, with an obstacle within ρ_0,
-    held back by the obstacles (F_obs · F_att < 0) and, a follower, with its leader
-    arrived (its slot moves with the leader); and whether there is one."""
+    drones whose line of sight to their target is worth a look
+    (:func:`~apf_mav.planner.guards.line_of_sight`): within ``los_range`` (< 0: none) of
+    it, with an obstacle within ρ_0, held back by the obstacles (F_obs · F_att < 0) and, a
+    follower, with its leader arrived; and whether there is one."""
     n = len(f_att)
     f_all = np.empty((n, 3))
     gap = np.full(n, np.inf)
@@ -583,15 +584,16 @@ def _total(
             f_all[i, 0] = mag * t0 + f_rep[i, 0]
             f_all[i, 1] = mag * t1 + f_rep[i, 1]
             f_all[i, 2] = f_rep[i, 2] + f_att[i, 2]
-    held = np.zeros(n, dtype=np.bool_)
+    near = np.zeros(n, dtype=np.bool_)
     sighted = False
     if los_range < 0.0:
-        return f_all, held, False
+        return f_all, near, False
     for i in range(n):
         push = f_obs[i, 0] * f_att[i, 0] + f_obs[i, 1] * f_att[i, 1] + f_obs[i, 2] * f_att[i, 2]
-        held[i] = push < 0 and (not follower[i] or rho_g[leader_of[i]] <= goal_tolerance)
-        sighted = sighted or (held[i] and rho_g[i] <= los_range and n_active[i] > 0)
-    return f_all, held, sighted
+        held = push < 0 and (not follower[i] or rho_g[leader_of[i]] <= goal_tolerance)
+        near[i] = held and rho_g[i] <= los_range and n_active[i] > 0
+        sighted = sighted or near[i]
+    return f_all, near, sighted
 
 
 @kernel(

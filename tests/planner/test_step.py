@@ -215,12 +215,15 @@ def test_traditional_and_paper_differ_by_the_reach_factor_and_f_obs2(cone: bool)
     assert du == pytest.approx(u_trad * (rho_g**cfg.reach_exponent - 1.0), rel=1e-10)
 
 
-def test_batch_of_missions_equals_each_planned_alone() -> None:
+@pytest.mark.parametrize("count", [6, 0])
+def test_batch_of_missions_equals_each_planned_alone(count: int) -> None:
+    """Also with no obstacle in any mission: the batch's pair index is then its k-d tree's
+    (per mission groups) over nothing."""
     rng = np.random.default_rng(SEED)
     missions = []
     for g in range(3):
-        obs = [ref.random_obstacle(rng, cone=bool(k % 2), spread=20.0) for k in range(6)]
-        X, _ = scattered_fleet(rng, obs, 3)
+        obs = [ref.random_obstacle(rng, cone=bool(k % 2), spread=20.0) for k in range(count)]
+        X = scattered_fleet(rng, obs, 3)[0] if obs else rng.uniform(-10.0, 10.0, (3, 3))
         vehicles: list[dict[str, Any]] = []
         for i in range(3):
             v: dict[str, Any] = {
