@@ -148,10 +148,9 @@ def collision_guard(
     cfg = config
     keep = cfg.vehicle_radius + CLEARANCE_MARGIN
     keep2 = 2.0 * cfg.vehicle_radius + CLEARANCE_MARGIN
-    dense = sep is not None
     cand, ii, kk, reach, any_cand = _candidates(
         X, step_length, rho, pj, obstacles.slant, _NO_SEPARATIONS if sep is None else sep, di, dk,
-        dense, cfg.step, keep, keep2, capped,
+        cfg.step, keep, keep2, capped,
     )  # fmt: skip
     if not any_cand:
         return direction
@@ -192,20 +191,20 @@ _NO_SEPARATIONS = np.zeros((0, 0))
 
 @kernel(
     "Tuple((boolean[::1], intp[::1], intp[::1], float64, boolean))(float64[:, ::1], float64[::1],"
-    " float64[::1], intp[::1], float64[::1], float64[:, ::1], intp[::1], intp[::1], boolean,"
-    " float64, float64, float64, boolean)"
+    " float64[::1], intp[::1], float64[::1], float64[:, ::1], intp[::1], intp[::1], float64,"
+    " float64, float64, boolean)"
 )
 def _candidates(
     X: FloatArray, step_length: FloatArray, rho: FloatArray, pj: IntArray, slant: FloatArray,
-    sep: FloatArray, di: IntArray, dk: IntArray, dense: bool, step: float, keep: float,
-    keep2: float, capped: bool,
+    sep: FloatArray, di: IntArray, dk: IntArray, step: float, keep: float, keep2: float,
+    capped: bool,
 ) -> tuple[np.ndarray, IntArray, IntArray, float, bool]:  # fmt: skip
     """:func:`collision_guard`'s candidates: the (drone, obstacle) pairs whose ρ / slant
     (a lower bound of the true clearance) is within the reach, ``keep`` plus the tick's
     longest step (a follower catching up steps more than ``step``), or, not ``capped``,
     infinite (above a top); the drone pairs (i < k) within ``keep2`` plus twice that step
-    (of every pair by ``sep`` where ``dense``, else of ``di``, ``dk``); the reach; and
-    whether there is any candidate."""
+    (of every pair by the dense (n, n) separations ``sep``, else, ``sep`` 0 × 0, of ``di``,
+    ``dk``); the reach; and whether there is any candidate."""
     longest = step
     for i in range(len(step_length)):
         longest = max(longest, step_length[i])
@@ -216,10 +215,8 @@ def _candidates(
         cand[p] = rho[p] < reach * slant[pj[p]] or (not capped and math.isinf(rho[p]))
         found = found or cand[p]
     limit = keep2 + 2.0 * longest
-    ii = np.empty(0, dtype=np.intp)
-    kk = np.empty(0, dtype=np.intp)
     near = []
-    if dense:
+    if len(sep):
         for i in range(len(sep)):
             for k in range(i + 1, len(sep)):
                 if sep[i, k] < limit:
@@ -232,9 +229,8 @@ def _candidates(
             d2 = X[i, 2] - X[k, 2]
             if d0 * d0 + d1 * d1 + d2 * d2 < limit * limit:
                 near.append((i, k))
-    if len(near):
-        ii = np.empty(len(near), dtype=np.intp)
-        kk = np.empty(len(near), dtype=np.intp)
-        for q in range(len(near)):
-            ii[q], kk[q] = near[q]
+    ii = np.empty(len(near), dtype=np.intp)
+    kk = np.empty(len(near), dtype=np.intp)
+    for q in range(len(near)):
+        ii[q], kk[q] = near[q]
     return cand, ii, kk, reach, found or len(near) > 0

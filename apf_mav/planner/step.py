@@ -133,8 +133,8 @@ class Planner:
         span = np.zeros(self.n)
         np.maximum.at(span, self._follower_lead, np.linalg.norm(own, axis=1))
         self._widest_of = widest[self._follower_lead]
-        self._offsets_twice = np.concatenate((own, own))
         self._span_of = span[self._follower_lead]
+        self._offsets_twice = np.concatenate((own, own))
         self._groups_twice = (
             None if drone_group is None else np.tile(drone_group[self._followers], 2)
         )
@@ -534,10 +534,8 @@ def _fields(
     else:
         u_rep, f_rep = fields._drone_repulsion_pairs(X, di, dk, k_rep, rho_rep0)
         dist = np.empty((0, 0))
-    near = False
-    for p in range(len(rho)):
-        near = near or rho[p] <= rho_0
     u_all = u_att + u_obs + u_rep
+    near = bool(active.any())
     return T, rho_g, f_att, rho, force, active, f_obs, count, f_rep, dist, u_all, near
 
 
