@@ -184,7 +184,7 @@ def check_points(points: object, name: str = "positions") -> FloatArray:
 
 def dense_pairs(n: int, m: int) -> tuple[IntArray, IntArray]:
     """All (drone, obstacle) pairs, drone-major: ``pi = [0]*m + [1]*m + …``."""
-    return np.repeat(np.arange(n), m), np.tile(np.arange(m), n)
+    return np.repeat(np.arange(n, dtype=np.intp), m), np.tile(np.arange(m, dtype=np.intp), n)
 
 
 @dataclass(frozen=True, slots=True)
@@ -529,7 +529,8 @@ class PairIndex:
     def pairs(
         self, points: FloatArray, reach: float, groups: IntArray | None = None
     ) -> tuple[IntArray, IntArray]:
-        """(drone, obstacle) index pairs; dense drone-major layout when ``self.dense``."""
+        """(drone, obstacle) index pairs, as kernel arrays (C-contiguous ``intp``); dense
+        drone-major layout when ``self.dense``."""
         n, m = len(points), len(self.obs)
         if m == 0 or n == 0:
             empty = np.zeros(0, dtype=np.intp)
@@ -548,7 +549,7 @@ class PairIndex:
         if total == 0:
             empty = np.zeros(0, dtype=np.intp)
             return empty, empty
-        pi = np.repeat(np.arange(n), counts)
+        pi = np.repeat(np.arange(n, dtype=np.intp), counts)
         pj = np.fromiter(itertools.chain.from_iterable(hits), dtype=np.intp, count=total)
         return pi, pj
 

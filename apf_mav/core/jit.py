@@ -7,6 +7,12 @@ is not writable), so only the first import on a machine pays the compile; a proc
 imports the package before it starts workers (``evaluate``, ``sweep``) has compiled them
 for its workers too, which then load the cache instead of racing to write it.
 
+A kernel the planner's step calls from Python writes its arrays into arrays it is given
+and returns scalars only: numba makes a new Python object of every array a kernel returns,
+~0.7 µs each here, against ~0.1 µs to allocate one with numpy and pass it in, and at
+6 drones × 6 obstacles a step's maths costs less than a few of those. Kernels called from
+kernels return arrays freely.
+
 The kernels keep the GIL (no ``nogil``): the control loop's thread gives it up only where it
 waits, not to MAVSDK's callback threads in the middle of a tick.
 

@@ -57,12 +57,13 @@ def detect(
     dropped = tick.dropped is not None
     only = tick.fresh if tick.dropped is None else tick.dropped  # read only if dropped
     crumbs = new.crumbs
-    trig, any_trig = _triggered(
+    trig = np.empty(len(tick.potential), np.bool_)
+    any_trig = _triggered(
         tick.potential, old.potential, tick.goal_distance, old.goal_distance, tick.targets,
         old.targets, tick.positions, new.travelled, tick.away, tick.fresh, new.escape,
         follower, n_active, only, dropped, crumbs.pos,
         crumbs.dist, crumbs.head, crumbs.count, cfg.u_min, 0.5 * cfg.step, cfg.trap_window,
-        cfg.trap_ratio, sw.follower_slot_progress, sw.follower_still_slot,
+        cfg.trap_ratio, sw.follower_slot_progress, sw.follower_still_slot, trig,
     )  # fmt: skip
     if not any_trig:
         return
@@ -175,10 +176,12 @@ def end_escapes(
     or, for a tangent escape, gained on the trap with a clear way ahead (writes ``new``)."""
     cfg = config
     span = 1.0 if switches.follower_short_escape else FOLLOWER_ESCAPE_SPAN
-    done, gave_up, any_done, any_gave_up = _ended(
+    n = len(new.escape)
+    done, gave_up = np.empty(n, np.bool_), np.empty(n, np.bool_)
+    any_done, any_gave_up = _ended(
         new.escape, new.escape_flown, new.escape_goal_distance, new.escape_top,
         tick.positions, tick.targets, f_obs, tick.n_active, tick.goal_distance, tick.away,
-        tick.follower, cfg.escape_distance, cfg.step, span,
+        tick.follower, cfg.escape_distance, cfg.step, span, done, gave_up,
     )  # fmt: skip
     if any_gave_up:
         new.escape_gave_up = new.escape_gave_up | gave_up
@@ -205,10 +208,11 @@ def apply_pair_escapes(
 ) -> FloatArray | None:
     """F_obs (n, 3) with the Type 1 rotation and Type 2 weighting applied to the per-pair
     forces ``force`` (P, 3); ``None`` when no drone escapes that way (F_obs is unchanged)."""
-    f_obs, changed = _pair_escapes(
+    f_obs = np.empty((len(new.escape), 3))
+    changed = _pair_escapes(
         force, tick.rho, tick.pi, tick.pj, tick.active, tick.positions, new.escape,
         new.escape_obstacle, new.escape_sign, obstacles.rim, obstacles.slope,
-        obstacles.height,
+        obstacles.height, f_obs,
     )  # fmt: skip
     return f_obs if changed else None
 
@@ -227,11 +231,11 @@ def nearest_obstacle(
 
 
 @kernel(
-    "Tuple((boolean[::1], boolean))(float64[::1], float64[::1], float64[::1], float64[::1],"
-    " float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1], boolean[::1],"
-    " boolean[::1], intp[::1], boolean[::1], float64[::1], boolean[::1], boolean,"
-    " float64[:, :, ::1], float64[:, ::1], intp[::1], intp[::1], float64, float64, float64,"
-    " float64, boolean, boolean)"
+    "boolean(float64[::1], float64[::1], float64[::1], float64[::1], float64[:, ::1],"
+    " float64[:, ::1], float64[:, ::1], float64[::1], boolean[::1], boolean[::1], intp[::1],"
+    " boolean[::1], float64[::1], boolean[::1], boolean, float64[:, :, ::1], float64[:, ::1],"
+    " intp[::1], intp[::1], float64, float64, float64, float64, boolean, boolean,"
+    " boolean[::1])"
 )
 def _triggered(
     potential: FloatArray, old_potential: FloatArray, goal_distance: FloatArray,
@@ -240,10 +244,10 @@ def _triggered(
     escape: IntArray, follower: BoolArray, n_active: FloatArray, dropped: BoolArray,
     progress: bool, crumb_pos: FloatArray, crumb_dist: FloatArray, crumb_head: IntArray,
     crumb_count: IntArray, u_min: float, still: float, window: float, ratio: float,
-    slot_progress: bool, still_slot: bool,
-) -> tuple[BoolArray, bool]:  # fmt: skip
-    """:func:`detect`'s test: the free drones (away from their target, fresh, not escaping)
-    the detectors call trapped, and whether there is one.
+    slot_progress: bool, still_slot: bool, trig: BoolArray,
+) -> bool:  # fmt: skip
+    """:func:`detect`'s test: writes ``trig``, the free drones (away from their target,
+    fresh, not escaping) the detectors call trapped, and returns whether there is one.
 
     |ΔU| < ``u_min`` (∞ on the first sample: never), for a follower only while it is not
     closing in (``slot_progress``) and its slot moved no more than ``still``
@@ -253,9 +257,9 @@ def _triggered(
     free = np.zeros(n, dtype=np.bool_)
     for i in range(n):
         free[i] = away[i] and fresh[i] and escape[i] == minima.NONE
-    trig = np.zeros(n, dtype=np.bool_)
+    trig[:] = False
     if not free.any():
-        return trig, False
+        return False
     stuck = np.zeros(n, dtype=np.bool_)
     if progress:
         stuck = minima._trapped(
@@ -278,26 +282,27 @@ def _triggered(
             t = False
         trig[i] = t and free[i]
         hit = hit or trig[i]
-    return trig, hit
+    return hit
 
 
 @kernel(
-    "Tuple((boolean[::1], boolean[::1], boolean, boolean))(intp[::1], float64[::1],"
-    " float64[::1], float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1],"
-    " float64[::1], float64[::1], boolean[::1], boolean[::1], float64, float64, float64)"
+    "UniTuple(boolean, 2)(intp[::1], float64[::1], float64[::1], float64[::1],"
+    " float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1], float64[::1],"
+    " boolean[::1], boolean[::1], float64, float64, float64, boolean[::1], boolean[::1])"
 )
 def _ended(
     escape: IntArray, flown: FloatArray, trapped_at: FloatArray, top: FloatArray,
     positions: FloatArray, targets: FloatArray, f_obs: FloatArray, n_active: FloatArray,
     goal_distance: FloatArray, away: BoolArray, follower: BoolArray, escape_distance: float,
-    step: float, span: float,
-) -> tuple[BoolArray, BoolArray, bool, bool]:  # fmt: skip
-    """:func:`end_escapes`' test: the escapes that are over, the tangent ones that gave up
-    (over too), and whether there is any of each. ``span``: the escape distances after
-    which a follower's tangent escape may end on a clear way alone."""
+    step: float, span: float, done: BoolArray, gave_up: BoolArray,
+) -> tuple[bool, bool]:  # fmt: skip
+    """:func:`end_escapes`' test: writes the escapes that are over (``done``) and the
+    tangent ones that gave up (over too, ``gave_up``), and returns whether there is any of
+    each. ``span``: the escape distances after which a follower's tangent escape may end on
+    a clear way alone."""
     n = len(escape)
-    done = np.zeros(n, dtype=np.bool_)
-    gave_up = np.zeros(n, dtype=np.bool_)
+    done[:] = False
+    gave_up[:] = False
     any_done = any_gave_up = False
     for i in range(n):
         kind = escape[i]
@@ -323,30 +328,31 @@ def _ended(
             any_gave_up = any_gave_up or limit
         done[i] = end
         any_done = any_done or end
-    return done, gave_up, any_done, any_gave_up
+    return any_done, any_gave_up
 
 
 @kernel(
-    "Tuple((float64[:, ::1], boolean))(float64[:, ::1], float64[::1], intp[::1], intp[::1],"
-    " boolean[::1], float64[:, ::1], intp[::1], intp[::1], float64[::1], float64[::1],"
-    " float64[::1], float64[::1])"
+    "boolean(float64[:, ::1], float64[::1], intp[::1], intp[::1], boolean[::1],"
+    " float64[:, ::1], intp[::1], intp[::1], float64[::1], float64[::1], float64[::1],"
+    " float64[::1], float64[:, ::1])"
 )
 def _pair_escapes(
     force: FloatArray, rho: FloatArray, pi: IntArray, pj: IntArray, active: BoolArray,
     positions: FloatArray, escape: IntArray, obstacle: IntArray, sign: FloatArray,
-    rim: FloatArray, slope: FloatArray, height: FloatArray,
-) -> tuple[FloatArray, bool]:  # fmt: skip
-    """:func:`apply_pair_escapes`: each drone's F_obs, its pairs' forces with the Type 1
+    rim: FloatArray, slope: FloatArray, height: FloatArray, f_obs: FloatArray,
+) -> bool:  # fmt: skip
+    """:func:`apply_pair_escapes`: returns whether any drone escapes by Type 1 or Type 2
+    and, if so, writes each drone's F_obs into ``f_obs``: its pairs' forces with the Type 1
     rotation (its escape obstacle's force turned by ± arcsin(r_eff / ρ_axis) about the
     vertical) and the Type 2 weights ρ_j / Σ_k ρ_k over its active pairs (ρ floored at
-    RHO_FLOOR); and whether any drone escapes that way."""
+    RHO_FLOOR)."""
     n = len(escape)
-    f_obs = np.zeros((n, 3))
     changed = False
     for i in range(n):
         changed = changed or escape[i] == minima.TYPE1 or escape[i] == minima.TYPE2
     if not changed:
-        return f_obs, False
+        return False
+    f_obs[:] = 0.0
     weighted = np.zeros(len(pi), dtype=np.bool_)
     for p in range(len(pi)):
         weighted[p] = active[p] and escape[pi[p]] == minima.TYPE2
@@ -363,4 +369,4 @@ def _pair_escapes(
         f_obs[i, 0] += f0
         f_obs[i, 1] += f1
         f_obs[i, 2] += f2
-    return f_obs, True
+    return True

@@ -148,9 +148,14 @@ def collision_guard(
     cfg = config
     keep = cfg.vehicle_radius + CLEARANCE_MARGIN
     keep2 = 2.0 * cfg.vehicle_radius + CLEARANCE_MARGIN
-    cand, ii, kk, reach, any_cand = _candidates(
-        X, step_length, rho, pj, obstacles.slant, _NO_SEPARATIONS if sep is None else sep, di, dk,
-        cfg.step, keep, keep2, capped,
+    sep = _NO_SEPARATIONS if sep is None else sep
+    n = len(sep)
+    cand = np.empty(len(rho), np.bool_)
+    ii = np.empty(n * (n - 1) // 2 if n else len(di), np.intp)
+    kk = np.empty_like(ii)
+    reach, close, any_cand = _candidates(
+        X, step_length, rho, pj, obstacles.slant, sep, di, dk, cfg.step, keep, keep2, capped,
+        cand, ii, kk,
     )  # fmt: skip
     if not any_cand:
         return direction
@@ -166,7 +171,7 @@ def collision_guard(
             units.append(normal[p])
             gaps.append(float(dist[p]))
             keeps.append(keep)
-    for i, k in zip(ii.tolist(), kk.tolist(), strict=True):
+    for i, k in zip(ii[:close].tolist(), kk[:close].tolist(), strict=True):
         d = X[i] - X[k]
         dist_ik = geometry.vector_length(d)
         u = d / max(dist_ik, fields.RHO_FLOOR)
@@ -190,37 +195,38 @@ _NO_SEPARATIONS = np.zeros((0, 0))
 
 
 @kernel(
-    "Tuple((boolean[::1], intp[::1], intp[::1], float64, boolean))(float64[:, ::1], float64[::1],"
-    " float64[::1], intp[::1], float64[::1], float64[:, ::1], intp[::1], intp[::1], float64,"
-    " float64, float64, boolean)"
+    "Tuple((float64, intp, boolean))(float64[:, ::1], float64[::1], float64[::1], intp[::1],"
+    " float64[::1], float64[:, ::1], intp[::1], intp[::1], float64, float64, float64, boolean,"
+    " boolean[::1], intp[::1], intp[::1])"
 )
 def _candidates(
     X: FloatArray, step_length: FloatArray, rho: FloatArray, pj: IntArray, slant: FloatArray,
     sep: FloatArray, di: IntArray, dk: IntArray, step: float, keep: float, keep2: float,
-    capped: bool,
-) -> tuple[np.ndarray, IntArray, IntArray, float, bool]:  # fmt: skip
-    """:func:`collision_guard`'s candidates: the (drone, obstacle) pairs whose ρ / slant
-    (a lower bound of the true clearance) is within the reach, ``keep`` plus the tick's
-    longest step (a follower catching up steps more than ``step``), or, not ``capped``,
-    infinite (above a top); the drone pairs (i < k) within ``keep2`` plus twice that step
-    (of every pair by the dense (n, n) separations ``sep``, else, ``sep`` 0 × 0, of ``di``,
-    ``dk``); the reach; and whether there is any candidate."""
+    capped: bool, cand: np.ndarray, ii: IntArray, kk: IntArray,
+) -> tuple[float, int, bool]:  # fmt: skip
+    """:func:`collision_guard`'s candidates: writes ``cand``, the (drone, obstacle) pairs
+    whose ρ / slant (a lower bound of the true clearance) is within the reach, ``keep`` plus
+    the tick's longest step (a follower catching up steps more than ``step``), or, not
+    ``capped``, infinite (above a top), and into the first ``close`` of ``ii``, ``kk`` the
+    drone pairs (i < k) within ``keep2`` plus twice that step (of every pair by the dense
+    (n, n) separations ``sep``, else, ``sep`` 0 × 0, of ``di``, ``dk``: as many as there are
+    pairs). Returns the reach, ``close`` and whether there is any candidate."""
     longest = step
     for i in range(len(step_length)):
         longest = max(longest, step_length[i])
     reach = keep + longest
-    cand = np.zeros(len(rho), dtype=np.bool_)
     found = False
     for p in range(len(rho)):
         cand[p] = rho[p] < reach * slant[pj[p]] or (not capped and math.isinf(rho[p]))
         found = found or cand[p]
     limit = keep2 + 2.0 * longest
-    near = []
+    close = 0
     if len(sep):
         for i in range(len(sep)):
             for k in range(i + 1, len(sep)):
                 if sep[i, k] < limit:
-                    near.append((i, k))
+                    ii[close], kk[close] = i, k
+                    close += 1
     else:
         for q in range(len(di)):
             i, k = di[q], dk[q]
@@ -228,9 +234,6 @@ def _candidates(
             d1 = X[i, 1] - X[k, 1]
             d2 = X[i, 2] - X[k, 2]
             if d0 * d0 + d1 * d1 + d2 * d2 < limit * limit:
-                near.append((i, k))
-    ii = np.empty(len(near), dtype=np.intp)
-    kk = np.empty(len(near), dtype=np.intp)
-    for q in range(len(near)):
-        ii[q], kk[q] = near[q]
-    return cand, ii, kk, reach, found or len(near) > 0
+                ii[close], kk[close] = i, k
+                close += 1
+    return reach, close, found or close > 0

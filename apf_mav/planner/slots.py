@@ -83,19 +83,19 @@ def floor_scales(
 
 
 @kernel(
-    "float64[:, ::1](float64[:, ::1], float64[:, ::1], intp[::1], float64[::1], float64)"
+    "void(float64[:, ::1], float64[:, ::1], intp[::1], float64[::1], float64, float64[:, ::1])"
 )
 def look_ahead(
     positions: FloatArray, previous: FloatArray, lead: IntArray, widest: FloatArray,
-    least: float,
-) -> FloatArray:  # fmt: skip
-    """(2F, 3) ``narrow_together``'s two points per follower q, whose ways are sampled: its
+    least: float, out: FloatArray,
+) -> None:  # fmt: skip
+    """Writes into ``out`` (2F, 3) ``narrow_together``'s two points per follower q, whose
+    ways are sampled: its
     leader ``lead[q]`` now (rows 0 … F − 1) and ``widest[q]`` (its formation's widest
     horizontal offset) ahead of it along its last step (rows F …), from ``previous`` (nan
     before its first) to ``positions``; at the leader itself where it moved less than
     ``least`` (at rest, a position's jitter is no heading)."""
     f = len(lead)
-    out = np.empty((2 * f, 3))
     for q in range(f):
         i = lead[q]
         d0, d1, d2 = 0.0, 0.0, 0.0
@@ -109,7 +109,6 @@ def look_ahead(
         out[f + q, 0] = positions[i, 0] + d0 * reach
         out[f + q, 1] = positions[i, 1] + d1 * reach
         out[f + q, 2] = positions[i, 2] + d2 * reach
-    return out
 
 
 @kernel(
@@ -216,19 +215,22 @@ def together(
     ahead)."""
     comfort = SLOT_MARGIN_RHO0 * rho_0
     fi, fj = _way_pairs(ways, twice, comfort, obstacles, index, groups, slant_max)
-    return _together(
+    out, scales = np.empty_like(offsets), np.empty(len(offsets))
+    _together(
         ways, twice, fi, fj, obstacles.center, obstacles.rim, obstacles.slope,
         obstacles.height, obstacles.slant, comfort, relieved, _SCALES, SLOT_SPACING, SLOT_PAD,
-        positions, goals, offsets, follower, lead, previous, floor, widest, span, step,
+        positions, goals, offsets, follower, lead, previous, floor, widest, span, step, out,
+        scales,
     )  # fmt: skip
+    return out, scales
 
 
 @kernel(
-    "Tuple((float64[:, ::1], float64[::1]))(float64[:, ::1], float64[:, ::1], intp[::1],"
-    " intp[::1], float64[:, ::1], float64[::1], float64[::1], float64[::1], float64[::1],"
-    " float64, boolean[::1], float64[::1], float64, float64, float64[:, ::1], float64[:, ::1],"
-    " float64[:, ::1], intp[::1], intp[::1], float64[::1], float64[::1], float64[::1],"
-    " float64[::1], float64)"
+    "void(float64[:, ::1], float64[:, ::1], intp[::1], intp[::1], float64[:, ::1],"
+    " float64[::1], float64[::1], float64[::1], float64[::1], float64, boolean[::1],"
+    " float64[::1], float64, float64, float64[:, ::1], float64[:, ::1], float64[:, ::1],"
+    " intp[::1], intp[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64,"
+    " float64[:, ::1], float64[::1])"
 )
 def _together(
     ways: FloatArray, twice: FloatArray, fi: IntArray, fj: IntArray, center: FloatArray,
@@ -236,13 +238,15 @@ def _together(
     relieved: np.ndarray, scales: FloatArray, spacing: float, pad: float,
     positions: FloatArray, goals: FloatArray, offsets: FloatArray, follower: IntArray,
     lead: IntArray, previous: FloatArray, floor: FloatArray, widest: FloatArray,
-    span: FloatArray, step: float,
-) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    span: FloatArray, step: float, out: FloatArray, shares: FloatArray,
+) -> None:  # fmt: skip
+    """:func:`together`'s kernel: :func:`shared_scales`' offsets and shares, written into
+    ``out`` and ``shares``."""
     clear = geometry.clear_shares(
         ways, twice, fi, fj, center, rim, slope, height, slant, comfort, relieved, scales,
         spacing, pad,
     )  # fmt: skip
-    return shared_scales(
+    out[:], shares[:] = shared_scales(
         positions, goals, offsets, follower, lead, clear, previous, floor, widest, span, step
     )
 

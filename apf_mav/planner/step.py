@@ -33,6 +33,7 @@ CATCH_UP_SPAN = 2.0
 
 
 _NO_PAIRS = np.zeros(0, dtype=np.intp)
+_NO_SEPARATIONS = np.zeros((0, 0))
 
 
 class PlanningProblem(Protocol):
@@ -260,7 +261,7 @@ class Planner:
             follower = np.zeros(n, dtype=bool)
             tol = np.full(n, cfg.goal_tolerance)
         else:
-            T = X  # not read: the kernel makes the targets from the offsets
+            T = np.empty((n, 3))  # _fields makes the targets from the offsets
             follower = self.is_follower
             tol = self.tolerance
             if sw.narrow_slots:
@@ -274,38 +275,43 @@ class Planner:
         # inter-drone repulsion (every pair of a small fleet, else the pruned pairs) --------
         obs = self.obstacles
         pi, pj = self.index.pairs(X, self._pair_reach, self.drone_group)
-        pi, pj = as_kernel_array(pi, np.intp), as_kernel_array(pj, np.intp)
         di = dk = _NO_PAIRS
         if not self._dense_drones:
             di, dk = geometry.drone_pairs(X, self._drone_reach, self.drone_group)
         floor = self._reach_floor if sw.follower_reach_floor and not explicit else self._no_floor
-        T, rho_g, f_att, rho, f_pair0, active, f_obs_plain, n_active, f_rep, dist, u_all, near = (
-            _fields(
-                X, T, explicit, self.goals, offsets, self.leader_of,
-                obs.center, obs.rim, obs.slope, obs.height,
-                pi, pj, di, dk, floor,
-                cfg.k_att, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, sw.improved_repulsion,
-                sw.cap_repulsion, cfg.reach_cap if sw.bounded_reach else -1.0, cfg.k_rep,
-                cfg.rho_rep0, self._dense_drones,
-            )
+        # The kernels write into arrays given them (see apf_mav.core.jit).
+        pairs = len(pi)
+        rho_g, u_all, n_active = np.empty(n), np.empty(n), np.empty(n)
+        f_att, f_obs_plain, f_rep = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        rho, active, f_pair0 = np.empty(pairs), np.empty(pairs, np.bool_), np.empty((pairs, 3))
+        dist = np.empty((n, n)) if self._dense_drones else _NO_SEPARATIONS
+        near = _fields(
+            X, explicit, self.goals, offsets, self.leader_of,
+            obs.center, obs.rim, obs.slope, obs.height,
+            pi, pj, di, dk, floor,
+            cfg.k_att, cfg.k_obs, cfg.rho_0, cfg.reach_exponent, sw.improved_repulsion,
+            sw.cap_repulsion, cfg.reach_cap if sw.bounded_reach else -1.0, cfg.k_rep,
+            cfg.rho_rep0, self._dense_drones,
+            T, rho_g, f_att, rho, f_pair0, active, f_obs_plain, n_active, f_rep, dist, u_all,
         )  # fmt: skip
         sep = dist if self._dense_drones else None
-        # With no obstacle within rho_0 of any drone (and no escape under way) the step is
-        # attraction and inter-drone repulsion only: no detector, escape or line of sight.
-        # An escape under way is always carried on (and ended) here, even with no pair left.
-        has_pairs = near or bool((state.escape != minima.NONE).any())
 
         # --- memory: distance flown on fresh samples --------------------------------------
         new = state.successor()
         new.step = state.step + 1
         progress = sw.progress_detector
-        new.travelled, flown, escaping, due, any_due = _flown(
+        new.travelled, flown, due = np.empty(n), np.empty(n), np.empty(n, np.bool_)
+        escaping, any_due = _flown(
             X, state.positions, fresh, state.travelled, state.escape, state.escape_flown,
-            state.crumbs.due, state.step == 0, progress,
+            state.crumbs.due, state.step == 0, progress, new.travelled, flown, due,
         )  # fmt: skip
         if escaping:
             new.escape_flown = flown
             new._owned.add("escape_flown")
+        # With no obstacle within rho_0 of any drone (and no escape under way) the step is
+        # attraction and inter-drone repulsion only: no detector, escape or line of sight.
+        # An escape under way is always carried on (and ended) here, even with no pair left.
+        has_pairs = near or escaping
         dropped = None
         if progress and any_due:
             new.own("crumbs")
@@ -341,10 +347,11 @@ class Planner:
         # follower, its leader has arrived: its slot moves with the leader and may skim an
         # obstacle the leader passes), its line of sight is worth a look.
         look = sw.goal_line_of_sight and has_pairs
-        f_all, near_target, sighted = _total(
+        f_all, near_target = np.empty((n, 3)), np.empty(n, np.bool_)
+        sighted = _total(
             f_att, f_obs, f_rep, f_obs_plain, new.escape, new.escape_sign, rho, pi, active,
             0.5 * cfg.rho_0, rho_g, n_active, follower, self.leader_of, cfg.goal_tolerance,
-            self._los_range if look else -1.0,
+            self._los_range if look else -1.0, f_all, near_target,
         )  # fmt: skip
         if sighted:
             clear = guards.line_of_sight(
@@ -365,10 +372,12 @@ class Planner:
         # Out of its slot, in the open (follower_catch_up) and past one obstacle
         # (catch_up_past_obstacles), a follower steps up to CATCH_UP_MAX × d, as in flight
         # it flies up to max_speed (2 × cruise_speed by default) to catch up.
-        direction, step_length = _directions(
+        direction, step_length = np.empty((n, 3)), np.empty(n)
+        _directions(
             f_all, f_att, rho_g, n_active, follower, new.escape, cfg.step,
             cfg.slot_tolerance,
             sw.follower_catch_up and not explicit, sw.catch_up_past_obstacles,
+            direction, step_length,
         )  # fmt: skip
         if sw.collision_guard:
             direction = guards.collision_guard(
@@ -428,10 +437,11 @@ class Planner:
             return self.offsets.copy(), np.ones(self.n)
         if self.switches.narrow_together:
             # The ways from the leader now and one formation length ahead, in one call.
+            ways = np.empty((2 * len(idx), 3))
+            slots.look_ahead(X, as_kernel_array(state.positions), lead, self._widest_of,
+                             0.5 * cfg.step, ways)  # fmt: skip
             return slots.together(
-                slots.look_ahead(X, as_kernel_array(state.positions), lead, self._widest_of,
-                                 0.5 * cfg.step),
-                self._offsets_twice, X, self.goals, self.offsets, idx, lead,
+                ways, self._offsets_twice, X, self.goals, self.offsets, idx, lead,
                 as_kernel_array(state.slot_scale),
                 self._slot_floor, self._widest_of, self._span_of, step=cfg.step,
                 rho_0=cfg.rho_0, obstacles=self.obstacles, index=self.index,
@@ -462,25 +472,24 @@ class Planner:
 
 
 @kernel(
-    "Tuple((float64[:, ::1], float64[::1]))(float64[:, ::1], float64[:, ::1], float64[::1],"
-    " float64[::1], boolean[::1], intp[::1], float64, float64, boolean, boolean)"
+    "void(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], boolean[::1],"
+    " intp[::1], float64, float64, boolean, boolean, float64[:, ::1], float64[::1])"
 )
 def _directions(
     force: FloatArray, f_att: FloatArray, rho_g: FloatArray, n_active: FloatArray,
     follower: NDArray[np.bool_], escape: NDArray[np.intp], step: float,
-    slot_tolerance: float, catch_up: bool, past_obstacles: bool,
-) -> tuple[FloatArray, FloatArray]:  # fmt: skip
-    """Each drone's unit direction (n, 3) along its force (0 where the force is shorter
-    than FORCE_EPS: it holds) and its step: d, less at the target, and for a follower out
-    of its slot up to CATCH_UP_MAX × d (``catch_up``) with no obstacle within ρ_0, or one
-    (``past_obstacles``) when not escaping (``escape``) and the move brings it nearer its
-    slot; between two or more (a gap, a trap) it keeps to d."""
-    n = len(force)
-    direction = np.zeros((n, 3))
-    length = np.empty(n)
-    for i in range(n):
+    slot_tolerance: float, catch_up: bool, past_obstacles: bool, direction: FloatArray,
+    length: FloatArray,
+) -> None:  # fmt: skip
+    """Writes each drone's unit ``direction`` (n, 3) along its force (0 where the force is
+    shorter than FORCE_EPS: it holds) and its step ``length``: d, less at the target, and
+    for a follower out of its slot up to CATCH_UP_MAX × d (``catch_up``) with no obstacle
+    within ρ_0, or one (``past_obstacles``) when not escaping (``escape``) and the move
+    brings it nearer its slot; between two or more (a gap, a trap) it keeps to d."""
+    for i in range(len(force)):
         f0, f1, f2 = force[i, 0], force[i, 1], force[i, 2]
         norm = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+        direction[i, 0] = direction[i, 1] = direction[i, 2] = 0.0
         if norm > FORCE_EPS:
             direction[i, 0], direction[i, 1], direction[i, 2] = f0 / norm, f1 / norm, f2 / norm
         length[i] = min(step, rho_g[i])
@@ -492,76 +501,83 @@ def _directions(
         if catch:
             behind = min(max(1.0 + (rho_g[i] - slot_tolerance) / CATCH_UP_SPAN, 1.0), CATCH_UP_MAX)
             length[i] = min(step * behind, rho_g[i])
-    return direction, length
 
 
 @kernel(
-    "Tuple((float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], float64[:, ::1],"
-    " boolean[::1], float64[:, ::1], float64[::1], float64[:, ::1], float64[:, ::1],"
-    " float64[::1], boolean))"
-    "(float64[:, ::1], float64[:, ::1], boolean, float64[:, ::1], float64[:, ::1], intp[::1],"
+    "boolean(float64[:, ::1], boolean, float64[:, ::1], float64[:, ::1], intp[::1],"
     " float64[:, ::1], float64[::1], float64[::1], float64[::1], intp[::1], intp[::1],"
     " intp[::1], intp[::1], float64[::1], float64, float64, float64, float64, boolean,"
-    " boolean, float64, float64, float64, boolean)"
+    " boolean, float64, float64, float64, boolean, float64[:, ::1], float64[::1],"
+    " float64[:, ::1], float64[::1], float64[:, ::1], boolean[::1], float64[:, ::1],"
+    " float64[::1], float64[:, ::1], float64[:, ::1], float64[::1])"
 )
 def _fields(
-    X: FloatArray, targets: FloatArray, explicit: bool, goals: FloatArray, offsets: FloatArray,
+    X: FloatArray, explicit: bool, goals: FloatArray, offsets: FloatArray,
     leader_of: NDArray[np.intp], center: FloatArray, rim: FloatArray, slope: FloatArray,
     height: FloatArray, pi: NDArray[np.intp], pj: NDArray[np.intp], di: NDArray[np.intp],
     dk: NDArray[np.intp], floor: FloatArray, k_att: float, k_obs: float, rho_0: float,
     reach_exponent: float, improved: bool, cap: bool, reach_cap: float, k_rep: float,
-    rho_rep0: float, dense_drones: bool,
-) -> tuple[
-    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.bool_], FloatArray,
-    FloatArray, FloatArray, FloatArray, FloatArray, bool,
-]:  # fmt: skip
-    """One step's fields in one call (no array handed back to Python on the way): the
-    targets (``targets`` where ``explicit``, else goals for leaders and leader + offset for
-    followers); ρ_g and F_att; ρ_obs, the per-pair force and activity of the (drone
-    ``pi``, obstacle ``pj``) pairs and per drone their summed force and active count
+    rho_rep0: float, dense_drones: bool, T: FloatArray, rho_g: FloatArray, f_att: FloatArray,
+    rho: FloatArray, force: FloatArray, active: NDArray[np.bool_], f_obs: FloatArray,
+    count: FloatArray, f_rep: FloatArray, dist: FloatArray, u_all: FloatArray,
+) -> bool:  # fmt: skip
+    """One step's fields in one call, written into the arrays given: the targets ``T``
+    (read where ``explicit``, else written: goals for leaders and leader + offset for
+    followers); ρ_g and F_att; ρ_obs, the per-pair force and activity of the (drone ``pi``,
+    obstacle ``pj``) pairs and per drone their summed force and active ``count``
     (:func:`~apf_mav.core.fields.obstacle_repulsion`, ``floor`` its reach floor, 0 binds
     nowhere; ``reach_cap`` < 0: none); F_rep over every drone pair (``dense_drones``,
-    returning their distances, inf on the diagonal) or over ``di``, ``dk`` (returning a
-    0 × 0 array); U_all; and whether any pair is within ρ_0."""
-    T = targets if explicit else formation._targets(X, goals, offsets, leader_of)
-    rho_g, grad_g, u_att, f_att = fields._goal_fields(X, T, k_att)
-    rho, grad = geometry._paper_pairs(X, center, rim, slope, height, pi, pj, cap)
-    _, force, active, u_obs, f_obs, count = fields._repulsion(
-        rho, grad, pi, rho_g, grad_g, floor, k_obs, rho_0, reach_exponent, improved, reach_cap
-    )
+    with their distances ``dist`` (n, n), inf on the diagonal; else 0 × 0) or over ``di``,
+    ``dk``; U_all. Returns whether any pair is within ρ_0."""
+    if not explicit:
+        T[:] = formation._targets(X, goals, offsets, leader_of)
+    goal_distance, grad_g, u_att, attraction = fields._goal_fields(X, T, k_att)
+    rho_g[:] = goal_distance
+    f_att[:] = attraction
+    rho_obs, grad = geometry._paper_pairs(X, center, rim, slope, height, pi, pj, cap)
+    rho[:] = rho_obs
+    _, pair_force, within, u_obs, summed, within_count = fields._repulsion(
+        rho_obs, grad, pi, goal_distance, grad_g, floor, k_obs, rho_0, reach_exponent,
+        improved, reach_cap,
+    )  # fmt: skip
+    force[:] = pair_force
+    active[:] = within
+    f_obs[:] = summed
+    count[:] = within_count
     if dense_drones:
-        u_rep, f_rep, dist = fields._drone_repulsion_dense(X, k_rep, rho_rep0)
+        u_rep, repulsion, separation = fields._drone_repulsion_dense(X, k_rep, rho_rep0)
+        dist[:] = separation
     else:
-        u_rep, f_rep = fields._drone_repulsion_pairs(X, di, dk, k_rep, rho_rep0)
-        dist = np.empty((0, 0))
-    u_all = u_att + u_obs + u_rep
-    near = bool(active.any())
-    return T, rho_g, f_att, rho, force, active, f_obs, count, f_rep, dist, u_all, near
+        u_rep, repulsion = fields._drone_repulsion_pairs(X, di, dk, k_rep, rho_rep0)
+    f_rep[:] = repulsion
+    for i in range(len(u_all)):
+        u_all[i] = u_att[i] + u_obs[i] + u_rep[i]
+    return bool(within.any())
 
 
 @kernel(
-    "Tuple((float64[:, ::1], boolean[::1], boolean))(float64[:, ::1], float64[:, ::1],"
-    " float64[:, ::1], float64[:, ::1], intp[::1], float64[::1], float64[::1], intp[::1],"
-    " boolean[::1], float64, float64[::1], float64[::1], boolean[::1], intp[::1], float64,"
-    " float64)"
+    "boolean(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], intp[::1],"
+    " float64[::1], float64[::1], intp[::1], boolean[::1], float64, float64[::1],"
+    " float64[::1], boolean[::1], intp[::1], float64, float64, float64[:, ::1],"
+    " boolean[::1])"
 )
 def _total(
     f_att: FloatArray, f_obs: FloatArray, f_rep: FloatArray, f_plain: FloatArray,
     escape: NDArray[np.intp], sign: FloatArray, rho: FloatArray, pi: NDArray[np.intp],
     active: NDArray[np.bool_], keep: float, rho_g: FloatArray, n_active: FloatArray,
     follower: NDArray[np.bool_], leader_of: NDArray[np.intp], goal_tolerance: float,
-    los_range: float,
-) -> tuple[FloatArray, NDArray[np.bool_], bool]:  # fmt: skip
-    """F_all = F_att + F_obs + F_rep (F_obs after the pair escapes), but for a climbing
-    drone (its plain obstacle force ``f_plain`` sideways, up by |F_att| + that) and one
-    following a boundary (:func:`~apf_mav.core.minima.tangent_at` held ``keep`` off its
-    nearest active obstacle, × |F_att| horizontally, F_att's vertical part kept); then the
+    los_range: float, f_all: FloatArray, near: NDArray[np.bool_],
+) -> bool:  # fmt: skip
+    """Writes ``f_all``: F_all = F_att + F_obs + F_rep (F_obs after the pair escapes), but
+    for a climbing drone (its plain obstacle force ``f_plain`` sideways, up by |F_att| +
+    that) and one following a boundary (:func:`~apf_mav.core.minima.tangent_at` held
+    ``keep`` off its nearest active obstacle, × |F_att| horizontally, F_att's vertical part
+    kept); then the
     drones whose line of sight to their target is worth a look
     (:func:`~apf_mav.planner.guards.line_of_sight`): within ``los_range`` (< 0: none) of
     it, with an obstacle within ρ_0, held back by the obstacles (F_obs · F_att < 0) and, a
-    follower, with its leader arrived; and whether there is one."""
+    follower, with its leader arrived, into ``near``. Returns whether there is one."""
     n = len(f_att)
-    f_all = np.empty((n, 3))
     gap = np.full(n, np.inf)
     for p in range(len(pi)):
         if active[p]:
@@ -582,38 +598,38 @@ def _total(
             f_all[i, 0] = mag * t0 + f_rep[i, 0]
             f_all[i, 1] = mag * t1 + f_rep[i, 1]
             f_all[i, 2] = f_rep[i, 2] + f_att[i, 2]
-    near = np.zeros(n, dtype=np.bool_)
+    near[:] = False
     sighted = False
     if los_range < 0.0:
-        return f_all, near, False
+        return False
     for i in range(n):
         push = f_obs[i, 0] * f_att[i, 0] + f_obs[i, 1] * f_att[i, 1] + f_obs[i, 2] * f_att[i, 2]
         held = push < 0 and (not follower[i] or rho_g[leader_of[i]] <= goal_tolerance)
         near[i] = held and rho_g[i] <= los_range and n_active[i] > 0
         sighted = sighted or near[i]
-    return f_all, near, sighted
+    return sighted
 
 
 @kernel(
-    "Tuple((float64[::1], float64[::1], boolean, boolean[::1], boolean))(float64[:, ::1],"
-    " float64[:, ::1], boolean[::1], float64[::1], intp[::1], float64[::1], float64[::1],"
-    " boolean, boolean)"
+    "UniTuple(boolean, 2)(float64[:, ::1], float64[:, ::1], boolean[::1], float64[::1],"
+    " intp[::1], float64[::1], float64[::1], boolean, boolean, float64[::1], float64[::1],"
+    " boolean[::1])"
 )
 def _flown(
     X: FloatArray, previous: FloatArray, fresh: NDArray[np.bool_], travelled: FloatArray,
     escape: NDArray[np.intp], escape_flown: FloatArray, crumb_due: FloatArray, first: bool,
-    progress: bool,
-) -> tuple[FloatArray, FloatArray, bool, NDArray[np.bool_], bool]:  # fmt: skip
-    """The memory's distances: each drone's metres flown and metres flown in its escape,
-    with this step's move (a fresh sample's distance from the last one; nothing on the
-    ``first`` step or for a drone not seen yet, whose ``previous`` is nan); whether any
-    drone escapes; and (``progress``) the fresh drones due a breadcrumb, and whether any."""
-    n = len(X)
-    out = travelled.copy()
-    flown = escape_flown.copy()
-    due = np.zeros(n, dtype=np.bool_)
+    progress: bool, out: FloatArray, flown: FloatArray, due: NDArray[np.bool_],
+) -> tuple[bool, bool]:  # fmt: skip
+    """The memory's distances, written into ``out`` and ``flown``: each drone's metres
+    flown (``travelled``) and metres flown in its escape (``escape_flown``), with this
+    step's move (a fresh sample's distance from the last one; nothing on the ``first`` step
+    or for a drone not seen yet, whose ``previous`` is nan); and (``progress``) the fresh
+    drones ``due`` a breadcrumb. Returns whether any drone escapes and whether any is due."""
+    out[:] = travelled
+    flown[:] = escape_flown
+    due[:] = False
     escaping = any_due = False
-    for i in range(n):
+    for i in range(len(X)):
         moved = 0.0
         if not first and fresh[i] and not np.isnan(previous[i, 0]):
             d0 = X[i, 0] - previous[i, 0]
@@ -627,4 +643,4 @@ def _flown(
         if progress and fresh[i] and out[i] >= crumb_due[i]:
             due[i] = True
             any_due = True
-    return out, flown, escaping, due, any_due
+    return escaping, any_due
