@@ -300,6 +300,44 @@ def _paper_pairs(
 
 
 @kernel(
+    "UniTuple(intp, 2)(float64, float64, float64, float64, float64, float64, float64, float64,"
+    " float64, float64, float64, float64, float64, float64)"
+)
+def _sample_run(
+    lx: float, ly: float, zlow: float, cx: float, cy: float, length: float, spacing: float,
+    ox: float, oy: float, rim: float, slope: float, height: float, slant: float,
+    reach: float,
+) -> tuple[int, int]:  # fmt: skip
+    """:func:`clear_shares`' samples k0 … k1 of the way from (``lx``, ``ly``) along (``cx``,
+    ``cy``) (3-D ``length``, samples ``spacing`` apart, lowest at ``zlow``) inside the
+    circle about the axis (``ox``, ``oy``) of the obstacle's widest radius along it plus
+    ``reach`` × its ``slant``, one more at each end; k0 > k1: none."""
+    widest = rim + slope * min(zlow - height, 0.0)
+    r = widest + reach * slant
+    dx, dy = lx - ox, ly - oy
+    e = dx * dx + dy * dy - r * r
+    a = cx * cx + cy * cy
+    if a < 1e-18:  # a straight-up way: every sample at the leader's xy
+        if e >= 0.0:
+            return 1, 0
+        t1, t2 = 0.0, 1.0
+    else:
+        b = dx * cx + dy * cy
+        disc = b * b - a * e
+        if disc <= 0.0:
+            return 1, 0
+        root = math.sqrt(disc)
+        t1, t2 = (-b - root) / a, (-b + root) / a
+        if t2 < 0.0 or t1 > 1.0:
+            return 1, 0
+    span = length / spacing
+    last = math.ceil(span)
+    k0 = min(max(math.floor(min(max(t1, 0.0), 1.0) * span) - 1, 0), last)
+    k1 = min(max(math.ceil(min(max(t2, 0.0), 1.0) * span) + 1, 0), last)
+    return k0, k1
+
+
+@kernel(
     "float64[::1](float64[:, ::1], float64[:, ::1], intp[::1], intp[::1], float64[:, ::1],"
     " float64[::1], float64[::1], float64[::1], float64[::1], float64, boolean[::1],"
     " float64[::1], float64, float64)"
@@ -323,53 +361,64 @@ def clear_shares(
     out of (the obstacle's widest radius along the way plus ``comfort`` and ``pad``, × its
     slant), one more at each end, is evaluated."""
     f, k = len(leaders), len(scales)
-    lowest = np.full((f, k), np.inf)
-    need = np.full((f, k), comfort)
+    # Each way's pairs (counting sort by way): its shares are tried widest first, and the
+    # first clear one ends the way's search.
+    start = np.zeros(f + 1, dtype=np.intp)
     for p in range(len(fi)):
-        w, j = fi[p], fj[p]
+        start[fi[p] + 1] += 1
+    for w in range(f):
+        start[w + 1] += start[w]
+    order = np.empty(len(fi), dtype=np.intp)
+    fill = start[:-1].copy()
+    for p in range(len(fi)):
+        order[fill[fi[p]]] = p
+        fill[fi[p]] += 1
+    out = np.full(f, scales[k - 1])
+    for w in range(f):
         lx, ly, lz = leaders[w, 0], leaders[w, 1], leaders[w, 2]
         if math.isnan(lx + ly + lz):  # a leader not seen yet: no way to sample
+            out[w] = scales[0]
             continue
         zlow = lz + min(offsets[w, 2], 0.0)
-        widest = rim[j] + slope[j] * min(zlow - height[j], 0.0)
-        r = widest + (comfort + pad) * slant[j]
-        dx, dy = lx - center[j, 0], ly - center[j, 1]
-        e = dx * dx + dy * dy - r * r
         for s in range(k):
             cx, cy, cz = offsets[w, 0] * scales[s], offsets[w, 1] * scales[s], offsets[w, 2]
             length = max(math.sqrt(cx * cx + cy * cy + cz * cz), 1e-12)
-            a = cx * cx + cy * cy
-            if a < 1e-18:  # a straight-up way: every sample at the leader's xy
-                if e >= 0.0:
-                    continue
-                t1, t2 = 0.0, 1.0
-            else:
-                b = dx * cx + dy * cy
-                disc = b * b - a * e
-                if disc <= 0.0:
-                    continue
-                root = math.sqrt(disc)
-                t1, t2 = (-b - root) / a, (-b + root) / a
-                if t2 < 0.0 or t1 > 1.0:
-                    continue
-            span = length / spacing
-            last = math.ceil(span)
-            k0 = min(max(math.floor(min(max(t1, 0.0), 1.0) * span) - 1, 0), last)
-            k1 = min(max(math.ceil(min(max(t2, 0.0), 1.0) * span) + 1, 0), last)
-            for q in range(k0, k1 + 1):
-                t = min(q * spacing / length, 1.0)
-                rho = paper_distance_at(
-                    lx + t * cx, ly + t * cy, lz + t * cz, center[j, 0], center[j, 1],
-                    rim[j], slope[j], height[j], True,
-                )[0]  # fmt: skip
-                bound = rho / slant[j]
-                lowest[w, s] = min(lowest[w, s], bound)
-                if q == 0 and relieved[w]:  # the leader's own clearance, if less
-                    need[w, s] = min(need[w, s], bound)
-    out = np.full(f, scales[k - 1])
-    for w in range(f):
-        for s in range(k):
-            if lowest[w, s] >= need[w, s] - 1e-9:
+            # The margin to keep: ``comfort``, or the leader's own clearance where that is
+            # less (``relieved``, the pairs whose run starts at the leader), found first so
+            # that the share fails at its first sample under it.
+            need = comfort
+            if relieved[w]:
+                for q in range(start[w], start[w + 1]):
+                    j = fj[order[q]]
+                    k0, _ = _sample_run(
+                        lx, ly, zlow, cx, cy, length, spacing, center[j, 0], center[j, 1],
+                        rim[j], slope[j], height[j], slant[j], comfort + pad,
+                    )  # fmt: skip
+                    if k0 == 0:
+                        rho = paper_distance_at(
+                            lx, ly, lz, center[j, 0], center[j, 1], rim[j], slope[j],
+                            height[j], True,
+                        )[0]  # fmt: skip
+                        need = min(need, rho / slant[j])
+            clear = True
+            for q in range(start[w], start[w + 1]):
+                j = fj[order[q]]
+                k0, k1 = _sample_run(
+                    lx, ly, zlow, cx, cy, length, spacing, center[j, 0], center[j, 1], rim[j],
+                    slope[j], height[j], slant[j], comfort + pad,
+                )  # fmt: skip
+                for u in range(k0, k1 + 1):
+                    t = min(u * spacing / length, 1.0)
+                    rho = paper_distance_at(
+                        lx + t * cx, ly + t * cy, lz + t * cz, center[j, 0], center[j, 1],
+                        rim[j], slope[j], height[j], True,
+                    )[0]  # fmt: skip
+                    if rho / slant[j] < need - 1e-9:
+                        clear = False
+                        break
+                if not clear:
+                    break
+            if clear:
                 out[w] = scales[s]
                 break
     return out
