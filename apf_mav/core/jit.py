@@ -11,7 +11,9 @@ A kernel the planner's step calls from Python writes its arrays into arrays it i
 and returns scalars only: numba makes a new Python object of every array a kernel returns,
 ~0.7 µs each here, against ~0.1 µs to allocate one with numpy and pass it in, and at
 6 drones × 6 obstacles a step's maths costs less than a few of those. Kernels called from
-kernels return arrays freely.
+kernels return arrays freely. A kernel copies an array into another with :func:`put_rows`,
+:func:`put_values` or :func:`put_flags` and fills one with ``fill``, not with a slice
+assignment (``out[:] = a``), which numba takes 0.7–5 s to compile, against ~0.15 s.
 
 The kernels keep the GIL (no ``nogil``): the control loop's thread gives it up only where it
 waits, not to MAVSDK's callback threads in the middle of a tick.
@@ -37,7 +39,15 @@ import numba
 import numpy as np
 from numba.core import caching, typeinfer
 
-__all__ = ["KERNEL_MODULES", "as_kernel_array", "kernel", "kernel_sources_stamp"]
+__all__ = [
+    "KERNEL_MODULES",
+    "as_kernel_array",
+    "kernel",
+    "kernel_sources_stamp",
+    "put_flags",
+    "put_rows",
+    "put_values",
+]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -47,6 +57,7 @@ KERNEL_MODULES = (
     "apf_mav.core.fields",
     "apf_mav.core.formation",
     "apf_mav.core.geometry",
+    "apf_mav.core.jit",
     "apf_mav.core.minima",
     "apf_mav.core.projection",
     "apf_mav.planner.escapes",
@@ -134,3 +145,25 @@ def as_kernel_array(a: Any, dtype: type = np.float64) -> np.ndarray:
     (``a`` itself where it already is one; a copy of a read-only view, e.g. a broadcast)."""
     out: np.ndarray = np.ascontiguousarray(a, dtype=dtype)
     return out if out.flags.writeable else out.copy()
+
+
+@kernel("void(float64[:, ::1], float64[:, ::1])")
+def put_rows(out: np.ndarray, a: np.ndarray) -> None:
+    """``out[:] = a`` for two (n, k) arrays of one shape, element by element."""
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            out[i, j] = a[i, j]
+
+
+@kernel("void(float64[::1], float64[::1])")
+def put_values(out: np.ndarray, a: np.ndarray) -> None:
+    """``out[:] = a`` for two (n,) arrays of one length."""
+    for i in range(len(out)):
+        out[i] = a[i]
+
+
+@kernel("void(boolean[::1], boolean[::1])")
+def put_flags(out: np.ndarray, a: np.ndarray) -> None:
+    """``out[:] = a`` for two (n,) boolean arrays of one length."""
+    for i in range(len(out)):
+        out[i] = a[i]

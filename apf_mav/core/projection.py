@@ -90,7 +90,7 @@ def _sweeps(
     k = out.shape[1]
     live = np.zeros(out.shape[0], dtype=np.bool_)
     for _ in range(passes):
-        live[:] = False
+        live.fill(False)
         violated = False
         for r in range(len(rows)):
             if _dot(out, rows[r], others[r], normals, r, k) < least[r] - tolerance:

@@ -257,7 +257,7 @@ def _triggered(
     free = np.zeros(n, dtype=np.bool_)
     for i in range(n):
         free[i] = away[i] and fresh[i] and escape[i] == minima.NONE
-    trig[:] = False
+    trig.fill(False)
     if not free.any():
         return False
     stuck = np.zeros(n, dtype=np.bool_)
@@ -301,8 +301,8 @@ def _ended(
     each. ``span``: the escape distances after which a follower's tangent escape may end on
     a clear way alone."""
     n = len(escape)
-    done[:] = False
-    gave_up[:] = False
+    done.fill(False)
+    gave_up.fill(False)
     any_done = any_gave_up = False
     for i in range(n):
         kind = escape[i]
@@ -352,7 +352,7 @@ def _pair_escapes(
         changed = changed or escape[i] == minima.TYPE1 or escape[i] == minima.TYPE2
     if not changed:
         return False
-    f_obs[:] = 0.0
+    f_obs.fill(0.0)
     weighted = np.zeros(len(pi), dtype=np.bool_)
     for p in range(len(pi)):
         weighted[p] = active[p] and escape[pi[p]] == minima.TYPE2

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from apf_mav.core import geometry
+from apf_mav.core import geometry, jit
 from apf_mav.core.geometry import FloatArray, IntArray, Obstacles, PairIndex
 from apf_mav.core.jit import as_kernel_array, kernel
 
@@ -246,9 +246,11 @@ def _together(
         ways, twice, fi, fj, center, rim, slope, height, slant, comfort, relieved, scales,
         spacing, pad,
     )  # fmt: skip
-    out[:], shares[:] = shared_scales(
+    moved, share = shared_scales(
         positions, goals, offsets, follower, lead, clear, previous, floor, widest, span, step
     )
+    jit.put_rows(out, moved)
+    jit.put_values(shares, share)
 
 
 def _way_pairs(

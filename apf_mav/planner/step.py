@@ -15,7 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from apf_mav.core import fields, formation, geometry, minima
+from apf_mav.core import fields, formation, geometry, jit, minima
 from apf_mav.core.geometry import FloatArray, ObstacleLike, Obstacles, PairIndex
 from apf_mav.core.jit import as_kernel_array, kernel
 from apf_mav.planner import escapes, guards, slots
@@ -530,26 +530,26 @@ def _fields(
     with their distances ``dist`` (n, n), inf on the diagonal; else 0 × 0) or over ``di``,
     ``dk``; U_all. Returns whether any pair is within ρ_0."""
     if not explicit:
-        T[:] = formation._targets(X, goals, offsets, leader_of)
+        jit.put_rows(T, formation._targets(X, goals, offsets, leader_of))
     goal_distance, grad_g, u_att, attraction = fields._goal_fields(X, T, k_att)
-    rho_g[:] = goal_distance
-    f_att[:] = attraction
+    jit.put_values(rho_g, goal_distance)
+    jit.put_rows(f_att, attraction)
     rho_obs, grad = geometry._paper_pairs(X, center, rim, slope, height, pi, pj, cap)
-    rho[:] = rho_obs
+    jit.put_values(rho, rho_obs)
     _, pair_force, within, u_obs, summed, within_count = fields._repulsion(
         rho_obs, grad, pi, goal_distance, grad_g, floor, k_obs, rho_0, reach_exponent,
         improved, reach_cap,
     )  # fmt: skip
-    force[:] = pair_force
-    active[:] = within
-    f_obs[:] = summed
-    count[:] = within_count
+    jit.put_rows(force, pair_force)
+    jit.put_flags(active, within)
+    jit.put_rows(f_obs, summed)
+    jit.put_values(count, within_count)
     if dense_drones:
         u_rep, repulsion, separation = fields._drone_repulsion_dense(X, k_rep, rho_rep0)
-        dist[:] = separation
+        jit.put_rows(dist, separation)
     else:
         u_rep, repulsion = fields._drone_repulsion_pairs(X, di, dk, k_rep, rho_rep0)
-    f_rep[:] = repulsion
+    jit.put_rows(f_rep, repulsion)
     for i in range(len(u_all)):
         u_all[i] = u_att[i] + u_obs[i] + u_rep[i]
     return bool(within.any())
@@ -598,7 +598,7 @@ def _total(
             f_all[i, 0] = mag * t0 + f_rep[i, 0]
             f_all[i, 1] = mag * t1 + f_rep[i, 1]
             f_all[i, 2] = f_rep[i, 2] + f_att[i, 2]
-    near[:] = False
+    near.fill(False)
     sighted = False
     if los_range < 0.0:
         return False
@@ -625,9 +625,9 @@ def _flown(
     step's move (a fresh sample's distance from the last one; nothing on the ``first`` step
     or for a drone not seen yet, whose ``previous`` is nan); and (``progress``) the fresh
     drones ``due`` a breadcrumb. Returns whether any drone escapes and whether any is due."""
-    out[:] = travelled
-    flown[:] = escape_flown
-    due[:] = False
+    jit.put_values(out, travelled)
+    jit.put_values(flown, escape_flown)
+    due.fill(False)
     escaping = any_due = False
     for i in range(len(X)):
         moved = 0.0
