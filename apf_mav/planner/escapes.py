@@ -48,10 +48,11 @@ def detect(
     events: list[Event],
     ceiling: FloatArray | None = None,
     walls: IntArray | None = None,
-) -> None:
+) -> bool:
     """Start an escape for every free drone the detectors call trapped (writes ``new``);
     ``ceiling`` (n,): how high a climb-over escape may take each drone (∞: no limit);
-    ``walls`` (m,): each obstacle's wall (:func:`apf_mav.core.geometry.walls`)."""
+    ``walls`` (m,): each obstacle's wall (:func:`apf_mav.core.geometry.walls`). Returns
+    whether it started one."""
     cfg, sw = config, switches
     follower, n_active = tick.follower, tick.n_active
     dropped = tick.dropped is not None
@@ -66,7 +67,8 @@ def detect(
         cfg.trap_ratio, sw.follower_slot_progress, sw.follower_still_slot, trig,
     )  # fmt: skip
     if not any_trig:
-        return
+        return False
+    started = False
     idx = np.flatnonzero(trig)
     new.own_escapes()
     new.crumbs.reset(trig)
@@ -103,6 +105,7 @@ def detect(
         new.escape_sign[i] = sign
         new.escape_goal_distance[i] = tick.goal_distance[i]
         new.escape_gave_up[i] = False
+        started = True
         events.append(Event(new.step, int(i), "trapped", f"{count} obstacle(s) within rho_0"))
         how = (
             f"to z = {new.escape_top[i]:.1f} m"
@@ -110,6 +113,7 @@ def detect(
             else f"obstacle {j} side {'+' if sign > 0 else '-'}"
         )
         events.append(Event(new.step, int(i), "escape_start", f"{minima.ESCAPE_NAMES[kind]} {how}"))
+    return started
 
 
 #: A climb-over escape ends this many ρ_0 above the tallest obstacle it climbs over.

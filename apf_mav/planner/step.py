@@ -336,9 +336,15 @@ class Planner:
                 follower=follower,
                 dropped=dropped,
             )
-            escapes.end_escapes(new, tick, f_obs_plain, cfg, sw, events)
-            escapes.detect(new, state, tick, cfg, sw, obs, events, self.ceiling, self._walls)
-            f_obs = escapes.apply_pair_escapes(new, tick, f_pair0, obs)
+            # With no escape under way none ends, and with none started either no pair's
+            # force is rotated or weighted.
+            if escaping:
+                escapes.end_escapes(new, tick, f_obs_plain, cfg, sw, events)
+            started = escapes.detect(
+                new, state, tick, cfg, sw, obs, events, self.ceiling, self._walls
+            )
+            if escaping or started:
+                f_obs = escapes.apply_pair_escapes(new, tick, f_pair0, obs)
         if f_obs is None:
             f_obs = f_obs_plain
         # Climbing: straight up, at least as fast as the obstacles push it sideways. Along a
