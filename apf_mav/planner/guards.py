@@ -124,7 +124,7 @@ def collision_guard(
     rho: FloatArray,
     pi: IntArray,
     pj: IntArray,
-    sep: FloatArray | None,
+    sep: FloatArray,
     di: IntArray,
     dk: IntArray,
     *,
@@ -141,14 +141,13 @@ def collision_guard(
     between two obstacles, a neighbour beside a wall) are met by
     :func:`~apf_mav.core.projection.project_halfspaces`.
 
-    ``sep`` is the dense (n, n) separation matrix, or ``None`` with the drone pairs
-    ``di``, ``dk`` of a pruned search; ``capped``: ρ is finite above the tops
+    ``sep`` is the dense (n, n) separation matrix, or 0 × 0 with the drone pairs ``di``,
+    ``dk`` of a pruned search; ``capped``: ρ is finite above the tops
     (``cap_repulsion``), else pairs above a top are checked directly.
     """
     cfg = config
     keep = cfg.vehicle_radius + CLEARANCE_MARGIN
     keep2 = 2.0 * cfg.vehicle_radius + CLEARANCE_MARGIN
-    sep = _NO_SEPARATIONS if sep is None else sep
     n = len(sep)
     cand = np.empty(len(rho), np.bool_)
     ii = np.empty(n * (n - 1) // 2 if n else len(di), np.intp)
@@ -189,9 +188,6 @@ def collision_guard(
     return project_halfspaces(
         direction, who, np.array(units), least, passes=GUARD_PASSES, tolerance=GUARD_TOLERANCE
     )
-
-
-_NO_SEPARATIONS = np.zeros((0, 0))
 
 
 @kernel(

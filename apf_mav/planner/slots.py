@@ -90,11 +90,10 @@ def look_ahead(
     least: float, out: FloatArray,
 ) -> None:  # fmt: skip
     """Writes into ``out`` (2F, 3) ``narrow_together``'s two points per follower q, whose
-    ways are sampled: its
-    leader ``lead[q]`` now (rows 0 … F − 1) and ``widest[q]`` (its formation's widest
-    horizontal offset) ahead of it along its last step (rows F …), from ``previous`` (nan
-    before its first) to ``positions``; at the leader itself where it moved less than
-    ``least`` (at rest, a position's jitter is no heading)."""
+    ways are sampled: its leader ``lead[q]`` now (rows 0 … F − 1) and ``widest[q]`` (its
+    formation's widest horizontal offset) ahead of it along its last step (rows F …), from
+    ``previous`` (nan before its first) to ``positions``; at the leader itself where it
+    moved less than ``least`` (at rest, a position's jitter is no heading)."""
     f = len(lead)
     for q in range(f):
         i = lead[q]

@@ -294,7 +294,6 @@ class Planner:
             cfg.rho_rep0, self._dense_drones,
             T, rho_g, f_att, rho, f_pair0, active, f_obs_plain, n_active, f_rep, dist, u_all,
         )  # fmt: skip
-        sep = dist if self._dense_drones else None
 
         # --- memory: distance flown on fresh samples --------------------------------------
         new = state.successor()
@@ -393,7 +392,7 @@ class Planner:
                 rho,
                 pi,
                 pj,
-                sep,
+                dist,
                 di,
                 dk,
                 config=cfg,
@@ -578,11 +577,10 @@ def _total(
     for a climbing drone (its plain obstacle force ``f_plain`` sideways, up by |F_att| +
     that) and one following a boundary (:func:`~apf_mav.core.minima.tangent_at` held
     ``keep`` off its nearest active obstacle, × |F_att| horizontally, F_att's vertical part
-    kept); then the
-    drones whose line of sight to their target is worth a look
-    (:func:`~apf_mav.planner.guards.line_of_sight`): within ``los_range`` (< 0: none) of
-    it, with an obstacle within ρ_0, held back by the obstacles (F_obs · F_att < 0) and, a
-    follower, with its leader arrived, into ``near``. Returns whether there is one."""
+    kept); then into ``near`` the drones whose line of sight to their target is worth a
+    look (:func:`~apf_mav.planner.guards.line_of_sight`): within ``los_range`` (< 0: none)
+    of it, with an obstacle within ρ_0, held back by the obstacles (F_obs · F_att < 0) and,
+    a follower, with its leader arrived. Returns whether there is one."""
     n = len(f_att)
     gap = np.full(n, np.inf)
     for p in range(len(pi)):
