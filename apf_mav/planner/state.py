@@ -32,9 +32,10 @@ BoolArray = NDArray[np.bool_]
 EventKind = Literal["trapped", "escape_start", "escape_end"]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class FleetState:
-    """What the planner sees at one tick.
+    """What the planner sees at one tick. Treat as immutable (not frozen: a frozen
+    dataclass takes ~1 µs more to make, a tenth of a small fleet's step).
 
     Attributes
     ----------
@@ -114,10 +115,27 @@ class PlannerState:
         )
 
     def successor(self) -> PlannerState:
-        """A new state sharing this one's arrays; call :meth:`own` before writing one."""
+        """A new state sharing this one's arrays; call :meth:`own` before writing one.
+
+        Written out field by field: ~0.25 µs, against ~1 µs for a loop over the fields and
+        ten times that for ``dataclasses.replace`` (``tests/planner/test_state.py`` checks
+        that it shares every field)."""
         new = object.__new__(PlannerState)
-        for name in _SHARED_FIELDS:  # not dataclasses.replace: a tenth of the cost
-            setattr(new, name, getattr(self, name))
+        new.step = self.step
+        new.potential = self.potential
+        new.positions = self.positions
+        new.goal_distance = self.goal_distance
+        new.targets = self.targets
+        new.slot_scale = self.slot_scale
+        new.travelled = self.travelled
+        new.crumbs = self.crumbs
+        new.escape = self.escape
+        new.escape_flown = self.escape_flown
+        new.escape_obstacle = self.escape_obstacle
+        new.escape_sign = self.escape_sign
+        new.escape_goal_distance = self.escape_goal_distance
+        new.escape_gave_up = self.escape_gave_up
+        new.escape_top = self.escape_top
         new._owned = set()
         return new
 
@@ -141,13 +159,10 @@ class PlannerState:
         return replace(self, **arrays, _owned=set())
 
 
-#: The fields :meth:`PlannerState.successor` shares (all but the copy-on-write bookkeeping).
-_SHARED_FIELDS = tuple(f.name for f in dataclasses.fields(PlannerState) if f.name != "_owned")
-
-
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Commands:
-    """The planner's output for one tick.
+    """The planner's output for one tick. Treat as immutable (not frozen, as
+    :class:`FleetState`).
 
     Attributes
     ----------
@@ -180,9 +195,10 @@ class Commands:
 
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Tick:
-    """The quantities one :meth:`~apf_mav.planner.Planner.step` computed, for its detectors.
+    """The quantities one :meth:`~apf_mav.planner.Planner.step` computed, for its detectors
+    (read only; not frozen, as :class:`FleetState`).
 
     Attributes
     ----------

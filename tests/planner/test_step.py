@@ -343,6 +343,19 @@ def test_step_is_pure_for_a_formation_with_escapes() -> None:
     _assert_same(_snapshot(s1), _snapshot(s2))
 
 
+def test_a_successor_shares_every_field_and_owns_none() -> None:
+    """``PlannerState.successor`` is written out field by field: a field added to the
+    state and not to it would be lost at the next step."""
+    state = PlannerState.initial(3)
+    state.own("escape")  # the bookkeeping is the one thing not carried over
+    new = state.successor()
+    for f in dataclasses.fields(PlannerState):
+        if f.name == "_owned":
+            assert new._owned == set()
+        else:
+            assert getattr(new, f.name) is getattr(state, f.name), f.name
+
+
 def test_commands_do_not_share_memory_with_the_returned_state() -> None:
     obs, X, goal = _single_drone_near_one_obstacle()
     planner = Planner(config(method="paper"), to_obstacles(obs), goal, np.zeros((1, 3)))
