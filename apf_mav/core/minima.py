@@ -213,6 +213,16 @@ class Breadcrumbs:
               as_kernel_array(dropped, np.bool_), float(spacing))  # fmt: skip
         return dropped
 
+    def dropped(
+        self, positions: FloatArray, travelled: FloatArray, due: np.ndarray, spacing: float
+    ) -> Breadcrumbs:
+        """A copy of the ring with a crumb dropped for the ``due`` drones (the planner's
+        step: its arrays already kernel arrays, not checked)."""
+        out = self.copy()
+        _drop(out.pos, out.dist, out.head, out.count, out.due, positions, travelled, due,
+              spacing)  # fmt: skip
+        return out
+
     def trapped(
         self,
         positions: FloatArray,

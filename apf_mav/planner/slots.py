@@ -214,7 +214,7 @@ def together(
     ahead)."""
     comfort = SLOT_MARGIN_RHO0 * rho_0
     fi, fj = _way_pairs(ways, twice, comfort, obstacles, index, groups, slant_max)
-    out, scales = np.empty_like(offsets), np.empty(len(offsets))
+    out, scales = np.empty(offsets.shape), np.empty(len(offsets))
     _together(
         ways, twice, fi, fj, obstacles.center, obstacles.rim, obstacles.slope,
         obstacles.height, obstacles.slant, comfort, relieved, _SCALES, SLOT_SPACING, SLOT_PAD,
@@ -260,6 +260,8 @@ def _way_pairs(
     kernel arrays: none without ways or obstacles."""
     if len(leaders) == 0 or len(obstacles) == 0:
         return _NO_PAIRS, _NO_PAIRS
+    if index.dense:  # every pair, as kernel arrays already
+        return index.all_pairs(len(leaders))
     fi, fj = _near_ways(leaders, offsets, comfort * slant_max, index, groups)
     return as_kernel_array(fi, np.intp), as_kernel_array(fj, np.intp)
 

@@ -313,10 +313,10 @@ class Planner:
         has_pairs = near or escaping
         dropped = None
         if progress and any_due:
-            new.own("crumbs")
             spacing = cfg.trap_window / (minima.Breadcrumbs.SLOTS - 1)
-            dropped = new.crumbs.drop(X, new.travelled, due, spacing)
-        away = rho_g > tol
+            new.crumbs = state.crumbs.dropped(X, new.travelled, due, spacing)
+            new._owned.add("crumbs")
+            dropped = due
 
         f_obs: FloatArray | None = None
         if sw.escapes and has_pairs:
@@ -331,7 +331,7 @@ class Planner:
                 potential=u_all,
                 goal_distance=rho_g,
                 fresh=fresh,
-                away=away,
+                away=rho_g > tol,
                 follower=follower,
                 dropped=dropped,
             )
@@ -352,11 +352,18 @@ class Planner:
         # follower, its leader has arrived: its slot moves with the leader and may skim an
         # obstacle the leader passes), its line of sight is worth a look.
         look = sw.goal_line_of_sight and has_pairs
+        # Then each drone's direction and step length (:func:`_directions`): out of its
+        # slot, in the open (follower_catch_up) and past one obstacle
+        # (catch_up_past_obstacles), a follower steps up to CATCH_UP_MAX × d, as in flight
+        # it flies up to max_speed (2 × cruise_speed by default) to catch up.
         f_all, near_target = np.empty((n, 3)), np.empty(n, np.bool_)
+        direction, step_length = np.empty((n, 3)), np.empty(n)
+        catch_up = sw.follower_catch_up and not explicit
         sighted = _total(
             f_att, f_obs, f_rep, f_obs_plain, new.escape, new.escape_sign, rho, pi, active,
             0.5 * cfg.rho_0, rho_g, n_active, follower, self.leader_of, cfg.goal_tolerance,
-            self._los_range if look else -1.0, f_all, near_target,
+            self._los_range if look else -1.0, cfg.step, cfg.slot_tolerance, catch_up,
+            sw.catch_up_past_obstacles, f_all, near_target, direction, step_length,
         )  # fmt: skip
         if sighted:
             clear = guards.line_of_sight(
@@ -373,17 +380,11 @@ class Planner:
             if clear is not None:
                 f_all[clear] = f_att[clear] + f_rep[clear]
                 escapes.stop_escapes(new, clear, "line of sight to target", events)
-
-        # Out of its slot, in the open (follower_catch_up) and past one obstacle
-        # (catch_up_past_obstacles), a follower steps up to CATCH_UP_MAX × d, as in flight
-        # it flies up to max_speed (2 × cruise_speed by default) to catch up.
-        direction, step_length = np.empty((n, 3)), np.empty(n)
-        _directions(
-            f_all, f_att, rho_g, n_active, follower, new.escape, cfg.step,
-            cfg.slot_tolerance,
-            sw.follower_catch_up and not explicit, sw.catch_up_past_obstacles,
-            direction, step_length,
-        )  # fmt: skip
+                _directions(
+                    f_all, f_att, rho_g, n_active, follower, new.escape, cfg.step,
+                    cfg.slot_tolerance, catch_up, sw.catch_up_past_obstacles, direction,
+                    step_length,
+                )  # fmt: skip
         if sw.collision_guard:
             direction = guards.collision_guard(
                 X,
@@ -563,15 +564,17 @@ def _fields(
 @kernel(
     "boolean(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], intp[::1],"
     " float64[::1], float64[::1], intp[::1], boolean[::1], float64, float64[::1],"
-    " float64[::1], boolean[::1], intp[::1], float64, float64, float64[:, ::1],"
-    " boolean[::1])"
+    " float64[::1], boolean[::1], intp[::1], float64, float64, float64, float64, boolean,"
+    " boolean, float64[:, ::1], boolean[::1], float64[:, ::1], float64[::1])"
 )
 def _total(
     f_att: FloatArray, f_obs: FloatArray, f_rep: FloatArray, f_plain: FloatArray,
     escape: NDArray[np.intp], sign: FloatArray, rho: FloatArray, pi: NDArray[np.intp],
     active: NDArray[np.bool_], keep: float, rho_g: FloatArray, n_active: FloatArray,
     follower: NDArray[np.bool_], leader_of: NDArray[np.intp], goal_tolerance: float,
-    los_range: float, f_all: FloatArray, near: NDArray[np.bool_],
+    los_range: float, step: float, slot_tolerance: float, catch_up: bool,
+    past_obstacles: bool, f_all: FloatArray, near: NDArray[np.bool_], direction: FloatArray,
+    length: FloatArray,
 ) -> bool:  # fmt: skip
     """Writes ``f_all``: F_all = F_att + F_obs + F_rep (F_obs after the pair escapes), but
     for a climbing drone (its plain obstacle force ``f_plain`` sideways, up by |F_att| +
@@ -580,7 +583,9 @@ def _total(
     kept); then into ``near`` the drones whose line of sight to their target is worth a
     look (:func:`~apf_mav.planner.guards.line_of_sight`): within ``los_range`` (< 0: none)
     of it, with an obstacle within ρ_0, held back by the obstacles (F_obs · F_att < 0) and,
-    a follower, with its leader arrived. Returns whether there is one."""
+    a follower, with its leader arrived. Returns whether there is one. Last, each drone's
+    ``direction`` and step ``length`` along F_all (:func:`_directions`, one call less a
+    step: the step calls it again only where a line of sight changed F_all)."""
     n = len(f_att)
     gap = np.full(n, np.inf)
     for p in range(len(pi)):
@@ -602,6 +607,10 @@ def _total(
             f_all[i, 0] = mag * t0 + f_rep[i, 0]
             f_all[i, 1] = mag * t1 + f_rep[i, 1]
             f_all[i, 2] = f_rep[i, 2] + f_att[i, 2]
+    _directions(
+        f_all, f_att, rho_g, n_active, follower, escape, step, slot_tolerance, catch_up,
+        past_obstacles, direction, length,
+    )  # fmt: skip
     near.fill(False)
     sighted = False
     if los_range < 0.0:
