@@ -562,18 +562,26 @@ def _assemble(
         )
         origin, source = first_fix if first_fix is not None else (None, "none: local frames")
     vehicles: dict[int, VehicleLog] = {}
+    no_fix: list[int] = []
     for sid in vehicle_ids:
         home = first_geo(HOME_POSITION, sid)
-        if gpi is not None and (gpi.sysid == sid).any():
-            tb = _main_component(gpi.take(gpi.sysid == sid))
+        # Autopilots without a fix send lat = lon = 0 (ArduPilot before GPS lock): not a
+        # place, so those records are no position; a vehicle with no other is left out.
+        fixed = (
+            None
+            if gpi is None
+            else (gpi.sysid == sid) & ((gpi.rec["lat"] != 0) | (gpi.rec["lon"] != 0))
+        )
+        local_only = lpn is not None and bool((lpn.sysid == sid).any())
+        if gpi is not None and fixed is not None and fixed.any() and origin is not None:
+            tb = _main_component(gpi.take(fixed))
             r = tb.rec
             lat, lon, alt = r["lat"] / 1e7, r["lon"] / 1e7, r["alt"] / 1e3
-            assert origin is not None  # a GLOBAL_POSITION_INT gives one
             e, n_, u = pymap3d.geodetic2enu(lat, lon, alt, *origin)
             pos = np.column_stack([e, n_, u]).astype(float)
             vel = np.column_stack([r["vy"], r["vx"], -r["vz"].astype(float)]) / 100.0
             t, frame = sec(tb.usec), "enu"
-        else:
+        elif local_only:
             assert lpn is not None
             tb = _main_component(lpn.take(lpn.sysid == sid))
             r = tb.rec
@@ -589,6 +597,9 @@ def _assemble(
                 local = local + shift
                 frame = "enu"
             pos, t = local, sec(tb.usec)
+        else:
+            no_fix.append(sid)
+            continue
         o = np.argsort(t, kind="stable")
         v = VehicleLog(sid, t[o], pos[o], vel[o], frame=frame, home=home)
         hb = tables.get(HEARTBEAT)
@@ -639,6 +650,13 @@ def _assemble(
             v.setpoint_velocity = vel_sp
             v.setpoint_type_mask = r["type_mask"].astype(np.int64)
         vehicles[sid] = v
+    if not vehicles:
+        unfixed = ", ".join(str(sid) for sid in no_fix)
+        raise TelemetryError(
+            f"no vehicle positions in the log: the GLOBAL_POSITION_INT of system(s) {unfixed}"
+            " never has a fix (lat = lon = 0) and there is no LOCAL_POSITION_NED",
+            file=path,
+        )
 
     # Diagnostics: a vehicle's own, or the controller's with the vehicle's system id as a
     # name suffix ("rho_g1", "U.3", "esc_2").

@@ -441,3 +441,31 @@ def test_origin_comes_from_the_next_system_when_the_lowest_has_local_positions_o
     assert log.origin_source == "first GLOBAL_POSITION_INT of system 2"
     assert {k: v.frame for k, v in log.vehicles.items()} == {1: "local", 2: "enu"}
     np.testing.assert_allclose(log.vehicles[2].position[0], [0.0, 0.0, 0.0], atol=1e-6)
+
+
+def _no_fix_then_fix(tmp_path: Path, fixes: int) -> Path:
+    """System 1's GLOBAL_POSITION_INT at lat = lon = 0 (no GPS lock) for five records, then
+    ``fixes`` records with a fix."""
+    out = bytearray()
+    enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    for k in range(5 + fixes):
+        t = 1_700_000_000_000_000 + k * 100_000
+        lat, lon = (0, 0) if k < 5 else (473977420, 85455940)
+        fix = mavlink.MAVLink_global_position_int_message(k * 100, lat, lon, 488000, 0, 0, 0, 0, 0)
+        out += struct.pack(">Q", t) + fix.pack(enc)
+    path = tmp_path / "nofix.tlog"
+    path.write_bytes(bytes(out))
+    return path
+
+
+def test_positions_without_a_fix_are_no_positions(tmp_path: Path) -> None:
+    """lat = lon = 0 is an autopilot without a GPS lock: its records are left out, not
+    placed at (0°, 0°), thousands of kilometres from the origin."""
+    log = read_log(_no_fix_then_fix(tmp_path, fixes=3))
+    assert len(log.vehicles[1].position) == 3
+    np.testing.assert_allclose(log.vehicles[1].position, 0.0, atol=1e-6)
+
+
+def test_a_log_that_never_has_a_fix_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(TelemetryError, match=r"system\(s\) 1 never has a fix"):
+        read_log(_no_fix_then_fix(tmp_path, fixes=0))
