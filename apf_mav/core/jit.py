@@ -2,8 +2,10 @@
 
 A kernel is written once, as plain Python over arrays, and compiled by numba with its one
 signature when its module is imported (:func:`kernel`). The compiled code is cached on disk
-(numba's ``cache=True``: ``__pycache__`` beside the source, or numba's user cache where that
-is not writable), so only the first import on a machine pays the compile; a process that
+(numba's ``cache=True``: ``NUMBA_CACHE_DIR`` if set, ``__pycache__`` beside the source, numba's
+user cache where that is not writable, and last a private directory of the user's under
+the temporary directory, :func:`private_cache_dir`; compiled in memory, with a warning,
+where none is), so only the first import on a machine pays the compile; a process that
 imports the package before it starts workers (``evaluate``, ``sweep``) has compiled them
 for its workers too, which then load the cache instead of racing to write it.
 
@@ -30,6 +32,10 @@ be, and editing any of them recompiles them all (``tests/core/test_jit.py`` chec
 from __future__ import annotations
 
 import hashlib
+import os
+import stat
+import tempfile
+import warnings
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
@@ -108,8 +114,43 @@ class _UserWide(_PackageStamp, caching.UserWideCacheLocator):
     pass
 
 
+def private_cache_dir() -> Path | None:
+    """The last resort for the cache: a directory of this user's own under the system's
+    temporary directory, made private (0700) if new; ``None`` if it cannot be, or if it
+    exists and is not this user's alone (a cache holds pickles, loaded as code)."""
+    path = Path(tempfile.gettempdir()) / f"apf_mav-numba-{os.getuid()}"
+    try:
+        path.mkdir(mode=0o700, exist_ok=True)
+        st = path.lstat()
+    except OSError:
+        return None
+    private = stat.S_ISDIR(st.st_mode) and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+    return path if private and st.st_uid == os.getuid() else None
+
+
+class _Private(_PackageStamp, caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
+    """:func:`private_cache_dir`, where no other locator has a writable directory (no
+    NUMBA_CACHE_DIR, a read-only install, a HOME that cannot be written)."""
+
+    def __init__(self, py_func: Any, py_file: str) -> None:
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        subpath = self.get_suitable_cache_subpath(py_file)  # type: ignore[no-untyped-call]
+        self._cache_path = os.path.join(str(private_cache_dir()), subpath)
+
+    def get_cache_path(self) -> str:
+        return self._cache_path
+
+    @classmethod
+    def from_function(cls, py_func: Any, py_file: str) -> Any:
+        if private_cache_dir() is None:
+            return None
+        return super().from_function(py_func, py_file)  # type: ignore[no-untyped-call]
+
+
 class _CacheImpl(caching.CompileResultCacheImpl):
-    _locator_classes = [_UserProvided, _InTree, _UserWide]  # noqa: RUF012 (numba's name)
+    # numba's name.
+    _locator_classes = [_UserProvided, _InTree, _UserWide, _Private]  # noqa: RUF012
 
 
 class _Cache(caching.FunctionCache):
@@ -130,14 +171,29 @@ def kernel(signature: str) -> Callable[[F], F]:
         disp = numba.njit(nogil=False, boundscheck=False)(fn)
         if _jit_disabled():
             return cast(F, disp)
-        # What njit(signature, cache=True) does, with this package's cache.
-        disp._cache = _Cache(fn)  # type: ignore[attr-defined, no-untyped-call]
+        # What njit(signature, cache=True) does, with this package's cache; compiled in
+        # memory (every process pays the compile) where no directory can hold it.
+        try:
+            disp._cache = _Cache(fn)  # type: ignore[attr-defined, no-untyped-call]
+        except RuntimeError:  # numba's "no locator available"
+            _warn_uncached()
         with typeinfer.register_dispatcher(disp):
             disp.compile(signature)
         disp.disable_compile()
         return cast(F, disp)
 
     return wrap
+
+
+@cache
+def _warn_uncached() -> None:
+    """Once per process: the kernels compile on every start."""
+    warnings.warn(
+        "apf_mav: no writable directory for the compiled kernels' cache, so they compile"
+        " on every start: set NUMBA_CACHE_DIR to a writable directory",
+        RuntimeWarning,
+        stacklevel=3,
+    )
 
 
 def as_kernel_array(a: Any, dtype: type = np.float64) -> np.ndarray:

@@ -166,3 +166,55 @@ def test_bad_indexes_raise_instead_of_reading_past_an_array() -> None:
             np.array([1.0]), np.zeros((1, 3)), np.array([5]), np.ones(3), np.zeros((3, 3)),
             k_obs=1.0, rho_0=3.0, reach_exponent=2.0, improved=True,
         )  # fmt: skip
+
+
+_NO_HOME_KERNEL = """
+import sys, warnings
+sys.path.insert(0, sys.argv[1])
+warnings.simplefilter("always")
+import kern
+print(type(kern.double._cache).__name__, kern.double(2.0))
+impl = getattr(kern.double._cache, "_impl", None)
+print(type(impl.locator).__name__ if impl is not None else "-")
+"""
+
+
+@pytest.mark.parametrize("shared_tmp", [False, True])
+def test_without_a_writable_cache_directory_kernels_still_compile(
+    tmp_path: Path, shared_tmp: bool
+) -> None:
+    """No NUMBA_CACHE_DIR, no writable ``__pycache__`` beside the source (a file there) and
+    a HOME that cannot hold a cache: the kernels are cached in a private directory under
+    the temporary directory, or, where that directory is not this user's alone, compiled
+    in memory with a warning; never numba's "no locator available" at import."""
+    source = tmp_path / "src"
+    source.mkdir()
+    (source / "kern.py").write_text(
+        "from apf_mav.core.jit import kernel\n\n\n"
+        '@kernel("float64(float64)")\n'
+        "def double(x):\n"
+        "    return 2.0 * x\n",
+        encoding="utf-8",
+    )
+    (source / "__pycache__").write_text("not a directory", encoding="utf-8")
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    if shared_tmp:  # another user's, or anybody's: not to be loaded from
+        private = temp / f"apf_mav-numba-{os.getuid()}"
+        private.mkdir()
+        private.chmod(0o777)
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env.update(HOME="/dev/null", XDG_CACHE_HOME="/dev/null", TMPDIR=str(temp))
+    env["PYTHONPATH"] = str(ROOT)
+    out = subprocess.run(
+        [sys.executable, "-c", _NO_HOME_KERNEL, str(source)],
+        capture_output=True, text=True, env=env, timeout=300, check=False,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.split()
+    assert lines[1] == "4.0"
+    if shared_tmp:
+        assert lines[0] == "NullCache" and "compile on every start" in out.stderr
+    else:
+        assert lines[0] == "_Cache" and lines[2] == "_Private"
+        assert any((temp / f"apf_mav-numba-{os.getuid()}").rglob("*.nbi"))
