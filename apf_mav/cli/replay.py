@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 from rich.table import Table
 
-from apf_mav.cli.common import check_directory, check_image, escape
+from apf_mav.cli.common import MISSION_HELP, check_directory, check_image, escape
 from apf_mav.errors import MissionError, UsageError
 from apf_mav.logs.export import stream, stream_url_problem, write_csv
 from apf_mav.logs.reader import read_logs
@@ -22,6 +23,7 @@ from apf_mav.logs.replan import replan
 from apf_mav.logs.replay import ReplaySummary, VehicleSummary, match_mission, summarise
 from apf_mav.logs.series import TelemetryLog
 from apf_mav.mission import Mission, parse_override
+from apf_mav.mission.shipped import resolve
 
 __all__ = ["add_parser", "print_summary", "run"]
 
@@ -178,6 +180,13 @@ def _check_options(args: argparse.Namespace) -> None:
             raise UsageError(
                 f"--speed {args.speed:g}: must be > 0 and finite (a multiple of real time)"
             )
+    seen: dict[Path, str] = {}
+    for name in args.log:
+        key = Path(name).resolve()
+        if key in seen:
+            also = "" if seen[key] == name else f" (also as {seen[key]})"
+            raise UsageError(f"{name}: given twice{also}: its records would count twice")
+        seen[key] = name
     if args.stream and len(args.log) > 1:
         raise UsageError("--stream re-sends one .tlog's records: give one LOG")
     if args.stream:
@@ -192,7 +201,7 @@ def _check_options(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace, out: Console) -> int:
     _check_options(args)
-    mission = Mission.from_yaml(args.mission) if args.mission else None
+    mission = Mission.from_yaml(resolve(args.mission)) if args.mission else None
     runs: list[tuple[str, Mission]] = []
     if mission is not None and args.replan:
         runs.append(("recorded mission", mission))
@@ -266,8 +275,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument(
         "--mission",
-        metavar="FILE",
-        help="the mission flown (names, frame, slots); its system ids must be the log's",
+        metavar="MISSION",
+        help=f"the mission flown (names, frame, slots; {MISSION_HELP}); its system ids must "
+        "be the log's",
     )
     p.add_argument("--plot", metavar="FILE.png", help="paths, clearance, separation, ... plot")
     p.add_argument(

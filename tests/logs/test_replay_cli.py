@@ -125,7 +125,28 @@ def test_a_stream_url_of_another_kind_is_refused_naming_the_schemes(
             assert scheme in err
 
 
+def test_a_log_given_twice_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], fleet: tuple[Path, Path]
+) -> None:
+    """Before: its records merged with themselves, every count doubled, exit 0."""
+    log = str(fleet[0])
+    _refused(capsys, ["replay", log, log], "given twice", "would count twice")
+    other = tmp_path / "sub" / ".." / fleet[0].name  # the same file by another name
+    (tmp_path / "sub").mkdir()
+    _refused(capsys, ["replay", log, str(other)], f"also as {log}")
+
+
 # --- the mission must be the log's ---------------------------------------------------------
+def test_the_mission_may_be_a_shipped_ones_name(
+    capsys: pytest.CaptureFixture[str], fleet: tuple[Path, Path]
+) -> None:
+    """As every other verb takes it (before: "paper_type1: no such file"): the shipped
+    paper_type1 is read, and refused for not being the six-vehicle log's."""
+    _refused(
+        capsys, ["replay", str(fleet[0]), "--mission", "paper_type1"], "not the mission of this log"
+    )
+
+
 def test_a_mission_that_is_not_the_logs_is_refused(
     capsys: pytest.CaptureFixture[str], fleet: tuple[Path, Path]
 ) -> None:
