@@ -346,7 +346,8 @@ def read_tlogs(
     per vehicle (``apf-mav fly --vehicle``). Their records are merged by time (a stable
     sort: records of one file keep their order); vehicles are told apart by system id as
     in one log, and the controllers' records (one system id, 245) tell vehicles apart by
-    their targets and names. Damage is skipped and counted per file, as for one."""
+    their targets and names. Damage is skipped and counted per file, as for one; a file
+without a single valid record is an error, as alone."""
     if len(paths) == 1:
         return read_tlog(paths[0], origin=origin)
     records: list[tuple[int, int, int, bytes]] = []
@@ -354,13 +355,15 @@ def read_tlogs(
     for k, path in enumerate(paths):
         data = _bytes(Path(path))
         starts, s, sb = _walk(data)
+        if not starts:  # as it would be alone: not a log of this flight
+            raise TelemetryError(
+                f"not a MAVLink .tlog: no valid record in {len(data)} bytes", file=Path(path)
+            )
         skipped += s
         skipped_bytes += sb
         for i, st in enumerate(starts):
             end = st + 8 + _frame_len(data, st + 8)
             records.append((int.from_bytes(data[st : st + 8], "big"), k, i, data[st:end]))
-    if not records:
-        raise TelemetryError("not a MAVLink .tlog: no valid record", file=Path(paths[0]))
     records.sort(key=lambda r: r[:3])
     log = _read(b"".join(r[3] for r in records), Path(paths[0]), origin)
     log.skipped += skipped

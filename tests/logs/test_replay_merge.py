@@ -70,6 +70,15 @@ def test_damage_in_one_part_is_skipped_and_counted(tmp_path: Path) -> None:
     assert log.skipped >= 1 and sorted(log.vehicles) == [1, 2]
 
 
+def test_a_part_without_a_valid_record_is_an_error_as_alone(tmp_path: Path) -> None:
+    """Before: merged as nothing, exit 0, the summary headed with the garbage file's name."""
+    _, parts = _split(tmp_path)
+    garbage = tmp_path / "garbage.tlog"
+    garbage.write_bytes(b"\xaa" * 4000)
+    with pytest.raises(TelemetryError, match=r"garbage\.tlog.*no valid record in 4000 bytes"):
+        read_logs([garbage, *parts])
+
+
 def test_a_ulog_is_not_merged(tmp_path: Path) -> None:
     _, parts = _split(tmp_path)
     ulg = tmp_path / "x.ulg"
