@@ -23,9 +23,18 @@ from apf_mav.cli.common import (
 from apf_mav.mission import Mission
 from apf_mav.mission.shipped import resolve
 from apf_mav.planner import METHODS, Method
+from apf_mav.planner.config import MAX_STEPS
 from apf_mav.sim.simulate import simulate
 
 __all__ = ["add_parser", "run"]
+
+
+def _max_steps(text: str) -> int:
+    """An argparse type: a step count from 1 to MAX_STEPS, as ``planner.max_steps``."""
+    value = positive_int(text)
+    if value > MAX_STEPS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_STEPS} (got {value})")
+    return value
 
 
 def add_parser(sub: Any) -> None:
@@ -39,7 +48,10 @@ def add_parser(sub: Any) -> None:
     p.add_argument("mission", metavar="MISSION", help=MISSION_HELP)
     p.add_argument("--method", choices=METHODS, help="override planner.method")
     p.add_argument(
-        "--max-steps", type=positive_int, default=None, help="override planner.max_steps"
+        "--max-steps",
+        type=_max_steps,
+        default=None,
+        help=f"override planner.max_steps (at most {MAX_STEPS})",
     )
     p.add_argument(
         "--plot", metavar="FILE.png", help="write the 3-D paths, a top view and ρ_g over steps"

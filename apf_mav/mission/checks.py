@@ -15,9 +15,12 @@ The rules, in the order they are checked:
    an obstacle's footprint (it takes off there, and lands there after ``return``);
 4. every start at or above ``ground + flight.min_altitude`` (nothing is commanded lower),
    and so every final position (goal plus slot offset);
-5. inside ``flight.geofence`` (when there is one): every start, the goal, every final
+5. every follower's final position at least ``planner.vehicle_radius`` from every obstacle
+   (the goal's is checked on loading): a slot at the goal inside an obstacle is a place the
+   follower can never reach;
+6. inside ``flight.geofence`` (when there is one): every start, the goal, every final
    position, and every home (horizontally: ``return`` flies there);
-6. ``flight.on_arrival: land`` descends in place, so it is refused when two final positions
+7. ``flight.on_arrival: land`` descends in place, so it is refused when two final positions
    share a column (horizontal distance < ``flight.min_separation``) or a vehicle's column
    from its final position down to the ground comes within ``planner.vehicle_radius`` of an
    obstacle. ``return`` and ``hold`` are always allowed, and so is ``on_abort: land``: an
@@ -97,7 +100,25 @@ def check_flyable(mission: Mission) -> None:
                 "goal" if vehicle.is_leader else f"vehicles[{i}].slot",
             )
 
-    # 5. geofence
+    # 5. final positions clear of the obstacles
+    for i, vehicle in enumerate(vehicles):
+        if vehicle.is_leader:
+            continue  # its final position is the goal, refused on loading
+        for j, obstacle in enumerate(mission.obstacles):
+            clearance = obstacle_clearance(obstacle, finals[i])
+            if clearance < radius:
+                where = (
+                    f"inside obstacles[{j}] ({obstacle.type})"
+                    if clearance <= 0
+                    else f"{clearance:.2f} m from obstacles[{j}] ({obstacle.type}), closer "
+                    f"than planner.vehicle_radius {radius:g} m"
+                )
+                raise fail(
+                    f"{vehicle.id} ends at {_point(finals[i])} (goal + slot), {where}",
+                    f"vehicles[{i}].slot",
+                )
+
+    # 6. geofence
     fence = flight.geofence
     if fence is not None:
         box = f"flight.geofence {_point(fence.min)}..{_point(fence.max)}"
@@ -124,7 +145,7 @@ def check_flyable(mission: Mission) -> None:
                     f"vehicles[{i}].home",
                 )
 
-    # 6. landing in place
+    # 7. landing in place
     if flight.on_arrival == "land":
         _check_land_in_place(mission, finals, ground, fail)
 

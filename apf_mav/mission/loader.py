@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import types
 import typing
 from collections.abc import Iterator, Mapping
@@ -62,10 +63,21 @@ def _read(path: Path) -> str:
 
 
 def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:
-    loader = yaml.SafeLoader(text)
     try:
-        node = loader.get_single_node()
-        data = loader.construct_document(node) if node is not None else None
+        loader = yaml.SafeLoader(text)  # refuses control characters right away
+        try:
+            node = loader.get_single_node()
+            if node is not None:
+                _no_alias_bomb(node, path)
+                _keys_once(node, path)  # before construction merges ``<<:`` keys in
+            data = loader.construct_document(node) if node is not None else None
+        finally:
+            loader.dispose()
+    except yaml.reader.ReaderError as exc:
+        raise MissionError(
+            f"invalid YAML: {_unacceptable(exc.character, exc.reason)}",
+            file=path, line=text.count("\n", 0, exc.position) + 1,
+        ) from None  # fmt: skip
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
@@ -81,15 +93,62 @@ def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:
         raise MissionError(f"invalid YAML: {exc}", file=path) from None
     except RecursionError:
         raise MissionError("invalid YAML: nested too deeply", file=path) from None
-    finally:
-        loader.dispose()
     if node is None:
         raise MissionError("empty file: expected a mission (version: 1, name, ...)", file=path)
+    return node, data
+
+
+def _keys_once(node: yaml.Node, path: Path) -> None:
     try:
         _no_duplicate_keys(node, (), path)
     except RecursionError:
         raise MissionError("nested too deeply", file=path) from None
-    return node, data
+
+
+#: The most YAML nodes a mission file may stand for with its aliases followed (a mission
+#: with a thousand obstacles has some fifteen thousand): more is an alias bomb ("billion
+#: laughs"), which would take the checks below forever.
+MAX_NODES = 1_000_000
+
+
+def _no_alias_bomb(root: yaml.Node, path: Path) -> None:
+    """Refuse a document whose aliases expand it beyond MAX_NODES nodes, in time linear in
+    its size (each node's expanded size is counted once)."""
+    sizes: dict[int, int] = {}
+    active: set[int] = set()
+
+    def size(node: yaml.Node) -> int:
+        key = id(node)
+        if key in sizes:
+            return sizes[key]
+        if key in active:
+            return 1  # a recursive alias: _no_duplicate_keys names it
+        active.add(key)
+        if isinstance(node, yaml.MappingNode):
+            total = 1 + sum(size(k) + size(v) for k, v in node.value)
+        elif isinstance(node, yaml.SequenceNode):
+            total = 1 + sum(size(item) for item in node.value)
+        else:
+            total = 1
+        active.discard(key)
+        sizes[key] = total = min(total, MAX_NODES + 1)
+        return total
+
+    if size(root) > MAX_NODES:
+        raise MissionError(
+            f"invalid YAML: its aliases expand it to more than {MAX_NODES:,} values "
+            "(an alias bomb?)",
+            file=path,
+        )
+
+
+def _unacceptable(code: int, reason: str) -> str:
+    """The problem of a character YAML refuses (a control character), and its fix."""
+    escape = f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}"
+    return (
+        f"unacceptable character U+{code:04X} ({reason}; in a double-quoted string write "
+        f"it as {escape})"
+    )
 
 
 def _no_duplicate_keys(
@@ -197,11 +256,15 @@ def _first(exc: ValidationError, lines: Lines | None) -> tuple[Loc, Any]:
     """The error to report: the first in the file; a misspelt key before the one it hides."""
     errors = [(_full_loc(e), e) for e in exc.errors()]
     misspelt = {loc[:-1] for loc, e in errors if e["type"] == "extra_forbidden"}
+    # pydantic also calls a list whose only item is bad too short: the item's error says why
+    inside = {loc[:n] for loc, _ in errors for n in range(len(loc))}
 
     def rank(item: tuple[Loc, Any]) -> tuple[int, float]:
         loc, error = item
         if error["type"] == "missing" and loc[:-1] in misspelt:
             return (1, 0)  # "unknown key 'heigth' (did you mean 'height'?)" says more
+        if error["type"] == "too_short" and loc in inside:
+            return (1, 0)
         line = lines(loc) if lines is not None else None
         return (0, line or 0)
 
@@ -245,6 +308,8 @@ def _problem(error: Any, loc: Loc, root: type[Any]) -> str:
         "list_type": "must be a list",
         "finite_number": "must be a finite number",
     }
+    if kind in ("float_type", "float_parsing") and isinstance(error.get("input"), str):
+        return f"{simple[kind]} {got}{_number_as_text(error['input'])}"
     if kind in simple:
         return f"{simple[kind]} {got}"
     bounds = {
@@ -267,6 +332,20 @@ def _problem(error: Any, loc: Loc, root: type[Any]) -> str:
         return f"may contain only letters, digits and _ . - {got}"
     message = str(error["msg"])
     return f"{message[:1].lower()}{message[1:]} {got}"
+
+
+_EXPONENT = re.compile(r"([-+]?)([0-9]+)(?:\.([0-9]*))?[eE]([-+]?)([0-9]+)")
+
+
+def _number_as_text(text: str) -> str:
+    """A hint for a number in exponent form that YAML 1.1 reads as text: it wants a dot
+    and a signed exponent, ``1.0e-6`` and ``1.0e+3``, not ``1e-6`` or ``1e3``."""
+    match = _EXPONENT.fullmatch(text)
+    if match is None or not math.isfinite(float(text)):
+        return ""
+    sign, whole, fraction, exp_sign, exponent = match.groups()
+    fixed = f"{sign}{whole}.{fraction or '0'}e{exp_sign or '+'}{exponent}"
+    return f" (YAML reads {text} as text: write {fixed})"
 
 
 def _known_keys(root: type[Any], loc: Loc) -> list[str]:

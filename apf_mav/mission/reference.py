@@ -21,6 +21,7 @@ from pydantic_core import PydanticUndefined
 
 from apf_mav.mission import checks, schema
 from apf_mav.mission.schema import Mission
+from apf_mav.planner.config import MAX_DISTANCE, Bounds
 
 __all__ = ["reference_markdown"]
 
@@ -52,7 +53,11 @@ def _type(annotation: Any) -> str:
 
 def _bounds(info: FieldInfo) -> str:
     out: list[str] = []
-    for m in info.metadata:
+    metadata = (*info.metadata, *_own_bounds(info.annotation))
+    floor = any(isinstance(m, Bounds) and m.low is not None for m in metadata)
+    for m in metadata:
+        if isinstance(m, Gt | Ge) and floor:
+            continue  # "> 0, ≥ 0.001 m" says no more than "≥ 0.001 m"
         if isinstance(m, Gt):
             out.append(f"> {m.gt}")
         elif isinstance(m, Ge):
@@ -65,7 +70,19 @@ def _bounds(info: FieldInfo) -> str:
             out.append(f"at least {m.min_length} long" if m.min_length > 1 else "not empty")
         elif isinstance(m, MaxLen):
             out.append(f"at most {m.max_length} long")
+        elif isinstance(m, Bounds):
+            out.append(m.describe())
     return ", ".join(out)
+
+
+def _own_bounds(annotation: Any) -> list[Bounds]:
+    """The :class:`Bounds` of a field's type, through ``| None`` (not into vectors, whose
+    coordinates the introduction bounds)."""
+    if typing.get_origin(annotation) is typing.Annotated:
+        return [m for m in annotation.__metadata__ if isinstance(m, Bounds)]
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        return [b for arg in typing.get_args(annotation) for b in _own_bounds(arg)]
+    return []
 
 
 def _default(info: FieldInfo) -> str:
@@ -147,7 +164,8 @@ def reference_markdown() -> str:
         "",
         "Generated from the schema (`python -m apf_mav.mission.reference`); do not edit by",
         "hand. Positions are ENU metres at `origin` (x east, y north, z up); angles are in",
-        "degrees. Unknown keys are errors; every error names the file, the line and the key.",
+        f"degrees. Every coordinate (and slot offset) is within ±{MAX_DISTANCE:g} m. Unknown",
+        "keys are errors; every error names the file, the line and the key.",
     ]
     _section(Mission, "", out, {"Mission"})
     out += _rules(schema.__doc__ or "", "## Checked when loading")

@@ -4,9 +4,11 @@ Validation of one mission happens in three layers, and only the first problem fo
 reported (:mod:`apf_mav.mission.loader` does the first and turns every failure into one
 :class:`~apf_mav.errors.MissionError` line):
 
-1. the document: readable, valid YAML, one mapping, no duplicate keys, ``version: 1``,
-   numbers finite;
-2. the schema here (strict types, unknown keys are errors);
+1. the document: readable, valid YAML (no control characters), one mapping, no duplicate
+   keys, at most a million values with its aliases expanded, ``version: 1``, numbers
+   finite;
+2. the schema here (strict types, unknown keys are errors, numbers within their bounds, a
+   ``name`` that is safe in a file name);
 3. the rules between fields, here: unique ids and system ids, none equal to the
    controller's, exactly one leader, followers with slots, starts and the goal outside
    obstacles, no two vehicles starting or ending on top of each other, cruise speed within
@@ -16,25 +18,39 @@ What only flying needs (an origin, homes, altitudes, the ``on_arrival`` rules) i
 :func:`apf_mav.mission.checks.check_flyable`, so paper-exact offline missions still load.
 
 Positions are in the world frame: ENU metres at ``origin`` (docs/design.md §2). Angles are
-in degrees in the file and in radians in code.
+in degrees in the file and in radians in code. Every coordinate and slot offset lies within
+±:data:`~apf_mav.planner.config.MAX_DISTANCE` (100 km), every length is at most that, and
+an obstacle's radius and height are at least :data:`MIN_OBSTACLE` (1 cm).
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, Self
 
 import numpy as np
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    field_validator,
+    model_validator,
+)
 
 from apf_mav.core import formation
 from apf_mav.mission import loader, overrides
 from apf_mav.mission._validation import Loc, rule, show
-from apf_mav.planner.config import Method, PlannerConfig
+from apf_mav.planner.config import MAX_DISTANCE, Bounds, Method, PlannerConfig
 
 __all__ = [
+    "MAX_NAME_LENGTH",
+    "MIN_OBSTACLE",
     "FlightConfig",
     "Geofence",
     "Mission",
@@ -49,6 +65,28 @@ __all__ = [
 #: What the fleet does on arrival and on an abort (docs/design.md §3).
 Policy = Literal["hold", "land", "return"]
 
+#: The smallest radius and height of an obstacle (m): 1 cm. Thinner ones are no obstacle a
+#: drone could meet, and the geometry of a cone divides by its height.
+MIN_OBSTACLE = 0.01
+
+#: The longest mission ``name``: it names the flight's log file.
+MAX_NAME_LENGTH = 64
+
+# A name is one safe file-name part: no path separator, no leading dot, no control
+# character; spaces only between other characters.
+_NAME = re.compile(r"[A-Za-z0-9_-](?:[A-Za-z0-9_. -]*[A-Za-z0-9_.-])?")
+
+
+def _coordinate(value: float) -> float:
+    """After-validator: a coordinate (or offset) within ±MAX_DISTANCE."""
+    if abs(value) > MAX_DISTANCE:
+        raise rule(f"must be within ±{MAX_DISTANCE:g} m (got {show(value)})")
+    return value
+
+
+#: A position's coordinate or an offset's component (m), within ±MAX_DISTANCE.
+Coordinate = Annotated[float, AfterValidator(_coordinate)]
+
 
 def _vector(n: int) -> Callable[[Any], Any]:
     """Before-validator: a list of exactly ``n`` items (element types are pydantic's job)."""
@@ -61,8 +99,13 @@ def _vector(n: int) -> Callable[[Any], Any]:
     return check
 
 
-Vec2 = Annotated[tuple[float, float], BeforeValidator(_vector(2))]
-Vec3 = Annotated[tuple[float, float, float], BeforeValidator(_vector(3))]
+Vec2 = Annotated[tuple[Coordinate, Coordinate], BeforeValidator(_vector(2))]
+Vec3 = Annotated[tuple[Coordinate, Coordinate, Coordinate], BeforeValidator(_vector(3))]
+
+#: An obstacle's radius or height (m): MIN_OBSTACLE to MAX_DISTANCE.
+ObstacleSize = Annotated[float, Bounds(MIN_OBSTACLE, MAX_DISTANCE)]
+#: A length of the mission (m), at most MAX_DISTANCE (its lower bound is the field's).
+Length = Annotated[float, Bounds(high=MAX_DISTANCE)]
 
 _CONFIG = ConfigDict(extra="forbid", frozen=True, strict=True, allow_inf_nan=False)
 
@@ -78,7 +121,7 @@ class Origin(BaseModel):
 
     lat: float = Field(ge=-90, le=90, description="latitude (°, WGS-84)")
     lon: float = Field(ge=-180, le=180, description="longitude (°, WGS-84)")
-    alt: float = Field(description="altitude of the frame's origin (m AMSL): the ground's")
+    alt: Coordinate = Field(description="altitude of the frame's origin (m AMSL): the ground's")
 
 
 class Obstacle(BaseModel):
@@ -93,8 +136,8 @@ class Obstacle(BaseModel):
 
     type: Literal["cylinder", "cone"] = Field(description="its shape")
     center: Vec2 = Field(description="the axis's x, y (m)")
-    radius: float = Field(gt=0, description="radius (m); a cone's at its base, z = 0")
-    height: float = Field(gt=0, description="z of the top (m); a cone's apex")
+    radius: ObstacleSize = Field(gt=0, description="radius (m); a cone's at its base, z = 0")
+    height: ObstacleSize = Field(gt=0, description="z of the top (m); a cone's apex")
 
 
 class Slot(BaseModel):
@@ -112,7 +155,7 @@ class Slot(BaseModel):
     given_offset: Vec3 | None = Field(
         default=None, alias="offset", description="X_g − X_0 (m): the slot as a vector"
     )
-    distance: float | None = Field(default=None, gt=0, description="the paper's l (m)")
+    distance: Length | None = Field(default=None, gt=0, description="the paper's l (m)")
     azimuth_deg: float | None = Field(default=None, description="the paper's α (°)")
     elevation_deg: float | None = Field(
         default=None, ge=-90, le=90, description="the paper's β (°)"
@@ -230,10 +273,10 @@ class FlightConfig(BaseModel):
     rate_hz: float = Field(default=20.0, gt=0, le=100, description="planner and setpoint rate")
     cruise_speed: float = Field(default=3.0, gt=0, le=30, description="m/s along the planned path")
     max_speed: float = Field(default=6.0, gt=0, le=30, description="m/s, no setpoint is faster")
-    min_altitude: float = Field(default=1.0, ge=0, description="m above ground, nothing lower")
-    goal_tolerance: float = Field(default=0.5, gt=0, description="leader 'arrived' radius (m)")
-    slot_tolerance: float = Field(default=1.0, gt=0, description="follower 'in slot' radius (m)")
-    min_separation: float = Field(default=1.5, gt=0, description="hold the fleet below this (m)")
+    min_altitude: Length = Field(default=1.0, ge=0, description="m above ground, nothing lower")
+    goal_tolerance: Length = Field(default=0.5, gt=0, description="leader 'arrived' radius (m)")
+    slot_tolerance: Length = Field(default=1.0, gt=0, description="follower 'in slot' radius (m)")
+    min_separation: Length = Field(default=1.5, gt=0, description="hold the fleet below this (m)")
     arrival_hold_s: float = Field(default=2.0, ge=0, description="s in tolerance to count arrival")
     link_timeout_s: float = Field(default=1.0, gt=0, description="s without telemetry = link lost")
     ready_timeout_s: float = Field(
@@ -282,11 +325,14 @@ class Mission(BaseModel):
     model_config = _CONFIG
 
     version: Literal[1] = Field(description="the file format")
-    name: str = Field(min_length=1, description="names the flight's log")
+    name: str = Field(
+        min_length=1,
+        description="names the flight's log: letters, digits, spaces and _ . -, up to 64",
+    )
     origin: Origin | None = Field(
         default=None, description="where the world frame is on the Earth (needed to fly)"
     )
-    ground: float | None = Field(default=0.0, description="z of the ground; null: no ground")
+    ground: Coordinate | None = Field(default=0.0, description="z of the ground; null: no ground")
     goal: Vec3 = Field(description="the leader's target (m)")
     vehicles: tuple[Vehicle, ...] = Field(min_length=1, description="the formation")
     obstacles: tuple[Obstacle, ...] = Field(default=(), description="cylinders and cones")
@@ -298,6 +344,19 @@ class Mission(BaseModel):
     )
 
     _source: Path | None = PrivateAttr(None)
+
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, name: str) -> str:
+        # The name is part of the flight log's file name: it must not leave the log
+        # directory, hide the file or put control characters into it.
+        if len(name) > MAX_NAME_LENGTH or _NAME.fullmatch(name) is None:
+            raise rule(
+                f"may contain only letters, digits, spaces and _ . - (at most "
+                f"{MAX_NAME_LENGTH}, no leading dot, no leading or trailing space): it names "
+                f"the flight's log file (got {show(name)})"
+            )
+        return name
 
     # -- the rules between fields ------------------------------------------------------
 

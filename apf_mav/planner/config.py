@@ -8,12 +8,67 @@ mission can, for example, run ``robust`` with one fix turned off to see what tha
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, GetCoreSchemaHandler
+from pydantic_core import PydanticCustomError, core_schema
 
 Method = Literal["traditional", "paper", "robust"]
 METHODS: tuple[Method, ...] = ("traditional", "paper", "robust")
+
+#: The farthest a mission reaches (m): every coordinate (starts, goal, obstacles, the
+#: geofence, slot offsets) lies within ±MAX_DISTANCE of the world frame's origin, and every
+#: length is at most this. A formation mission is local ENU metres round its origin; 100 km
+#: is far beyond any of them and keeps the planner's arithmetic far from overflow.
+MAX_DISTANCE = 100_000.0
+
+#: The shortest length (m) the planner is given (``step``, the influence distances, the
+#: tolerances, ...): 1 mm. Shorter ones only make runs that never end.
+MIN_LENGTH = 0.001
+
+#: The most steps one offline run may be given (``planner.max_steps``, ``plan --max-steps``).
+MAX_STEPS = 10_000_000
+
+
+@dataclass(frozen=True, slots=True)
+class Bounds:
+    """Annotated metadata: a number at least ``low`` and at most ``high`` (``None``: no
+    bound), in ``unit``.
+
+    It is checked after the field's own constraints, so ``gt=0`` still reports a zero as
+    ``must be > 0``; the error's message is the problem, the mission loader adds the value.
+    """
+
+    low: float | None = None
+    high: float | None = None
+    unit: str = "m"
+
+    def __get_pydantic_core_schema__(
+        self, source: Any, handler: GetCoreSchemaHandler
+    ) -> core_schema.CoreSchema:
+        return core_schema.no_info_after_validator_function(self._check, handler(source))
+
+    def _check(self, value: float) -> float:
+        if self.low is not None and value < self.low:
+            raise PydanticCustomError("out_of_range", f"must be at least {self._show(self.low)}")
+        if self.high is not None and value > self.high:
+            raise PydanticCustomError("out_of_range", f"must be at most {self._show(self.high)}")
+        return value
+
+    def _show(self, bound: float) -> str:
+        number = str(bound) if isinstance(bound, int) else f"{bound:g}"
+        return f"{number} {self.unit}" if self.unit else number
+
+    def describe(self) -> str:
+        """The bounds as the mission reference shows them: ``≥ 0.001 m, ≤ 100000 m``."""
+        parts = [f"≥ {self._show(self.low)}"] if self.low is not None else []
+        if self.high is not None:
+            parts.append(f"≤ {self._show(self.high)}")
+        return ", ".join(parts)
+
+
+#: A planner length (m): at least MIN_LENGTH, at most MAX_DISTANCE.
+Length = Annotated[float, Bounds(MIN_LENGTH, MAX_DISTANCE)]
 
 
 class PlannerConfig(BaseModel):
@@ -28,19 +83,21 @@ class PlannerConfig(BaseModel):
     k_att: float = Field(default=1.0, gt=0, description="K_att, attractive gain")
     k_obs: float = Field(default=10.0, ge=0, description="K_obs, obstacle repulsive gain")
     k_rep: float = Field(default=5.0, ge=0, description="K_rep, inter-drone repulsive gain")
-    rho_0: float = Field(default=3.0, gt=0, description="rho_0, obstacle influence distance (m)")
-    rho_rep0: float = Field(default=3.0, gt=0, description="rho_rep0, inter-drone influence (m)")
-    step: float = Field(default=0.1, gt=0, description="d, metres per planner step")
+    rho_0: Length = Field(default=3.0, gt=0, description="rho_0, obstacle influence distance (m)")
+    rho_rep0: Length = Field(default=3.0, gt=0, description="rho_rep0, inter-drone influence (m)")
+    step: Length = Field(default=0.1, gt=0, description="d, metres per planner step")
     reach_exponent: float = Field(default=0.7, ge=0, description="the paper's exponent ℜ")
     u_min: float = Field(default=0.001, ge=0, description="U_min, |ΔU| local-minimum threshold")
-    goal_tolerance: float = Field(default=0.2, gt=0, description="leader 'reached' radius (m)")
-    slot_tolerance: float = Field(default=0.3, gt=0, description="follower 'in slot' radius (m)")
-    vehicle_radius: float = Field(default=0.2, gt=0, description="collision radius of a drone (m)")
-    max_steps: int | None = Field(default=None, gt=0, description="default 3·|goal−start|/d + 1500")
-    escape_distance: float = Field(
+    goal_tolerance: Length = Field(default=0.2, gt=0, description="leader 'reached' radius (m)")
+    slot_tolerance: Length = Field(default=0.3, gt=0, description="follower 'in slot' radius (m)")
+    vehicle_radius: Length = Field(default=0.2, gt=0, description="collision radius of a drone (m)")
+    max_steps: Annotated[int, Bounds(high=MAX_STEPS, unit="")] | None = Field(
+        default=None, gt=0, description="default 3·|goal−start|/d + 1500"
+    )
+    escape_distance: Length = Field(
         default=3.0, gt=0, description="metres flown with an escape active (the paper gives none)"
     )
-    trap_window: float = Field(
+    trap_window: Length = Field(
         default=4.0, gt=0, description="metres of travel the progress detector looks back over"
     )
     trap_ratio: float = Field(
@@ -50,7 +107,7 @@ class PlannerConfig(BaseModel):
         description="net/travelled displacement below which a drone is trapped",
     )
 
-    reach_cap: float = Field(
+    reach_cap: Length = Field(
         default=5.0,
         gt=0,
         description="ρ_g (m) beyond which bounded_reach keeps the classic repulsion",

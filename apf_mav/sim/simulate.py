@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from apf_mav.core import formation, geometry
 from apf_mav.core.geometry import FloatArray, Obstacles
 from apf_mav.planner import Event, FleetState, Planner
-from apf_mav.planner.config import Method
+from apf_mav.planner.config import MAX_STEPS, Method
 
 if TYPE_CHECKING:
     from apf_mav.mission import Mission
@@ -94,9 +94,10 @@ class SimResult:
 
 
 def default_max_steps(mission: Mission) -> int:
-    """3·|goal − start|/d + 1500 (docs/design.md §3)."""
+    """3·|goal − start|/d + 1500 (docs/design.md §3), at most
+    :data:`~apf_mav.planner.config.MAX_STEPS`."""
     span = float(np.linalg.norm(mission.goal_array - mission.starts[mission.leader_index]))
-    return int(3.0 * span / mission.planner.step) + 1500
+    return min(int(3.0 * span / mission.planner.step) + 1500, MAX_STEPS)
 
 
 def simulate(

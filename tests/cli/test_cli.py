@@ -201,16 +201,18 @@ def test_unwritable_outputs_fail_before_any_work(
 def test_mission_text_is_printed_as_text_not_markup(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    path = tmp_path / "m.yaml"
+    """A mission's name may not hold markup (nor a path), but its file's name may."""
+    path = tmp_path / "x[b]y[i].yaml"
     path.write_text(
-        'version: 1\nname: "x[/]"\ngoal: [10, 0, 5]\n'
+        'version: 1\nname: "x"\ngoal: [10, 0, 5]\n'
         "vehicles: [{id: a, role: leader, start: [0, 0, 5], system_id: 1}]\n"
     )
     code, out, _ = run(capsys, "check", str(path))
     assert code == 0
-    assert out.startswith("x[/]")
-    code, out, _ = run(capsys, "plan", str(path))
-    assert code == 0 and "x[/] with robust: reached" in out
+    assert f"({path}, version 1)" in out
+    path.write_text(path.read_text() + "obstacles: [{kind: cone, center: [1, 1], radius: -1}]\n")
+    code, _, err = run(capsys, "check", str(path))
+    assert code != 0 and f"error: {path}:" in err
 
 
 def test_version_and_the_package_runs_as_a_module() -> None:

@@ -1,0 +1,314 @@
+"""Mission files made to break the loader: control characters, numbers out of any sensible
+range, names that would leave the log directory, alias bombs, slots inside obstacles. Each
+must give one line naming the file, the field and the problem, never a traceback."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+
+from apf_mav.cli import main
+from apf_mav.errors import MissionError, PreflightError
+from apf_mav.mission import Mission, check_flyable
+from apf_mav.mission.loader import MAX_NODES
+from apf_mav.planner.config import MAX_DISTANCE, MAX_STEPS, MIN_LENGTH
+from apf_mav.sim.simulate import default_max_steps
+from tests.support.mission import BASE, edit, write
+from tests.support.paths import MISSIONS
+
+PLANNER = ("planner:\n  method: robust\n", "planner:\n  method: robust\n  {}\n")
+
+
+def error(tmp_path: Path, text: str) -> str:
+    """The one-line message loading ``text`` from a file gives, with the file's path cut."""
+    path = write(tmp_path, text)
+    with pytest.raises(MissionError) as info:
+        Mission.from_yaml(path)
+    message = str(info.value)
+    assert "\n" not in message
+    exc = info.value
+    assert exc.__cause__ is None and (exc.__context__ is None or exc.__suppress_context__)
+    assert message.startswith(f"{path}:")
+    return message[len(str(path)) :]
+
+
+def planner(line: str) -> tuple[str, str]:
+    """The replacement adding ``line`` to BASE's planner section."""
+    return (PLANNER[0], PLANNER[1].format(line))
+
+
+# ----------------------------------------------------------------------------------------
+# Control characters
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        (
+            'version: 1\nname: "a\x07b"\n',
+            ":2: invalid YAML: unacceptable character U+0007 (special characters are not "
+            "allowed; in a double-quoted string write it as \\x07)",
+        ),
+        (
+            "version: 1\n\nname: x\x1b[31m\n",
+            ":3: invalid YAML: unacceptable character U+001B (special characters are not "
+            "allowed; in a double-quoted string write it as \\x1b)",
+        ),
+    ],
+)
+def test_a_control_character_is_one_yaml_error(tmp_path: Path, text: str, expected: str) -> None:
+    assert error(tmp_path, text) == expected
+
+
+# ----------------------------------------------------------------------------------------
+# Numbers out of range
+
+
+@pytest.mark.parametrize(
+    ("replacements", "expected"),
+    [
+        (
+            [("goal: [40, 40, 10]", "goal: [1.0e+20, 40, 10]")],
+            ":5: goal[0]: must be within ±100000 m (got 1e+20)",
+        ),
+        (
+            [("start: [0, 0, 5]", "start: [0, 0, 1.0e+300]")],
+            ":7: vehicles[0].start[2]: must be within ±100000 m (got 1e+300)",
+        ),
+        (
+            [("start: [-3, 0, 5]", "start: [-3.0e+20, 0, 5]")],
+            ":10: vehicles[1].start[0]: must be within ±100000 m (got -3e+20)",
+        ),
+        (
+            [("slot: {offset: [-3, 0, 0]}", "slot: {offset: [-3, 2.0e+5, 0]}")],
+            ":12: vehicles[1].slot.offset[1]: must be within ±100000 m (got 200000.0)",
+        ),
+        (
+            [("      distance: 3.0\n", "      distance: 1.0e+300\n")],
+            ":19: vehicles[2].slot.distance: must be at most 100000 m (got 1e+300)",
+        ),
+        (
+            [("center: [20, 20]", "center: [20, 1.0e+20]")],
+            ":24: obstacles[0].center[1]: must be within ±100000 m (got 1e+20)",
+        ),
+        (
+            [("radius: 3.0, height: 30.0", "radius: 3.0, height: 1.0e-300")],
+            ":24: obstacles[0].height: must be at least 0.01 m (got 1e-300)",
+        ),
+        (
+            [("radius: 4.0, height: 20.0", "radius: 0.001, height: 20.0")],
+            ":25: obstacles[1].radius: must be at least 0.01 m (got 0.001)",
+        ),
+        (
+            [("radius: 3.0, height: 30.0", "radius: 3.0, height: 1.0e+6")],
+            ":24: obstacles[0].height: must be at most 100000 m (got 1000000.0)",
+        ),
+        (
+            [("max: [60, 60, 40]", "max: [60, 60, 1.0e+300]")],
+            ":30: flight.geofence.max[2]: must be within ±100000 m (got 1e+300)",
+        ),
+        (
+            [("ground: 0.0", "ground: -1.0e+20")],
+            ":4: ground: must be within ±100000 m (got -1e+20)",
+        ),
+        (
+            [("alt: 488.0", "alt: 1.0e+300")],
+            ":3: origin.alt: must be within ±100000 m (got 1e+300)",
+        ),
+        (
+            [planner("max_steps: 1000000000000000000000000000000")],
+            ":28: planner.max_steps: must be at most 10000000 "
+            "(got 1000000000000000000000000000000)",
+        ),
+        (
+            [planner("step: 1.0e-300")],
+            ":28: planner.step: must be at least 0.001 m (got 1e-300)",
+        ),
+        (
+            [planner("rho_0: 1.0e+300")],
+            ":28: planner.rho_0: must be at most 100000 m (got 1e+300)",
+        ),
+        (
+            [planner("reach_cap: 1.0e+300")],
+            ":28: planner.reach_cap: must be at most 100000 m (got 1e+300)",
+        ),
+        (
+            [planner("trap_window: 1.0e-9")],
+            ":28: planner.trap_window: must be at least 0.001 m (got 1e-09)",
+        ),
+    ],
+)
+def test_numbers_beyond_any_mission_are_refused(
+    tmp_path: Path, replacements: list[tuple[str, str]], expected: str
+) -> None:
+    assert error(tmp_path, edit(BASE, *replacements)) == expected
+
+
+def test_a_zero_is_still_not_greater_than_zero(tmp_path: Path) -> None:
+    text = edit(BASE, planner("step: 0"))
+    assert error(tmp_path, text) == ":28: planner.step: must be > 0 (got 0)"
+
+
+def test_the_bounds_themselves_are_allowed(tmp_path: Path) -> None:
+    text = edit(
+        BASE,
+        ("ground: 0.0", f"ground: {-MAX_DISTANCE}"),
+        ("radius: 3.0, height: 30.0", "radius: 0.01, height: 0.01"),
+        planner(f"step: {MIN_LENGTH}\n  max_steps: {MAX_STEPS}"),
+    )
+    mission = Mission.from_yaml(write(tmp_path, text))
+    assert mission.planner.step == MIN_LENGTH and mission.planner.max_steps == MAX_STEPS
+    assert mission.ground == -MAX_DISTANCE and mission.obstacles[0].height == 0.01
+
+
+def test_every_shipped_mission_is_within_bounds() -> None:
+    paths = sorted(MISSIONS.glob("*.yaml"))
+    assert paths
+    for path in paths:
+        Mission.from_yaml(path)
+
+
+def test_plan_max_steps_is_bounded_like_the_file(capsys: pytest.CaptureFixture[str]) -> None:
+    mission = str(MISSIONS / "paper_type1.yaml")
+    code = main(["plan", mission, "--max-steps", "99999999999999999999999"])
+    _, err = capsys.readouterr()
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err
+    assert lines[0].endswith(
+        "argument --max-steps: must be at most 10000000 (got 99999999999999999999999)"
+    )
+    assert main(["plan", mission, "--max-steps", "5"]) == 3  # a timeout: not reached
+    assert "max_steps 5 reached" in capsys.readouterr().out
+
+
+# ----------------------------------------------------------------------------------------
+# Numbers YAML reads as text
+
+
+@pytest.mark.parametrize(
+    ("written", "fixed"),
+    [("1e-6", "1.0e-6"), ("1e3", "1.0e+3"), ("-2.5E+2", "-2.5E+2"), ("7.e1", "7.0e+1")],
+)
+def test_an_exponent_yaml_reads_as_text_gets_a_hint(
+    tmp_path: Path, written: str, fixed: str
+) -> None:
+    text = edit(BASE, ("radius: 3.0, height: 30.0", f"radius: 3.0, height: {written}"))
+    message = error(tmp_path, text)
+    if fixed == written:  # YAML reads it as a number: it is only too small
+        assert message == f":24: obstacles[0].height: must be > 0 (got {float(written)})"
+    else:
+        assert message == (
+            f":24: obstacles[0].height: must be a number (got '{written}') "
+            f"(YAML reads {written} as text: write {fixed})"
+        )
+
+
+def test_text_that_is_no_number_gets_no_hint(tmp_path: Path) -> None:
+    text = edit(BASE, ("radius: 3.0, height: 30.0", "radius: 3.0, height: 1e3m"))
+    assert error(tmp_path, text) == ":24: obstacles[0].height: must be a number (got '1e3m')"
+
+
+# ----------------------------------------------------------------------------------------
+# Names: part of the flight log's file name
+
+NAME_RULE = (
+    "may contain only letters, digits, spaces and _ . - (at most 64, no leading dot, no "
+    "leading or trailing space): it names the flight's log file"
+)
+
+
+@pytest.mark.parametrize(
+    ("name", "shown"),
+    [
+        ('"../../etc/x"', "'../../etc/x'"),
+        ("a/b", "'a/b'"),
+        ('"a\\\\b"', "'a\\\\b'"),
+        ('"a\\nb"', "'a\\nb'"),
+        ('"\\e[31mred"', "'\\x1b[31mred'"),
+        (".hidden", "'.hidden'"),
+        ('" padded"', "' padded'"),
+        ('"padded "', "'padded '"),
+        ("café", "'café'"),
+        ("x" * 65, "'" + "x" * 36 + "..."),
+    ],
+)
+def test_unsafe_names_are_refused(tmp_path: Path, name: str, shown: str) -> None:
+    text = edit(BASE, ("name: test", f"name: {name}"))
+    assert error(tmp_path, text) == f":2: name: {NAME_RULE} (got {shown})"
+
+
+@pytest.mark.parametrize("name", ["paper-type1", "formation_px4_sitl", "v1.2", "My mission 2"])
+def test_plain_names_load(tmp_path: Path, name: str) -> None:
+    mission = Mission.from_yaml(write(tmp_path, edit(BASE, ("name: test", f"name: {name}"))))
+    assert mission.name == name
+
+
+# ----------------------------------------------------------------------------------------
+# Aliases
+
+
+@pytest.mark.timeout(20)  # expanding it takes hours
+def test_an_alias_bomb_is_refused_fast(tmp_path: Path) -> None:
+    lines = ["version: 1", "a: &a [lol, lol, lol, lol, lol, lol, lol, lol, lol]"]
+    for previous, name in zip("abcdefgh", "bcdefghi", strict=True):
+        lines.append(f"{name}: &{name} [{', '.join([f'*{previous}'] * 9)}]")
+    started = time.perf_counter()
+    message = error(tmp_path, "\n".join(lines) + "\n")
+    assert time.perf_counter() - started < 2.0
+    assert message == (
+        f": invalid YAML: its aliases expand it to more than {MAX_NODES:,} values (an alias bomb?)"
+    )
+
+
+def test_ordinary_anchors_and_aliases_still_load(tmp_path: Path) -> None:
+    text = edit(
+        BASE,
+        ("  - {type: cylinder, center: [20, 20], radius: 3.0, height: 30.0}\n",
+         "  - &tree {type: cylinder, center: [20, 20], radius: 3.0, height: 30.0}\n"
+         "  - {<<: *tree, center: [25, 5]}\n"),
+        ("start: [0, 0, 5]", "start: &z5 [0, 0, 5]"),
+        ("home: [0, 0], system_id: 1}", "home: [0, 0], system_id: 1}\n  # z5: *z5"),
+    )  # fmt: skip
+    mission = Mission.from_yaml(write(tmp_path, text))
+    assert [o.center for o in mission.obstacles] == [(20.0, 20.0), (25.0, 5.0), (10.0, 30.0)]
+    assert mission.obstacles[1].radius == 3.0 and mission.obstacles[1].height == 30.0
+
+
+# ----------------------------------------------------------------------------------------
+# A slot at the goal inside an obstacle
+
+
+def test_a_final_slot_inside_an_obstacle_is_not_flyable(tmp_path: Path) -> None:
+    extra = "  - {type: cylinder, center: [37, 40], radius: 1.0, height: 30.0}\n"
+    text = edit(BASE, ("planner:\n", f"{extra}planner:\n"))
+    path = write(tmp_path, text)
+    with pytest.raises(PreflightError) as info:
+        check_flyable(Mission.from_yaml(path))
+    assert str(info.value) == (
+        f"{path}: vehicles[1].slot: f1 ends at (37, 40, 10) (goal + slot), inside "
+        "obstacles[2] (cylinder)"
+    )
+
+
+def test_a_final_slot_too_close_to_an_obstacle_is_not_flyable(tmp_path: Path) -> None:
+    extra = "  - {type: cylinder, center: [40, 35.5], radius: 1.4, height: 30.0}\n"
+    text = edit(BASE, ("planner:\n", f"{extra}planner:\n"))
+    path = write(tmp_path, text)
+    with pytest.raises(PreflightError) as info:
+        check_flyable(Mission.from_yaml(path))
+    assert str(info.value) == (
+        f"{path}: vehicles[2].slot: f2 ends at (40, 37, 10) (goal + slot), 0.10 m from "
+        "obstacles[2] (cylinder), closer than planner.vehicle_radius 0.2 m"
+    )
+
+
+def test_the_default_step_limit_is_bounded_too() -> None:
+    """3·|goal − start|/d + 1500 for a 100 km mission at 1 mm steps is 3·10⁸: bounded by
+    MAX_STEPS as a given planner.max_steps is."""
+    shipped = Mission.from_yaml(MISSIONS / "paper_type1.yaml")
+    far = shipped.with_overrides({"planner.step": 0.001, "goal": [99_000.0, 0.0, 5.0]})
+    assert default_max_steps(far) == MAX_STEPS
+    assert default_max_steps(shipped) < MAX_STEPS
