@@ -22,7 +22,9 @@ A sweep spec (YAML) names what to run::
 The keys are the dotted paths of ``replay --set`` (``planner.*``, validated like a mission
 file) and the forest rows' generator parameters (``forest.*``: the fields of
 :class:`~apf_mav.sim.forest.ForestSpec`); ``flight.*`` does not act offline and is refused,
-like a ``forest.*`` key with a row that has no forest.
+like a ``forest.*`` key with a row that has no forest. Every value is checked before any
+work (a ``planner.*`` one through the mission model, as the mission loader would), and a spec
+of more than :data:`MAX_RUNS` runs is refused with its count.
 
 A *cell* is one (parameters, row, method); a *job* is a fixed run of trials of one cell
 (``chunk`` of them, whatever the workers), simulated in lockstep by one
@@ -47,6 +49,7 @@ import json
 import logging
 import math
 import os
+import reprlib
 import signal
 import threading
 import time
@@ -98,21 +101,127 @@ Params = tuple[tuple[str, Any], ...]
 
 # --- the spec ------------------------------------------------------------------------------
 
+#: The most runs (configurations × trials × methods, a mission-file row one trial) one spec
+#: may ask for: above it the spec is refused before anything is enumerated, with the count.
+MAX_RUNS = 1_000_000
 
-def _key_lines(node: yaml.Node | None) -> dict[tuple[str, ...], int]:
-    """1-based line of every mapping key, by its path of keys (lists are not entered)."""
-    out: dict[tuple[str, ...], int] = {}
+_STR = "tag:yaml.org,2002:str"
+_FLOAT = "tag:yaml.org,2002:float"
+_MERGE = "tag:yaml.org,2002:merge"
 
-    def walk(n: yaml.Node, at: tuple[str, ...]) -> None:
-        if isinstance(n, yaml.MappingNode):
-            for k, v in n.value:
-                path = (*at, str(k.value))
-                out[path] = k.start_mark.line + 1
-                walk(v, path)
 
-    if node is not None:
-        walk(node, ())
-    return out
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict = 3, 4, 4
+_REPR.maxstring = _REPR.maxlong = _REPR.maxother = 40
+
+
+def _show(value: Any) -> str:
+    """``repr`` of a value the user gave, cut short (a deep or huge one stays short)."""
+    return _REPR.repr(value)
+
+
+def _finite(value: Any) -> bool:
+    """A number (not a bool) that a float can hold: not nan, not ±inf, not a huge int."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SweepError("no such file", file=path) from None
+    except IsADirectoryError:
+        raise SweepError("is a directory, not a sweep spec", file=path) from None
+    except PermissionError:
+        raise SweepError("permission denied", file=path) from None
+    except UnicodeDecodeError as exc:
+        raise SweepError(f"not UTF-8 text (byte {exc.start})", file=path) from None
+    except OSError as exc:
+        raise SweepError(f"cannot read: {exc.strerror or exc}", file=path) from None
+
+
+def _parse(text: str, path: Path) -> tuple[Any, dict[tuple[str, ...], int]]:
+    """The spec's data and the line of its mapping keys, after :func:`_check_nodes`."""
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        data = loader.construct_document(node) if node is not None else None
+        lines = _check_nodes(node, path, loader) if node is not None else {}
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark is not None else None
+        problem = exc.problem or exc.context or "invalid YAML"
+        raise SweepError(f"invalid YAML: {problem}", file=path, line=line) from None
+    except yaml.YAMLError as exc:
+        raise SweepError(f"invalid YAML: {exc}", file=path) from None
+    except RecursionError:
+        raise SweepError("invalid YAML: nested too deeply", file=path) from None
+    finally:
+        loader.dispose()
+    return data, lines
+
+
+def _check_nodes(
+    root: yaml.Node, path: Path, loader: yaml.SafeLoader
+) -> dict[tuple[str, ...], int]:
+    """Refuse what the data no longer shows, on the node tree (each node once, without
+    recursion): a duplicate key (the mission loader refuses them too), a key that is not
+    a name, a node inside itself (a recursive alias), a number that is not finite. Returns
+    the 1-based line of every mapping key by its path of keys (lists are not entered)."""
+    lines: dict[tuple[str, ...], int] = {}
+    open_: set[int] = set()  # the nodes being walked: one met again contains itself
+    done: set[int] = set()
+    # (node, its path of keys, under a list, leaving it)
+    stack: list[tuple[yaml.Node, tuple[str, ...], bool, bool]] = [(root, (), False, False)]
+
+    def fail(problem: str, node: yaml.Node, at: tuple[str, ...]) -> SweepError:
+        return SweepError(problem, file=path, line=node.start_mark.line + 1,
+                          path=".".join(at) or None)  # fmt: skip
+
+    while stack:
+        node, at, listed, leaving = stack.pop()
+        if leaving:
+            open_.discard(id(node))
+            done.add(id(node))
+            continue
+        if id(node) in open_:
+            raise fail("contains itself (a recursive YAML alias)", node, at)
+        if id(node) in done:
+            continue
+        if isinstance(node, yaml.ScalarNode):
+            if node.tag == _FLOAT and not _finite(loader.construct_object(node)):
+                raise fail(f"must be a finite number (got {node.value})", node, at)
+            done.add(id(node))
+            continue
+        open_.add(id(node))
+        stack.append((node, at, listed, True))
+        if isinstance(node, yaml.SequenceNode):
+            stack.extend((item, at, True, False) for item in reversed(node.value))
+            continue
+        seen: dict[str, int] = {}
+        children = []
+        for key, value in node.value:
+            if key.tag == _MERGE:
+                children.append((value, at, listed, False))
+                continue
+            if not isinstance(key, yaml.ScalarNode) or key.tag != _STR:
+                shown = key.value[:40] if isinstance(key, yaml.ScalarNode) else "a list or mapping"
+                raise fail(f"a key must be a name (got {shown or 'null'})", key, at)
+            line = key.start_mark.line + 1
+            if key.value in seen:
+                raise fail(f"duplicate key {key.value!r} (first on line {seen[key.value]})",
+                           key, at)  # fmt: skip
+            seen[key.value] = line
+            if not listed:
+                lines.setdefault((*at, key.value), line)
+            children.append((value, (*at, key.value), listed, False))
+        stack.extend(reversed(children))
+    return lines
 
 
 @dataclass(frozen=True)
@@ -205,22 +314,7 @@ def load_spec(path: str | Path) -> Spec:
     """Read and check a sweep spec; every problem is one :class:`SweepError` line naming
     the file, the line and the key."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SweepError("no such file", file=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SweepError(f"cannot read: {exc}", file=path) from None
-    try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else None
-        raise SweepError(
-            f"invalid YAML: {getattr(exc, 'problem', None) or exc}", file=path, line=line
-        ) from None
-    lines = _key_lines(node)
+    data, lines = _parse(_read(path), path)
     return _build(data, path, lines)
 
 
@@ -232,6 +326,9 @@ def _build(data: Any, path: Path, lines: Mapping[tuple[str, ...], int]) -> Spec:
                 line = lines[at[:n]]
                 break
         return SweepError(problem, file=path, line=line, path=".".join(at) or None)
+
+    def failing(*at: str) -> Callable[[str], SweepError]:
+        return lambda problem: fail(problem, *at)
 
     if not isinstance(data, dict):
         raise fail("a sweep spec is a mapping (rows:, trials:, methods:, grid: or sample:)")
@@ -246,7 +343,7 @@ def _build(data: Any, path: Path, lines: Mapping[tuple[str, ...], int]) -> Spec:
         if value is None:
             raise fail("missing (a whole number)", key)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise fail(f"must be a whole number (got {value!r})", key)
+            raise fail(f"must be a whole number (got {_show(value)})", key)
         if value < least:
             raise fail(f"must be at least {least} (got {value})", key)
         return value
@@ -258,7 +355,7 @@ def _build(data: Any, path: Path, lines: Mapping[tuple[str, ...], int]) -> Spec:
         if not isinstance(value, list) or not value:
             raise fail("must be a non-empty list", key)
         if not all(isinstance(v, str) for v in value):
-            raise fail(f"must be a list of names (got {value!r})", key)
+            raise fail(f"must be a list of names (got {_show(value)})", key)
         return list(dict.fromkeys(value))
 
     trials = whole("trials", None, 1)
@@ -282,9 +379,13 @@ def _build(data: Any, path: Path, lines: Mapping[tuple[str, ...], int]) -> Spec:
             close = difflib.get_close_matches(row, ev.ROWS, n=1)
             hint = f"did you mean {close[0]!r}?" if close else f"rows: {', '.join(ev.ROWS)}"
             raise fail(f"unknown row {row!r} ({hint}; or a mission file)", "rows")
-        file = path.parent / row if (path.parent / row).exists() else resolve(row)
+        try:
+            file = path.parent / row if (path.parent / row).exists() else resolve(row)
+        except (OSError, ValueError):  # a NUL in the name, a name too long, ...
+            raise fail(f"row {_show(row)} is not a file name", "rows") from None
         missions[row] = Mission.from_yaml(file).to_dict()  # a bad file: its own error line
 
+    row_trials = sum(1 if r in missions else trials for r in rows)  # of one configuration
     if ("grid" in data) == ("sample" in data):
         raise fail("give either grid: or sample: (the parameters to sweep)")
     if "grid" in data:
@@ -293,24 +394,24 @@ def _build(data: Any, path: Path, lines: Mapping[tuple[str, ...], int]) -> Spec:
             raise fail("empty grid: give at least one key with a list of values", "grid")
         keys = [str(k) for k in grid]
         values: dict[str, list[Any]] = {}
-        for key in keys:
-            vals = grid[key]
+        for key, vals in zip(keys, grid.values(), strict=True):
+            if isinstance(vals, dict):
+                raise fail("must be a list of values (got a mapping)", "grid", key)
             if not isinstance(vals, list):
                 vals = [vals]
             if not vals:
                 raise fail("empty list of values", "grid", key)
-            values[key] = list(dict.fromkeys(map(_hashable, vals)))
-
-            def bad_value(problem: str, k: str = key) -> SweepError:
-                return fail(problem, "grid", k)
-
-            _check_key(key, values[key], rows, missions, bad_value)
+            values[key] = _distinct(vals, failing("grid", key))
+        size = math.prod(len(v) for v in values.values())
+        _check_size(size, len(methods), row_trials, fail, "grid")
+        for key in keys:
+            _check_key(key, values[key], rows, missions, failing("grid", key))
         configs = [
             tuple(zip(keys, combo, strict=True))
             for combo in itertools.product(*(values[k] for k in keys))
         ]
     else:
-        keys, configs = _sample(data["sample"], rows, missions, fail)
+        keys, configs = _sample(data["sample"], rows, missions, fail, (len(methods), row_trials))
     return Spec(
         rows=tuple(rows),
         trials=trials,
@@ -328,12 +429,44 @@ def _hashable(value: Any) -> Any:
     return tuple(value) if isinstance(value, list) else value
 
 
+def _distinct(values: list[Any], fail: Callable[[str], SweepError]) -> list[Any]:
+    """The distinct values of a key, in order, a ``[low, high]`` pair as a tuple; a value is
+    a scalar or a list of scalars (nothing deeper: no mapping, no list in a list)."""
+    for i, value in enumerate(values):
+        items = value if isinstance(value, list) else [value]
+        if isinstance(value, dict) or any(isinstance(v, list | dict) for v in items):
+            raise fail(f"value [{i}] must be a number, a name or a [low, high] pair "
+                       f"(got {_show(value)})")  # fmt: skip
+    return list(dict.fromkeys(map(_hashable, values)))
+
+
+def _check_size(
+    configs: int, methods: int, trials: int, fail: Callable[..., SweepError], key: str
+) -> None:
+    """Refuse a spec of more than :data:`MAX_RUNS` runs (``configs`` × ``methods`` ×
+    ``trials`` over the rows), counted without enumerating them."""
+    runs = configs * methods * trials
+    if runs > MAX_RUNS:
+        counts = f"{_count(configs, 'configuration')} × {_count(methods, 'method')} × "
+        counts += _count(trials, "trial") + " over the rows"
+        raise fail(f"{runs:,} runs ({counts}): more than the {MAX_RUNS:,} a sweep may hold",
+                   key)  # fmt: skip
+
+
+def _count(n: int, what: str) -> str:
+    return f"{n:,} {what}{'' if n == 1 else 's'}"
+
+
 def _sample(
     sample: Any,
     rows: list[str],
     missions: Mapping[str, dict[str, Any]],
     fail: Callable[..., SweepError],
+    per_config: tuple[int, int],
 ) -> tuple[list[str], list[Params]]:
+    """The keys and the configurations of ``sample:``. Every value a key can be drawn is
+    checked: each of its choices, or both ends of its range (a draw is kept within them,
+    an integer one within the ends rounded)."""
     if not isinstance(sample, dict):
         raise fail("must be a mapping (count:, seed:, params:)", "sample")
     for key in sample:
@@ -342,30 +475,34 @@ def _sample(
     count, seed = sample.get("count"), sample.get("seed", 0)
     for name, value in (("count", count), ("seed", seed)):
         if isinstance(value, bool) or not isinstance(value, int) or value < (name == "count"):
-            raise fail(f"must be a whole number ≥ {int(name == 'count')} (got {value!r})",
+            raise fail(f"must be a whole number ≥ {int(name == 'count')} (got {_show(value)})",
                        "sample", name)  # fmt: skip
+    _check_size(count, *per_config, fail, "sample")  # type: ignore[arg-type]
     params = sample.get("params")
     if not isinstance(params, dict) or not params:
         raise fail("empty: give at least one key with {low:, high:} or {choices:}",
                    "sample", "params")  # fmt: skip
     keys = [str(k) for k in params]
     draws: dict[str, Callable[[np.random.Generator], Any]] = {}
-    for key in keys:
-        rule = params[key]
+    for key, rule in zip(keys, params.values(), strict=True):
 
         def bad(problem: str, k: str = key) -> SweepError:
             return fail(problem, "sample", "params", k)
 
         if not isinstance(rule, dict):
             raise bad("must be {low:, high:[, log:, integer:]} or {choices: [...]}")
-        extra = set(rule) - {"low", "high", "log", "integer", "choices"}
+        extra = sorted(map(str, set(rule) - {"low", "high", "log", "integer", "choices"}))
         if extra:
-            raise bad(f"unknown field {sorted(extra)[0]!r} (low, high, log, integer, choices)")
+            raise bad(f"unknown field {extra[0]!r} (low, high, log, integer, choices)")
         if "choices" in rule:
             choices = rule["choices"]
             if not isinstance(choices, list) or not choices:
                 raise bad("choices: must be a non-empty list")
-            choices = [_hashable(c) for c in choices]
+
+            def bad_choice(problem: str, k: str = key) -> SweepError:
+                return bad(f"choices: {problem}", k)
+
+            choices = _distinct(choices, bad_choice)
             _check_key(key, choices, rows, missions, bad)
 
             def pick(rng: np.random.Generator, c: list[Any] = choices) -> Any:
@@ -373,26 +510,28 @@ def _sample(
 
             draws[key] = pick
             continue
-        low, high = rule.get("low"), rule.get("high")
-        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in (low, high)):
-            raise bad(f"low and high must be numbers (got {low!r}, {high!r})")
-        if not low <= high:  # type: ignore[operator]
+        low: Any = rule.get("low")
+        high: Any = rule.get("high")
+        if not (_finite(low) and _finite(high)):
+            raise bad(f"low and high must be finite numbers (got {_show(low)}, {_show(high)})")
+        if not low <= high:
             raise bad(f"low must not exceed high (got {low}, {high})")
-        log, integer = bool(rule.get("log", False)), bool(rule.get("integer", False))
-        if log and low <= 0:  # type: ignore[operator]
+        log, integer = rule.get("log", False), rule.get("integer", False)
+        for name, flag in (("log", log), ("integer", integer)):
+            if not isinstance(flag, bool):
+                raise bad(f"{name}: must be true or false (got {_show(flag)})")
+        if log and low <= 0:
             raise bad(f"log: needs low > 0 (got {low})")
-        if integer:
-            ends: list[Any] = [int(low), int(high)]  # type: ignore[arg-type]
-        else:
-            ends = [float(low), float(high)]  # type: ignore[arg-type]
+        ends: list[Any] = [round(low), round(high)] if integer else [float(low), float(high)]
         _check_key(key, ends, rows, missions, bad)
 
         def draw(
-            rng: np.random.Generator, lo: float = low, hi: float = high,  # type: ignore[assignment]
+            rng: np.random.Generator, lo: float = float(low), hi: float = float(high),
             lg: bool = log, it: bool = integer,
         ) -> Any:  # fmt: skip
             x = math.exp(rng.uniform(math.log(lo), math.log(hi))) if lg else rng.uniform(lo, hi)
-            return round(x) if it else float(x)
+            x = min(max(float(x), lo), hi)  # exp(log(hi)) can be a little above hi
+            return round(x) if it else x
 
         draws[key] = draw
     rng = np.random.default_rng(seed)
@@ -447,18 +586,17 @@ def _check_key(
     kind = type(getattr(FOREST_ROWS["forest"], name))
     for value in values:
         if kind is tuple:
-            ok = (isinstance(value, tuple) and len(value) == 2
-                  and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+            ok = (isinstance(value, tuple) and len(value) == 2 and all(map(_finite, value))
                   and 0 <= value[0] <= value[1])  # fmt: skip
             if not ok:
-                raise fail(f"must be [low, high] with 0 ≤ low ≤ high (got {value!r})")
+                raise fail(f"must be [low, high] with 0 ≤ low ≤ high (got {_show(value)})")
         elif kind is int:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise fail(f"must be a whole number ≥ 1 (got {value!r})")
-        elif isinstance(value, bool) or not isinstance(value, int | float) or value < 0:
-            raise fail(f"must be a number ≥ 0 (got {value!r})")
+                raise fail(f"must be a whole number ≥ 1 (got {_show(value)})")
+        elif not _finite(value) or value < 0:
+            raise fail(f"must be a finite number ≥ 0 (got {_show(value)})")
         elif name == "cone_share" and value > 1:
-            raise fail(f"must be in [0, 1] (got {value!r})")
+            raise fail(f"must be in [0, 1] (got {_show(value)})")
 
 
 # --- one job -------------------------------------------------------------------------------
@@ -599,6 +737,12 @@ def _arrow() -> Any:
 
 _TRIAL_FIELDS = [f.name for f in dataclasses.fields(ev.Trial)]
 
+#: The type of each field of a trial read back.
+_TRIAL_TYPES: dict[str, type] = {
+    "row": str, "trial": int, "method": str, "outcome": str, "steps": int,
+    "path_length": float, "min_clearance": float, "straight": float,
+}  # fmt: skip
+
 
 class Store:
     """A sweep's results directory (see the module docs); ``trials`` holds every finished
@@ -622,10 +766,7 @@ class Store:
                     "already holds a sweep's results: --resume to go on with it, or another --out",
                     file=self.out,
                 )
-            try:
-                old = json.loads(self.manifest.read_text())["fingerprint"]
-            except (OSError, ValueError, KeyError):
-                raise SweepError("unreadable sweep.json", file=self.out) from None
+            old = self._fingerprint()
             if old != spec.fingerprint():
                 raise SweepError(
                     f"holds the results of another sweep (not {spec.source} as it is now): "
@@ -637,22 +778,69 @@ class Store:
     def open(self) -> None:
         """Make the directory and write the manifest: when the first job is about to be
         submitted, not before (a sweep that never started leaves nothing behind)."""
-        self.parts.mkdir(parents=True, exist_ok=True)
         text = json.dumps({"fingerprint": self.spec.fingerprint(), "spec": self.spec.source})
 
         def write_manifest(p: Path) -> None:
             p.write_text(text)
 
-        self._write_atomic(self.manifest, write_manifest)
+        try:
+            self.parts.mkdir(parents=True, exist_ok=True)
+            self._write_atomic(self.manifest, write_manifest)
+        except OSError as exc:
+            raise SweepError(f"cannot write the results: {exc.strerror or exc}",
+                             file=exc.filename or self.out) from None  # fmt: skip
+
+    def _fingerprint(self) -> str:
+        """The manifest's fingerprint; a manifest that is not one is a damaged directory."""
+        damaged = SweepError(
+            "damaged, or not the manifest of a sweep's results: choose another --out",
+            file=self.manifest,
+        )
+        try:
+            data = json.loads(self.manifest.read_text(encoding="utf-8"))
+        except (OSError, ValueError):  # UnicodeDecodeError and JSONDecodeError included
+            raise damaged from None
+        if not isinstance(data, dict) or not isinstance(data.get("fingerprint"), str):
+            raise damaged
+        fingerprint: str = data["fingerprint"]
+        return fingerprint
 
     def _load(self) -> None:
-        pq = self.pa.parquet
+        """Read back the finished jobs' parts; each must be a job of this spec, whole."""
+        jobs = {job.id: job for job in self.spec.jobs()}
         for part in sorted(self.parts.glob("*.parquet")):
-            rows = pq.read_table(part).to_pylist()
-            self.done.add(part.stem)
-            for r in rows:
-                cid = r.pop("cell")
-                self.trials.setdefault(cid, []).append(ev.Trial(**r))
+            job = jobs.get(part.stem)
+            if job is None:
+                raise SweepError(f"not a part of this sweep ({self.spec.source}): "
+                                 "choose another --out", file=part)  # fmt: skip
+            trials = self._read_part(part, job)
+            self.done.add(job.id)
+            self.trials.setdefault(job.cell, []).extend(trials)
+
+    def _read_part(self, part: Path, job: Job) -> list[ev.Trial]:
+        def damaged(why: str) -> SweepError:
+            return SweepError(f"damaged ({why}): not the trials of a job of this sweep; "
+                              "delete it to run that job again", file=part)  # fmt: skip
+
+        try:
+            table = self.pa.parquet.read_table(part)
+        except (OSError, self.pa.ArrowException):
+            raise damaged("not a Parquet file") from None
+        if table.column_names != ["cell", *_TRIAL_FIELDS]:
+            raise damaged(f"columns {', '.join(table.column_names)}")
+        trials = []
+        for r in table.to_pylist():
+            if r.pop("cell") != job.cell:
+                raise damaged("another cell's trials")
+            for name, kind in _TRIAL_TYPES.items():
+                if not isinstance(r[name], kind) or isinstance(r[name], bool):
+                    raise damaged(f"{name} {_show(r[name])} is not {kind.__name__}")
+            trials.append(ev.Trial(**r))
+        if sorted(t.trial for t in trials) != sorted(job.trials) or any(
+            (t.row, t.method) != (job.row, job.method) for t in trials
+        ):
+            raise damaged("not that job's trials")
+        return trials
 
     @staticmethod
     def _write_atomic(path: Path, write: Callable[[Path], None]) -> None:
