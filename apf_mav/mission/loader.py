@@ -15,7 +15,7 @@ import math
 import re
 import types
 import typing
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, Protocol, Self, TypeVar
 
@@ -48,18 +48,25 @@ def load_yaml(model: type[M], path: Path) -> M:
 
 
 def _read(path: Path) -> str:
+    return read_text(path, "a mission file", lambda problem: MissionError(problem, file=path))
+
+
+def read_text(path: Path, what: str, fail: Callable[[str], Exception]) -> str:
+    """The UTF-8 text of ``path`` (``what`` it should be, e.g. "a sweep spec"), or the
+    error ``fail`` makes of the problem, in one line: no such file, a directory, permission
+    denied, not UTF-8 (at which byte), or why else it cannot be read."""
     try:
         return path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise MissionError("no such file", file=path) from None
+        raise fail("no such file") from None
     except IsADirectoryError:
-        raise MissionError("is a directory, not a mission file", file=path) from None
+        raise fail(f"is a directory, not {what}") from None
     except PermissionError:
-        raise MissionError("permission denied", file=path) from None
+        raise fail("permission denied") from None
     except UnicodeDecodeError as exc:
-        raise MissionError(f"not UTF-8 text (byte {exc.start})", file=path) from None
+        raise fail(f"not UTF-8 text (byte {exc.start})") from None
     except OSError as exc:
-        raise MissionError(f"cannot read: {exc.strerror or exc}", file=path) from None
+        raise fail(f"cannot read: {exc.strerror or exc}") from None
 
 
 def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:

@@ -64,6 +64,7 @@ import yaml
 from apf_mav.core.geometry import Obstacles, min_clearance
 from apf_mav.errors import ApfMavError, MissionError, SweepError
 from apf_mav.mission import Mission
+from apf_mav.mission.loader import read_text
 from apf_mav.mission.shipped import resolve
 from apf_mav.planner.config import METHODS, PlannerConfig
 from apf_mav.sim import evaluate as ev
@@ -131,18 +132,7 @@ def _finite(value: Any) -> bool:
 
 
 def _read(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SweepError("no such file", file=path) from None
-    except IsADirectoryError:
-        raise SweepError("is a directory, not a sweep spec", file=path) from None
-    except PermissionError:
-        raise SweepError("permission denied", file=path) from None
-    except UnicodeDecodeError as exc:
-        raise SweepError(f"not UTF-8 text (byte {exc.start})", file=path) from None
-    except OSError as exc:
-        raise SweepError(f"cannot read: {exc.strerror or exc}", file=path) from None
+    return read_text(path, "a sweep spec", lambda problem: SweepError(problem, file=path))
 
 
 def _parse(text: str, path: Path) -> tuple[Any, dict[tuple[str, ...], int]]:

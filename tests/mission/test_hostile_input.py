@@ -10,28 +10,15 @@ from pathlib import Path
 import pytest
 
 from apf_mav.cli import main
-from apf_mav.errors import MissionError, PreflightError
+from apf_mav.errors import PreflightError
 from apf_mav.mission import Mission, check_flyable
 from apf_mav.mission.loader import MAX_NODES
 from apf_mav.planner.config import MAX_DISTANCE, MAX_STEPS, MIN_LENGTH
 from apf_mav.sim.simulate import default_max_steps
-from tests.support.mission import BASE, edit, write
+from tests.support.mission import BASE, edit, error, write
 from tests.support.paths import MISSIONS
 
 PLANNER = ("planner:\n  method: robust\n", "planner:\n  method: robust\n  {}\n")
-
-
-def error(tmp_path: Path, text: str) -> str:
-    """The one-line message loading ``text`` from a file gives, with the file's path cut."""
-    path = write(tmp_path, text)
-    with pytest.raises(MissionError) as info:
-        Mission.from_yaml(path)
-    message = str(info.value)
-    assert "\n" not in message
-    exc = info.value
-    assert exc.__cause__ is None and (exc.__context__ is None or exc.__suppress_context__)
-    assert message.startswith(f"{path}:")
-    return message[len(str(path)) :]
 
 
 def planner(line: str) -> tuple[str, str]:

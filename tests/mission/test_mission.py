@@ -33,21 +33,7 @@ from tests.support.bad_missions import (
     VEHICLES_NOT_A_LIST,
     vehicles_as,
 )
-from tests.support.mission import BASE, edit, write
-
-
-def error(tmp_path: Path, text: str) -> str:
-    """The one-line message loading ``text`` from a file gives, with the file's path cut."""
-    path = write(tmp_path, text)
-    with pytest.raises(MissionError) as info:
-        Mission.from_yaml(path)
-    message = str(info.value)
-    assert "\n" not in message
-    exc = info.value  # no chained traceback behind the one line
-    assert exc.__cause__ is None and (exc.__context__ is None or exc.__suppress_context__)
-    assert message.startswith(f"{path}:")
-    return message[len(str(path)) :]
-
+from tests.support.mission import BASE, edit, error, write
 
 # ----------------------------------------------------------------------------------------
 # The good file

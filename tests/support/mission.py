@@ -9,6 +9,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
+from apf_mav.errors import MissionError
+from apf_mav.mission import Mission
+
 BASE = """\
 version: 1
 name: test
@@ -56,3 +61,16 @@ def write(directory: Path, text: str, name: str = "mission.yaml") -> Path:
     path = directory / name
     path.write_text(text, encoding="utf-8")
     return path
+
+
+def error(tmp_path: Path, text: str) -> str:
+    """The one-line message loading ``text`` from a file gives, with the file's path cut."""
+    path = write(tmp_path, text)
+    with pytest.raises(MissionError) as info:
+        Mission.from_yaml(path)
+    message = str(info.value)
+    assert "\n" not in message
+    exc = info.value  # no chained traceback behind the one line
+    assert exc.__cause__ is None and (exc.__context__ is None or exc.__suppress_context__)
+    assert message.startswith(f"{path}:")
+    return message[len(str(path)) :]
