@@ -66,7 +66,7 @@ from apf_mav.errors import ApfMavError, MissionError, SweepError
 from apf_mav.mission import Mission
 from apf_mav.mission.loader import read_text
 from apf_mav.mission.shipped import resolve
-from apf_mav.planner.config import METHODS, PlannerConfig
+from apf_mav.planner.config import MAX_DISTANCE, METHODS, PlannerConfig
 from apf_mav.sim import evaluate as ev
 from apf_mav.sim.forest import FOREST_ROWS, CrowdedForestError, ForestSpec, forest_layout
 from apf_mav.sim.simulate import simulate_batch
@@ -101,6 +101,10 @@ Params = tuple[tuple[str, Any], ...]
 
 
 # --- the spec ------------------------------------------------------------------------------
+
+#: The most a forest's whole-number parameters (``count``, ``draws_per_obstacle``) may be:
+#: every trial draws up to count × draws_per_obstacle positions.
+FOREST_MAX_COUNT = 10_000
 
 #: The most runs (configurations × trials × methods, a mission-file row one trial) one spec
 #: may ask for: above it the spec is refused before anything is enumerated, with the count.
@@ -577,14 +581,18 @@ def _check_key(
     for value in values:
         if kind is tuple:
             ok = (isinstance(value, tuple) and len(value) == 2 and all(map(_finite, value))
-                  and 0 <= value[0] <= value[1])  # fmt: skip
+                  and 0 <= value[0] <= value[1] <= MAX_DISTANCE)  # fmt: skip
             if not ok:
-                raise fail(f"must be [low, high] with 0 ≤ low ≤ high (got {_show(value)})")
+                raise fail(
+                    f"must be [low, high] with 0 ≤ low ≤ high ≤ {MAX_DISTANCE:g} "
+                    f"(got {_show(value)})"
+                )
         elif kind is int:
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise fail(f"must be a whole number ≥ 1 (got {_show(value)})")
-        elif not _finite(value) or value < 0:
-            raise fail(f"must be a finite number ≥ 0 (got {_show(value)})")
+            most = FOREST_MAX_COUNT
+            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= most:
+                raise fail(f"must be a whole number from 1 to {most:,} (got {_show(value)})")
+        elif not _finite(value) or not 0 <= value <= MAX_DISTANCE:
+            raise fail(f"must be a finite number from 0 to {MAX_DISTANCE:g} (got {_show(value)})")
         elif name == "cone_share" and value > 1:
             raise fail(f"must be in [0, 1] (got {_show(value)})")
 

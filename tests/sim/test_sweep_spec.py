@@ -131,6 +131,21 @@ def test_a_grid_key_given_a_mapping_says_so(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
+    ("body", "problem"),
+    [
+        ("grid: {forest.count: [1000000000]}\n", "must be a whole number from 1 to 10,000"),
+        ("grid: {forest.draws_per_obstacle: [100000]}\n", "from 1 to 10,000"),
+        ("grid: {forest.width: [1.0e+9]}\n", "must be a finite number from 0 to 100000"),
+        ("grid: {forest.length: [[1.0, 1.0e+9]]}\n", "0 ≤ low ≤ high ≤ 100000"),
+    ],
+)
+def test_a_forest_too_big_to_draw_is_refused(tmp_path: Path, body: str, problem: str) -> None:
+    """Before: a billion trees passed, and a worker drew 200 positions for each."""
+    text = refused(spec_file(tmp_path, "rows: [sparse]\ntrials: 1\nmethods: [robust]\n" + body))
+    assert problem in text, text
+
+
+@pytest.mark.parametrize(
     ("rows", "body"),
     [
         ("[sparse]", "grid: {forest.cone_share: [.nan]}\n"),
