@@ -570,14 +570,13 @@ def _assemble(
         home = first_geo(HOME_POSITION, sid)
         # Autopilots without a fix send lat = lon = 0 (ArduPilot before GPS lock): not a
         # place, so those records are no position; a vehicle with no other is left out.
-        fixed = (
-            None
-            if gpi is None
-            else (gpi.sysid == sid) & ((gpi.rec["lat"] != 0) | (gpi.rec["lon"] != 0))
-        )
+        fixed = None
+        if gpi is not None and origin is not None:
+            with_fix = (gpi.sysid == sid) & ((gpi.rec["lat"] != 0) | (gpi.rec["lon"] != 0))
+            fixed = gpi.take(with_fix) if with_fix.any() else None
         local_only = lpn is not None and bool((lpn.sysid == sid).any())
-        if gpi is not None and fixed is not None and fixed.any() and origin is not None:
-            tb = _main_component(gpi.take(fixed))
+        if fixed is not None and origin is not None:  # (fixed is only taken with one)
+            tb = _main_component(fixed)
             r = tb.rec
             lat, lon, alt = r["lat"] / 1e7, r["lon"] / 1e7, r["alt"] / 1e3
             e, n_, u = pymap3d.geodetic2enu(lat, lon, alt, *origin)

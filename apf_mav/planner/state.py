@@ -118,7 +118,7 @@ class PlannerState:
         """A new state sharing this one's arrays; call :meth:`own` before writing one.
 
         Written out field by field: ~0.25 µs, against ~1 µs for a loop over the fields and
-        ten times that for ``dataclasses.replace`` (``tests/planner/test_state.py`` checks
+        ten times that for ``dataclasses.replace`` (``tests/planner/test_step.py`` checks
         that it shares every field)."""
         new = object.__new__(PlannerState)
         new.step = self.step
