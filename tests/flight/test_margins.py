@@ -91,7 +91,7 @@ async def test_late_ticks_and_a_slow_airframe_keep_the_margins(
     recorded = int((late.values >= LATE_S - 0.1).sum())
     assert recorded >= 0.9 * ticks["late"], (recorded, ticks)
     # ... and replay --replan reproduces every tick, the late ones included
-    assert_replanned(log, mission, far=1e-3, near=1e-2, ticks=100)
+    assert_replanned(log, mission, far=1e-3, ticks=100)
 
 
 @pytest.mark.slow  # 30-40 s: in CI's slow stage

@@ -6,7 +6,8 @@ position reports) and, for fleet quantities, on an interpolated grid; hence the 
 clearance 0.05 m, separation and formation error 0.1 m, path length 0.05 m + 0.1 % (and
 never shorter than the flight's, which cuts corners between ticks). The re-planner must
 reproduce the mission phase's setpoints to float32 precision (1e-3 m/s), except within
-2 cm of a vehicle's target, where the sample it saw is ambiguous (1e-2 m/s).
+2 cm of a vehicle's target, where the sample it saw is ambiguous
+(:data:`tests.support.replan.NEAR_DIFF`, 0.04 m/s).
 
 The shipped 6-vehicle ``missions/formation.yaml`` takes minutes to fly: it is marked
 ``slow`` (run with ``pytest --slow``); a 2-vehicle, 20 m mission past one obstacle (≈ 18 s)
@@ -102,7 +103,7 @@ def _check(mission_path: Path, tmp_path: Path) -> None:
     paths = np.array([v.path_length for v in s.vehicles])
     assert (paths >= result.path_lengths - 0.05).all(), (paths, result.path_lengths)
     np.testing.assert_allclose(paths, result.path_lengths, rtol=1e-3, atol=0.05)
-    assert_replanned(log, mission, far=1e-3, near=1e-2, ticks=50)
+    assert_replanned(log, mission, far=1e-3, ticks=50)
 
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from apf_mav.control.setpoints import CATCH_GAIN, FINISH_GAIN
 from apf_mav.logs.replan import GOAL_DISTANCE_DIAGNOSTIC, replan
 from apf_mav.logs.series import TelemetryLog, VehicleLog
 from apf_mav.mission import Mission
@@ -12,6 +13,11 @@ from apf_mav.mission import Mission
 #: millimetres between consecutive position samples, which the recorded goal distance
 #: cannot tell apart: the re-planner may take the neighbouring sample there.
 NEAR_TARGET = 0.02
+#: There the setpoint closes in at a gain × the distance (the leader's slow-down, a
+#: follower's catch-up): two samples both within NEAR_TARGET lie at most 2 × NEAR_TARGET
+#: apart, so the setpoints they give differ by at most this much (m/s). A CI run once
+#: measured 0.0100 m/s, from two samples a centimetre apart.
+NEAR_DIFF = 2 * NEAR_TARGET * max(FINISH_GAIN, CATCH_GAIN)
 
 
 def near_target(vehicle: VehicleLog, tick_t: np.ndarray) -> np.ndarray:
@@ -23,10 +29,10 @@ def near_target(vehicle: VehicleLog, tick_t: np.ndarray) -> np.ndarray:
 
 
 def assert_replanned(
-    log: TelemetryLog, mission: Mission, *, far: float, near: float, ticks: int
+    log: TelemetryLog, mission: Mission, *, far: float, ticks: int
 ) -> None:
     """Every mission vehicle's setpoints re-planned within ``far`` m/s of those sent (at
-    least ``ticks`` of them), and within ``near`` m/s near its target."""
+    least ``ticks`` of them), and within :data:`NEAR_DIFF` near its target."""
     r = replan(log, mission)
     assert r.window is not None
     for v in mission.vehicles:
@@ -34,4 +40,4 @@ def assert_replanned(
         close = near_target(log.vehicles[v.system_id], r.tick_t[v.id])
         assert (~close).sum() > ticks, (v.id, r.compared)
         assert diff[~close].max() < far, (v.id, float(diff[~close].max()))
-        assert diff[close].max(initial=0.0) < near, (v.id, float(diff[close].max()))
+        assert diff[close].max(initial=0.0) <= NEAR_DIFF, (v.id, float(diff[close].max()))
