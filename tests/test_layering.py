@@ -21,22 +21,26 @@ ROOT = Path(__file__).resolve().parents[1]
 #: autopilot states how its airframe follows a setpoint, in control's terms).
 ALLOWED: dict[str, frozenset[str]] = {
     "errors": frozenset(),
+    "files": frozenset({"errors"}),
     "core": frozenset({"errors"}),
     "planner": frozenset({"core", "errors"}),
-    "mission": frozenset({"planner", "core", "errors"}),
-    "sim": frozenset({"mission", "planner", "core", "errors"}),
-    "control": frozenset({"mission", "planner", "core", "errors"}),
-    "mavlink": frozenset({"control", "mission", "planner", "core", "errors"}),
-    "logs": frozenset({"sim", "control", "mavlink", "mission", "planner", "core", "errors"}),
+    "mission": frozenset({"planner", "core", "files", "errors"}),
+    "sim": frozenset({"mission", "planner", "core", "files", "errors"}),
+    "control": frozenset({"mission", "planner", "core", "files", "errors"}),
+    "mavlink": frozenset({"control", "mission", "planner", "core", "files", "errors"}),
+    "logs": frozenset(
+        {"sim", "control", "mavlink", "mission", "planner", "core", "files", "errors"}
+    ),
     "flight": frozenset(
-        {"logs", "control", "mavlink", "mission", "planner", "core", "errors"}
+        {"logs", "control", "mavlink", "mission", "planner", "core", "files", "errors"}
     ),
     "onboard": frozenset(
-        {"flight", "logs", "control", "mavlink", "mission", "planner", "core", "errors"}
+        {"flight", "logs", "control", "mavlink", "mission", "planner", "core", "files",
+         "errors"}
     ),
     "cli": frozenset(
         {"onboard", "flight", "logs", "sim", "control", "mavlink", "mission", "planner",
-         "core", "errors"}
+         "core", "files", "errors"}
     ),
 }
 

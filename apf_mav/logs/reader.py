@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from apf_mav.errors import TelemetryError
+from apf_mav.files import regular_file
 from apf_mav.logs.series import Diagnostic, StatusText, TelemetryLog, VehicleLog
 from apf_mav.logs.tlog_reader import read_tlog, read_tlogs
 from apf_mav.logs.ulog import ULOG_MAGIC, read_ulog
@@ -41,7 +42,9 @@ def read_logs(
 
 
 def _is_ulog(p: Path) -> bool:
-    """The file starts as a ULog does (a .tlog otherwise: told apart by content)."""
+    """The file starts as a ULog does (a .tlog otherwise: told apart by content); a FIFO
+    or a device is refused before it is opened (:func:`~apf_mav.files.regular_file`)."""
+    regular_file(p, "a telemetry log", lambda problem: TelemetryError(problem, file=p))
     try:
         with p.open("rb") as f:
             return f.read(len(ULOG_MAGIC)) == ULOG_MAGIC

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from pymavlink.dialects.v20 import ardupilotmega as _dialect
 
 from apf_mav.errors import TelemetryError
+from apf_mav.files import regular_file
 from apf_mav.logs.series import (
     BoolArray,
     Diagnostic,
@@ -374,6 +375,7 @@ without a single valid record is an error, as alone."""
 
 
 def _bytes(p: Path) -> bytes:
+    regular_file(p, "a telemetry log", lambda problem: TelemetryError(problem, file=p))
     try:
         data = p.read_bytes()
     except OSError as e:

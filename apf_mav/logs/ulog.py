@@ -12,6 +12,7 @@ import pymap3d
 from numpy.typing import NDArray
 
 from apf_mav.errors import TelemetryError
+from apf_mav.files import regular_file
 from apf_mav.logs.series import FloatArray, StatusText, TelemetryLog, VehicleLog
 from apf_mav.mavlink.protocol import MAV_AUTOPILOT_PX4
 from apf_mav.mavlink.px4 import NAV_STATE_NAMES
@@ -38,6 +39,7 @@ def read_ulog(
     from pyulog import ULog
 
     p = Path(path)
+    regular_file(p, "a telemetry log", lambda problem: TelemetryError(problem, file=p))
     chatter = io.StringIO()  # pyulog prints its warnings about damage to stdout
     try:
         with contextlib.redirect_stdout(chatter):

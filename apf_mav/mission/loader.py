@@ -24,6 +24,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from apf_mav.errors import MissionError
+from apf_mav.files import MAX_TEXT_BYTES, regular_file
 from apf_mav.mission._validation import RULE, SUPPORTED_VERSION, Loc, dotted, show
 
 __all__ = ["Lines", "build", "dump_yaml", "load_yaml", "thaw"]
@@ -54,7 +55,10 @@ def _read(path: Path) -> str:
 def read_text(path: Path, what: str, fail: Callable[[str], Exception]) -> str:
     """The UTF-8 text of ``path`` (``what`` it should be, e.g. "a sweep spec"), or the
     error ``fail`` makes of the problem, in one line: no such file, a directory, permission
-    denied, not UTF-8 (at which byte), or why else it cannot be read."""
+    denied, not UTF-8 (at which byte), or why else it cannot be read; and, before it is
+    opened, not a regular file (reading a FIFO or a device never ends) or larger than
+    :data:`~apf_mav.files.MAX_TEXT_BYTES`."""
+    regular_file(path, what, fail, max_bytes=MAX_TEXT_BYTES)
     try:
         return path.read_text(encoding="utf-8")
     except FileNotFoundError:
