@@ -194,30 +194,13 @@ class Breadcrumbs:
         out.head, out.count, out.due = self.head.copy(), self.count.copy(), self.due.copy()
         return out
 
-    def update(
-        self, positions: FloatArray, travelled: FloatArray, fresh: np.ndarray, spacing: float
-    ) -> np.ndarray | None:
-        """Drop a crumb for every fresh drone that has flown ``spacing`` since its last one.
-
-        Returns the drones that got one (their trap test may have changed), or None.
-        """
-        due = fresh & (travelled >= self.due)
-        return self.drop(positions, travelled, due, spacing) if due.any() else None
-
-    def drop(
-        self, positions: FloatArray, travelled: FloatArray, dropped: np.ndarray, spacing: float
-    ) -> np.ndarray:
-        """Drop a crumb for the ``dropped`` drones (in place); returns ``dropped``."""
-        _drop(self.pos, self.dist, self.head, self.count, self.due,
-              as_kernel_array(positions), as_kernel_array(travelled),
-              as_kernel_array(dropped, np.bool_), float(spacing))  # fmt: skip
-        return dropped
-
     def dropped(
         self, positions: FloatArray, travelled: FloatArray, due: np.ndarray, spacing: float
     ) -> Breadcrumbs:
-        """A copy of the ring with a crumb dropped for the ``due`` drones (the planner's
-        step: its arrays already kernel arrays, not checked)."""
+        """A copy of the ring with a crumb dropped for each ``due`` drone: one that has
+        flown :attr:`due` metres (``travelled``) on a fresh sample, the next one due
+        ``spacing`` further on. The arrays are the planner step's, kernel arrays already
+        (:func:`~apf_mav.core.jit.as_kernel_array`): not checked."""
         out = self.copy()
         _drop(out.pos, out.dist, out.head, out.count, out.due, positions, travelled, due,
               spacing)  # fmt: skip
@@ -257,7 +240,7 @@ def _drop(
     due: FloatArray, positions: FloatArray, travelled: FloatArray, dropped: np.ndarray,
     spacing: float,
 ) -> None:  # fmt: skip
-    """:meth:`Breadcrumbs.drop` on the ring's arrays, in place."""
+    """:meth:`Breadcrumbs.dropped`'s crumbs, dropped into the ring's arrays in place."""
     slots = pos.shape[1]
     for i in range(len(dropped)):
         if not dropped[i]:

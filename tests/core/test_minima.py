@@ -172,6 +172,13 @@ WINDOW, RATIO, STEP = 4.0, 0.25, 0.1
 SPACING = WINDOW / (minima.Breadcrumbs.SLOTS - 1)
 
 
+def _dropped(
+    crumbs: minima.Breadcrumbs, pos: FloatArray, travelled: FloatArray, fresh: np.ndarray
+) -> minima.Breadcrumbs:
+    """The ring after a step, as the planner's step drops its crumbs."""
+    return crumbs.dropped(pos, travelled, fresh & (travelled >= crumbs.due), SPACING)
+
+
 def _fly(path: FloatArray) -> list[bool]:
     """Feed one drone's path to a Breadcrumbs; whether it is trapped after each sample."""
     crumbs = minima.Breadcrumbs(1)
@@ -182,7 +189,7 @@ def _fly(path: FloatArray) -> list[bool]:
             travelled += float(np.linalg.norm(p - path[k - 1]))
         pos = p[None, :]
         dist = np.array([travelled])
-        crumbs.update(pos, dist, np.array([True]), SPACING)
+        crumbs = _dropped(crumbs, pos, dist, np.array([True]))
         out.append(bool(crumbs.trapped(pos, dist, WINDOW, RATIO)[0]))
     return out
 
@@ -218,7 +225,7 @@ def test_breadcrumbs_ignore_stale_samples_and_reset() -> None:
     for k in range(100):
         pos = pos.copy()
         pos[:, 0] = STEP * (k % 2)  # both bounce
-        crumbs.update(pos, np.full(2, k * STEP), np.array([True, False]), SPACING)
+        crumbs = _dropped(crumbs, pos, np.full(2, k * STEP), np.array([True, False]))
     assert crumbs.count[0] == minima.Breadcrumbs.SLOTS and crumbs.count[1] == 0
     flags = crumbs.trapped(pos, np.full(2, 99 * STEP), WINDOW, RATIO)
     assert flags.tolist() == [True, False]
