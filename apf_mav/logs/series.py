@@ -120,8 +120,11 @@ class TelemetryLog:
     statustexts : every STATUSTEXT, in order
     diagnostics : NAMED_VALUE_FLOAT / DEBUG_VECT series not tied to one vehicle
     records : valid records read
-    skipped : corrupt or truncated records (and runs of garbage) skipped
+    skipped : corrupt or truncated records (and runs of garbage) skipped, with records
+        whose timestamp or position is damage (docs/design.md §6)
     skipped_bytes : bytes those took
+    clock_steps : steps of the recording's clock taken out of the times (a .tlog's clock
+        set mid-flight: not damage)
     duration : seconds from the first to the last record
     start_usec : the first record's timestamp (µs, as in the file)
     record_offsets, record_lengths, record_usec : (r,) the valid .tlog records' packets
@@ -140,6 +143,7 @@ class TelemetryLog:
     skipped_bytes: int
     duration: float
     start_usec: int
+    clock_steps: int = 0
     record_offsets: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     record_lengths: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     record_usec: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
@@ -150,8 +154,6 @@ class TelemetryLog:
         t = (self.record_usec - self.start_usec) / 1e6
         for ti, off, ln in zip(t, self.record_offsets, self.record_lengths, strict=True):
             yield float(ti), data[int(off) : int(off + ln)]
-
-
 
 
 def hold(t_src: FloatArray, values: NDArray[Any], t: FloatArray, before: Any) -> NDArray[Any]:

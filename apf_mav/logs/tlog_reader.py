@@ -17,10 +17,21 @@ log's first record.
 start byte, length) and does everything else — CRC checks, field decoding, per-system
 grouping — vectorised with numpy, one message type at a time. A record whose start byte,
 timestamp (more than :data:`MAX_BACKSTEP_S` before the previous one, or
-:data:`MAX_GAP_S` after it) or CRC is wrong is skipped and counted; the parser then
-resynchronises on the next record that frames, checks and is followed by another one. A
-truncated last record is counted too. Nothing short of an empty file or a file without a
-single valid record is fatal; those raise :class:`~apf_mav.errors.TelemetryError`.
+:data:`MAX_GAP_S` after it, unless the records after it agree with it: the clock was set)
+or CRC is wrong is skipped and counted; the parser then resynchronises on the next record
+that frames, checks and is followed by another one. A truncated last record is counted too.
+So is a record whose timestamp stands out from both of its neighbours', which agree (a
+flipped bit: further than :data:`MAX_DISORDER_S` from each, and further from them than
+they are from each other), and a LOCAL_POSITION_NED or GLOBAL_POSITION_INT that is no
+position (a NaN or infinite field; a latitude beyond ±90° or a longitude beyond ±180°).
+Nothing short of an empty file, a file without a single valid record or one without a
+single position is fatal; those raise :class:`~apf_mav.errors.TelemetryError`.
+
+*Clock steps.* Where the timestamps step back more than :data:`MAX_DISORDER_S`, or forward
+more than :data:`MAX_GAP_S`, and stay there (a companion computer setting its clock from
+GPS mid-flight), the records from the step on are retimed to follow the ones before it
+after the log's usual interval between records, so durations and rates span the step as
+one flight; :attr:`TelemetryLog.clock_steps` counts them. They are not damage.
 """
 
 from __future__ import annotations
@@ -55,12 +66,18 @@ from apf_mav.mavlink.protocol import (
     NOT_VEHICLE_TYPES,
 )
 
-__all__ = ["MAX_BACKSTEP_S", "MAX_GAP_S", "read_tlog", "read_tlogs"]
+__all__ = ["MAX_BACKSTEP_S", "MAX_DISORDER_S", "MAX_GAP_S", "read_tlog", "read_tlogs"]
 
 #: A record more than this many seconds older than the one before it is taken as damage.
 MAX_BACKSTEP_S = 60.0
-#: A record more than this many seconds after the one before it is taken as damage.
+#: A record more than this many seconds after the one before it is taken as damage (or,
+#: when the records after it agree with it, as the clock set forward).
 MAX_GAP_S = 86_400.0
+#: Records are written up to this many seconds out of time order (telemetry received during
+#: a tick after the tick's own records): a timestamp further than this from both of its
+#: neighbours', which agree, is damage, and a step back further than this, which the
+#: records after it keep, is the clock set back.
+MAX_DISORDER_S = 1.0
 #: Timestamps at or above this (µs, the year 2255) are not timestamps.
 _MAX_USEC = 1 << 53
 
@@ -140,9 +157,11 @@ def _walk(data: bytes) -> tuple[list[int], int, int]:
     """Record starts of a .tlog, and (skipped records or runs, skipped bytes).
 
     Only framing is checked in the main loop; the CRC of every record is checked later,
-    vectorised. After damage, a position is taken as the next record only if it frames,
-    its timestamp is plausible, its CRC checks, and the record after it frames too (or it
-    ends the file).
+    vectorised. A record that frames with a timestamp out of range of the previous one's is
+    taken if it strongly starts a record (:func:`_strong`, judged on its own): the clock
+    was set, and the records that follow it keep the new time. After damage, a position is
+    taken as the next record only if it frames, its timestamp is plausible, its CRC checks,
+    and the record after it frames too (or it ends the file).
     """
     n = len(data)
     starts: list[int] = []
@@ -165,7 +184,9 @@ def _walk(data: bytes) -> tuple[list[int], int, int]:
             end = pos + 8 + flen
             if flen and end <= n:
                 ts = from_bytes(data[pos : pos + 8], "big")
-                if prev - back <= ts <= prev + gap:
+                # out of range but followed by records that agree with it: the clock was
+                # set (a lone record out of range fails _strong: its successor disagrees)
+                if prev - back <= ts <= prev + gap or _strong(data, pos, -1):
                     append(pos)
                     prev = ts
                     pos = end
@@ -345,30 +366,35 @@ def read_tlogs(
 ) -> TelemetryLog:
     """Several .tlogs of one flight read as one: the logs of its companion computers, one
     per vehicle (``apf-mav fly --vehicle``). Their records are merged by time (a stable
-    sort: records of one file keep their order); vehicles are told apart by system id as
-    in one log, and the controllers' records (one system id, 245) tell vehicles apart by
-    their targets and names. Damage is skipped and counted per file, as for one; a file
-without a single valid record is an error, as alone."""
+    sort: records of one file keep their order; each file's clock steps taken out first);
+    vehicles are told apart by system id as in one log, and the controllers' records (one
+    system id, 245) tell vehicles apart by their targets and names. Damage is skipped and
+    counted per file, as for one; a file without a single valid record is an error, as
+    alone."""
     if len(paths) == 1:
         return read_tlog(paths[0], origin=origin)
     records: list[tuple[int, int, int, bytes]] = []
-    skipped = skipped_bytes = 0
+    skipped = skipped_bytes = clock_steps = 0
     for k, path in enumerate(paths):
         data = _bytes(Path(path))
-        starts, s, sb = _walk(data)
-        if not starts:  # as it would be alone: not a log of this flight
-            raise TelemetryError(
-                f"not a MAVLink .tlog: no valid record in {len(data)} bytes", file=Path(path)
+        found = _records(data, Path(path))
+        skipped += found.skipped
+        skipped_bytes += found.skipped_bytes
+        clock_steps += found.clock_steps
+        for i, (st, ln, us) in enumerate(
+            zip(
+                found.starts.tolist(),
+                found.frames.flen.tolist(),
+                found.usec.tolist(),
+                strict=True,
             )
-        skipped += s
-        skipped_bytes += sb
-        for i, st in enumerate(starts):
-            end = st + 8 + _frame_len(data, st + 8)
-            records.append((int.from_bytes(data[st : st + 8], "big"), k, i, data[st:end]))
+        ):
+            records.append((us, k, i, us.to_bytes(8, "big") + data[st + 8 : st + 8 + ln]))
     records.sort(key=lambda r: r[:3])
     log = _read(b"".join(r[3] for r in records), Path(paths[0]), origin)
     log.skipped += skipped
     log.skipped_bytes += skipped_bytes
+    log.clock_steps += clock_steps
     # offsets into the merged records, not into any one file: nothing to re-stream
     log.record_offsets = log.record_lengths = log.record_usec = np.zeros(0, dtype=np.int64)
     return log
@@ -385,56 +411,163 @@ def _bytes(p: Path) -> bytes:
     return data
 
 
-def _read(data: bytes, p: Path, origin: tuple[float, float, float] | None) -> TelemetryLog:
+@dataclass
+class _Frames:
+    """The MAVLink frames of records (the header fields, vectorised): the packet at
+    ``f``, ``flen`` bytes long."""
+
+    f: IntArray
+    v2: BoolArray
+    plen: IntArray
+    hdr: IntArray
+    sysid: IntArray
+    compid: IntArray
+    msgid: IntArray
+    flen: IntArray
+
+    @classmethod
+    def of(cls, u8: NDArray[np.uint8], starts: IntArray) -> _Frames:
+        f = starts + 8
+        last = len(u8) - 1
+
+        def col(k: int) -> IntArray:
+            out: IntArray = u8[np.minimum(f + k, last)].astype(np.int64)
+            return out
+
+        v2 = col(0) == 0xFD
+        plen = col(1)
+        hdr = np.where(v2, 10, 6)
+        flen = hdr + plen + 2 + np.where(v2 & (col(2) & 1 == 1), 13, 0)
+        return cls(
+            f=f,
+            v2=v2,
+            plen=plen,
+            hdr=hdr,
+            sysid=np.where(v2, col(5), col(3)),
+            compid=np.where(v2, col(6), col(4)),
+            msgid=np.where(v2, col(7) | col(8) << 8 | col(9) << 16, col(5)),
+            flen=flen,
+        )
+
+    def take(self, mask: BoolArray) -> _Frames:
+        return _Frames(*(getattr(self, k)[mask] for k in self.__dataclass_fields__))
+
+
+@dataclass
+class _Records:
+    """The valid records of one .tlog's bytes, in file order: where each starts, its
+    frame, and its timestamp (µs, the clock's steps taken out); and the damage skipped."""
+
+    starts: IntArray
+    frames: _Frames
+    usec: IntArray
+    skipped: int
+    skipped_bytes: int
+    clock_steps: int
+
+
+def _records(data: bytes, p: Path) -> _Records:
+    """Walk, check the CRCs of, and retime the records of ``data`` (read from ``p``); a
+    :class:`TelemetryError` without a single valid record."""
     starts_list, skipped, skipped_bytes = _walk(data)
     u8 = np.frombuffer(data, dtype=np.uint8)
     starts = np.asarray(starts_list, dtype=np.int64)
     if len(starts) == 0:
         raise TelemetryError(f"not a MAVLink .tlog: no valid record in {len(data)} bytes", file=p)
-    f = starts + 8
-    last = len(u8) - 1
-
-    def col(k: int) -> IntArray:
-        out: IntArray = u8[np.minimum(f + k, last)].astype(np.int64)
-        return out
-
-    v2 = col(0) == 0xFD
-    plen = col(1)
-    hdr = np.where(v2, 10, 6)
-    sysid = np.where(v2, col(5), col(3))
-    compid = np.where(v2, col(6), col(4))
-    msgid = np.where(v2, col(7) | col(8) << 8 | col(9) << 16, col(5))
+    fr = _Frames.of(u8, starts)
     usec = np.zeros(len(starts), dtype=np.int64)
     for k in range(8):  # big-endian µs; < 2**53, so int64 holds it
         usec = usec << 8 | u8[starts + k].astype(np.int64)
-    flen = hdr + plen + 2 + np.where(v2 & (col(2) & 1 == 1), 13, 0)
 
     # CRC, one (msgid, version, length) group at a time.
     valid = np.ones(len(starts), dtype=bool)
-    key = msgid * 1024 + v2 * 512 + plen
+    key = fr.msgid * 1024 + fr.v2 * 512 + fr.plen
     order = np.argsort(key, kind="stable")
     skey = key[order]
     bounds = np.flatnonzero(np.diff(skey)) + 1
     for idx in np.split(order, bounds):
-        mid = int(msgid[idx[0]])
+        mid = int(fr.msgid[idx[0]])
         extra = _CRC_EXTRA.get(mid)
         if extra is None:
             continue  # a message of another dialect: kept, never decoded
-        width = int(hdr[idx[0]] - 1 + plen[idx[0]])
+        width = int(fr.hdr[idx[0]] - 1 + fr.plen[idx[0]])
         for chunk in np.array_split(idx, max(1, len(idx) // _CHUNK)):
-            rows = _gather(u8, f[chunk] + 1, width)
+            rows = _gather(u8, fr.f[chunk] + 1, width)
             want = _crc_vector(rows, extra)
-            tail = _gather(u8, f[chunk] + 1 + width, 2).astype(np.int64)
+            tail = _gather(u8, fr.f[chunk] + 1 + width, 2).astype(np.int64)
             valid[chunk] = want == (tail[:, 0] | tail[:, 1] << 8)
-    bad = int((~valid).sum())
-    skipped += bad
-    skipped_bytes += int((flen[~valid] + 8).sum())
     if not valid.any():
         raise TelemetryError(f"not a MAVLink .tlog: no valid record in {len(data)} bytes", file=p)
+    # A timestamp that stands out from its neighbours' is damage too (a flipped bit).
+    ok = np.flatnonzero(valid)
+    valid[ok[_stray(usec[ok])]] = False
+    bad = ~valid
+    skipped += int(bad.sum())
+    skipped_bytes += int((fr.flen[bad] + 8).sum())
+    retimed, steps = _unstep(usec[valid])
+    return _Records(starts[valid], fr.take(valid), retimed, skipped, skipped_bytes, steps)
+
+
+def _stray(usec: IntArray) -> BoolArray:
+    """Records (in file order) whose timestamp stands out from both neighbours' on one
+    side, further than the neighbours are from each other: a flipped bit, not the clock
+    (the records after a clock step agree with it). Later than both by more than
+    :data:`MAX_DISORDER_S`, or earlier by more than :data:`MAX_BACKSTEP_S` (records are
+    written late, never early); the first and the last record, judged against the two after
+    or before them only, either way by more than :data:`MAX_BACKSTEP_S`."""
+    n = len(usec)
+    out = np.zeros(n, dtype=bool)
+    if n < 3:
+        return out
+    late, back = int(MAX_DISORDER_S * 1e6), int(MAX_BACKSTEP_S * 1e6)
+    mid = usec[1:-1]
+    after_prev, after_next = mid - usec[:-2], mid - usec[2:]
+    span = np.abs(usec[2:] - usec[:-2])
+    lo = np.minimum(after_prev, after_next)  # > 0: later than both
+    hi = np.maximum(after_prev, after_next)  # < 0: earlier than both
+    out[1:-1] = (lo > np.maximum(late, span)) | (-hi > np.maximum(back, span))
+    for end, a, b in ((0, 1, 2), (n - 1, n - 2, n - 3)):
+        one, two = int(usec[end] - usec[a]), int(usec[end] - usec[b])
+        limit = max(back, abs(int(usec[a] - usec[b])))
+        out[end] = (one > 0) == (two > 0) and min(abs(one), abs(two)) > limit
+    return out
+
+
+def _unstep(usec: IntArray) -> tuple[IntArray, int]:
+    """The timestamps (in file order) with the clock's steps taken out, and how many there
+    were: from each step (back more than :data:`MAX_BACKSTEP_S`, or forward more than
+    :data:`MAX_GAP_S`) on, the records follow the latest one before it after the log's
+    median interval between records."""
+    tol, gap = int(MAX_DISORDER_S * 1e6), int(MAX_GAP_S * 1e6)
+    d = np.diff(usec)
+    steps = np.flatnonzero((d < -int(MAX_BACKSTEP_S * 1e6)) | (d > gap)) + 1
+    if len(steps) == 0:
+        return usec, 0
+    ordinary = d[(d > 0) & (d <= tol)]
+    interval = int(np.median(ordinary)) if len(ordinary) else 0
+    bounds = np.concatenate([[0], steps])
+    latest = np.maximum.reduceat(usec, bounds)  # each stretch's latest, before its shift
+    shift = np.zeros(len(bounds), dtype=np.int64)
+    top = int(latest[0])
+    for k in range(1, len(bounds)):
+        shift[k] = top + interval - int(usec[bounds[k]])
+        top = max(top, int(latest[k]) + int(shift[k]))
+    out: IntArray = usec + np.repeat(shift, np.diff(np.append(bounds, len(usec))))
+    return out, len(steps)
+
+
+def _read(data: bytes, p: Path, origin: tuple[float, float, float] | None) -> TelemetryLog:
+    found = _records(data, p)
+    skipped, skipped_bytes = found.skipped, found.skipped_bytes
+    u8 = np.frombuffer(data, dtype=np.uint8)
+    fr = found.frames
+    f, hdr, plen, usec = fr.f, fr.hdr, fr.plen, found.usec
+    valid = np.ones(len(f), dtype=bool)
 
     tables: dict[int, _Table] = {}
+    unplaced: dict[int, int] = {}  # system id -> position records that are no position
     for mid in _DECODED:
-        sel = np.flatnonzero(valid & (msgid == mid))
+        sel = np.flatnonzero(fr.msgid == mid)
         if len(sel) == 0:
             continue
         dt = _DTYPES[mid]
@@ -445,19 +578,55 @@ def _read(data: bytes, p: Path, origin: tuple[float, float, float] | None) -> Te
             raw = _gather(u8, f[part] + hdr[part], size)
             raw[np.arange(size)[None, :] >= plen[part][:, None]] = 0  # MAVLink 2 truncation
             rec[lo : lo + len(part)] = raw.reshape(-1).view(dt)
-        tables[mid] = _Table(usec[sel], sysid[sel], compid[sel], rec)
+        if mid in (LOCAL_POSITION_NED, GLOBAL_POSITION_INT):
+            place = _is_position(mid, rec)
+            for sid in fr.sysid[sel[~place]].tolist():
+                unplaced[sid] = unplaced.get(sid, 0) + 1
+            valid[sel[~place]] = False
+            sel, rec = sel[place], rec[place]
+            if len(sel) == 0:
+                continue
+        tables[mid] = _Table(usec[sel], fr.sysid[sel], fr.compid[sel], rec)
+    bad = ~valid
+    skipped += int(bad.sum())
+    skipped_bytes += int((fr.flen[bad] + 8).sum())
 
     ok = np.flatnonzero(valid)
+    if len(ok) == 0:  # every record a position that is none
+        raise TelemetryError(_no_positions(unplaced), file=p)
     start_usec = int(usec[ok[0]])
-    log = _assemble(p, "tlog", tables, origin, start_usec)
+    log = _assemble(p, "tlog", tables, origin, start_usec, unplaced)
     log.records = len(ok)
     log.skipped = skipped
     log.skipped_bytes = skipped_bytes
+    log.clock_steps = found.clock_steps
     log.duration = float(usec[ok].max() - start_usec) / 1e6
     log.record_offsets = f[ok]
-    log.record_lengths = flen[ok]
+    log.record_lengths = fr.flen[ok]
     log.record_usec = usec[ok]
     return log
+
+
+def _is_position(mid: int, rec: NDArray[Any]) -> BoolArray:
+    """Which LOCAL_POSITION_NED or GLOBAL_POSITION_INT records hold a position: every
+    field finite; a latitude within ±90° and a longitude within ±180°."""
+    if mid == LOCAL_POSITION_NED:
+        out: BoolArray = np.logical_and.reduce(
+            [np.isfinite(rec[k]) for k in ("x", "y", "z", "vx", "vy", "vz")]
+        )
+        return out
+    within: BoolArray = (np.abs(rec["lat"]) <= 900_000_000) & (np.abs(rec["lon"]) <= 1_800_000_000)
+    return within
+
+
+def _no_positions(unplaced: dict[int, int]) -> str:
+    """Why a log has no vehicle positions when the only ones it had were no position."""
+    systems = ", ".join(str(sid) for sid in sorted(unplaced))
+    return (
+        f"no vehicle positions in the log: the {sum(unplaced.values())} LOCAL_POSITION_NED or"
+        f" GLOBAL_POSITION_INT record(s) of system(s) {systems} hold no position (NaN or"
+        " infinite fields, or a latitude or longitude out of range)"
+    )
 
 
 def _text(a: NDArray[Any]) -> list[str]:
@@ -473,7 +642,11 @@ def _assemble(
     tables: dict[int, _Table],
     origin: tuple[float, float, float] | None,
     start_usec: int,
+    unplaced: dict[int, int] | None = None,
 ) -> TelemetryLog:
+    """The log's vehicles and records from its decoded tables; ``unplaced`` counts, per
+    system, the position records dropped as no position (for the error without any)."""
+
     def sec(usec: IntArray) -> FloatArray:
         return (usec - start_usec) / 1e6
 
@@ -484,7 +657,9 @@ def _assemble(
     )
     if not vehicle_ids:
         raise TelemetryError(
-            "no vehicle positions in the log (no GLOBAL_POSITION_INT or LOCAL_POSITION_NED)",
+            _no_positions(unplaced)
+            if unplaced
+            else "no vehicle positions in the log (no GLOBAL_POSITION_INT or LOCAL_POSITION_NED)",
             file=path,
         )
 
@@ -658,7 +833,8 @@ def _assemble(
         unfixed = ", ".join(str(sid) for sid in no_fix)
         raise TelemetryError(
             f"no vehicle positions in the log: the GLOBAL_POSITION_INT of system(s) {unfixed}"
-            " never has a fix (lat = lon = 0) and there is no LOCAL_POSITION_NED",
+            " never has a fix (lat = lon = 0) and there is no LOCAL_POSITION_NED"
+            + (f"; {_no_positions(unplaced).split(': ', 1)[1]}" if unplaced else ""),
             file=path,
         )
 

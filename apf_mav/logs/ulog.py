@@ -1,9 +1,16 @@
-"""PX4 ULog files (``.ulg``), read with pyulog as time series (:func:`read_ulog`)."""
+"""PX4 ULog files (``.ulg``), read with pyulog as time series (:func:`read_ulog`).
+
+*Damage.* pyulog reports corruption it skips (counted once: it does not say how much) but
+stops silently where a file is cut short; a file whose reads end inside a message is cut
+(counted too, with the bytes of the message cut; with corruption, the two are counted as
+one). A file cut at a message boundary cannot be told from a whole one.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import io
+import os
 from pathlib import Path
 from typing import Any
 
@@ -42,11 +49,15 @@ def read_ulog(
     regular_file(p, "a telemetry log", lambda problem: TelemetryError(problem, file=p))
     chatter = io.StringIO()  # pyulog prints its warnings about damage to stdout
     try:
-        with contextlib.redirect_stdout(chatter):
-            ulog = ULog(str(p), _ULOG_TOPICS)
+        fh = _CutWatch(io.FileIO(p, "rb"))
+        with fh, contextlib.redirect_stdout(chatter):  # pyulog closes it when done
+            ulog = ULog(fh, _ULOG_TOPICS)
+    except OSError as e:
+        raise TelemetryError(f"cannot read: {e.strerror or e}", file=p) from None
     except Exception as e:  # pyulog raises bare Exceptions on damage
         raise TelemetryError(f"not a readable ULog: {_first_line(e)}", file=p) from None
     damaged = bool(getattr(ulog, "file_corruption", False)) or "corrupt" in chatter.getvalue()
+    cut = fh.cut_at
     topics = {d.name: d.data for d in ulog.data_list if d.multi_id == 0}
     sid = int(ulog.initial_parameters.get("MAV_SYS_ID", 1))
     t0 = int(ulog.start_timestamp)
@@ -60,11 +71,15 @@ def read_ulog(
     gp = gp if gp is not None and len(gp["timestamp"]) else None
     lp = lp if lp is not None and len(lp["timestamp"]) else None
     if gp is None and lp is None:
-        raise TelemetryError(
-            "no vehicle positions in the ULog (no vehicle_global_position or "
-            "vehicle_local_position)",
-            file=p,
-        )
+        none = "no vehicle_global_position or vehicle_local_position"
+        said = ["damaged (pyulog reports corruption)"] if damaged else []
+        if cut is not None:
+            said.append(f"cut short, {fh.size - cut} byte(s) into a message at byte {cut}")
+        why = f" ({none})"
+        if said:
+            before = " before the cut" if cut is not None else ""
+            why = f": the file is {' and '.join(said)}, with {none}{before}"
+        raise TelemetryError(f"no vehicle positions in the ULog{why}", file=p)
     home: tuple[float, float, float] | None = None
     hp = topics.get("home_position")
     if hp is not None and len(hp["timestamp"]):
@@ -136,11 +151,38 @@ def read_ulog(
         ],
         diagnostics={},
         records=sum(len(d.data["timestamp"]) for d in ulog.data_list),
-        skipped=int(damaged),  # pyulog does not say how much it skipped
-        skipped_bytes=0,
+        # pyulog does not say how much it skipped; after corruption it may read a bogus size
+        # to the end of the file, so a cut is counted with it as one
+        skipped=int(damaged or cut is not None),
+        skipped_bytes=0 if cut is None else fh.size - cut,
         duration=(end - t0) / 1e6,
         start_usec=t0,
     )
+
+
+class _CutWatch(io.BufferedReader):
+    """A ULog opened for pyulog, noting where the file ends inside a message: pyulog reads
+    a message's 3-byte header, then its body, and stops without a word when either comes
+    short (a clean end reads no header at all: nothing is left)."""
+
+    def __init__(self, raw: io.FileIO) -> None:
+        super().__init__(raw)
+        self.size = os.fstat(raw.fileno()).st_size
+        #: offset of the message the file ends inside, None if it ends between two
+        self.cut_at: int | None = None
+        self._header_at: int | None = None  # where the last 3-byte read started
+
+    def read(self, size: int | None = -1, /) -> bytes:
+        at = self.tell()
+        data = super().read(size)
+        if size is not None and size > 0 and (data or size != 3):
+            # The last such read decides (a search for a sync marker after corruption
+            # reads short at the end and goes on): a body short of its size, from its
+            # header on, or a header cut inside.
+            short = len(data) < size
+            self.cut_at = (at - 3 if self._header_at == at - 3 else at) if short else None
+        self._header_at = at if size == 3 else None
+        return data
 
 
 def _level(raw: Any) -> int:

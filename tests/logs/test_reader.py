@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from apf_mav.errors import TelemetryError
 from apf_mav.logs.reader import TelemetryLog, read_log
+from apf_mav.logs.replay import summarise
 from apf_mav.mavlink import decode_mode
 from apf_mav.mavlink.ardupilot import COPTER_MODES as ARDUCOPTER_MODES
 from apf_mav.mavlink.px4 import mode_name as px4_mode_name
@@ -369,6 +370,105 @@ def test_clock_jumps_are_not_damage(tmp_path: Path) -> None:
     )
     log = _read(_save(tmp_path / "jumps.tlog", data))
     assert log.skipped == 0 and log.records == len(recs)
+    # ... and the flight is still 20 s long: the steps are taken out of the times, one
+    # record interval (0.1 s) each at most.
+    assert log.clock_steps == 2
+    assert log.duration == pytest.approx(LINE_DURATION, abs=0.25)
+    lead = log.vehicles[1]
+    assert len(lead.t) == 201 and (np.diff(lead.t) > 0).all()
+    assert lead.t[-1] == pytest.approx(LINE_DURATION, abs=0.25)
+
+
+def _retimed(recs: list[bytes], i: int, by_us: int) -> list[bytes]:
+    """``recs`` with record ``i``'s timestamp moved by ``by_us`` (a flipped bit)."""
+    (usec,) = struct.unpack(">Q", recs[i][:8])
+    return [*recs[:i], struct.pack(">Q", usec + by_us) + recs[i][8:], *recs[i + 1 :]]
+
+
+def _lead_positions(recs: list[bytes]) -> list[int]:
+    """Indices of the GLOBAL_POSITION_INT records of system 1 (MAVLink 2: id at byte 7)."""
+    return [i for i, r in enumerate(recs) if r[8] == 0xFD and r[15] == 33 and r[13] == 1]
+
+
+@pytest.mark.parametrize(
+    ("where", "by_s"),
+    [
+        ("middle", 47_000.0),  # within MAX_GAP_S of its neighbours: taken before
+        ("middle", float(1 << 35) / 1e6),  # bit 35: 34,360 s
+        ("first", -47_000.0),  # the first record judges nothing before it
+        ("last", 47_000.0),
+        ("middle", -134.0),  # more than MAX_BACKSTEP_S back: always skipped
+    ],
+)
+def test_a_stray_timestamp_is_damage(tmp_path: Path, where: str, by_s: float) -> None:
+    """One record's timestamp far from both of its neighbours' (a flipped bit) is skipped
+    and counted: the flight stays 20 s long, the lead's path 40 m. Before, a record
+    47,000 s ahead made a 47,018 s flight of it."""
+    recs = line_log().records
+    i = {"first": 0, "last": len(recs) - 1, "middle": _lead_positions(recs)[180]}[where]
+    log = _read(_save(tmp_path / "stray.tlog", b"".join(_retimed(recs, i, round(by_s * 1e6)))))
+    assert log.skipped == 1 and log.skipped_bytes == len(recs[i])
+    assert log.records == len(recs) - 1 and log.clock_steps == 0
+    assert log.duration == pytest.approx(LINE_DURATION)
+    lead = log.vehicles[1]
+    assert lead.t[0] == pytest.approx(0.0) and lead.t[-1] == pytest.approx(LINE_DURATION)
+    path = np.linalg.norm(np.diff(lead.position, axis=0), axis=1).sum()
+    assert path == pytest.approx(LINE_SPEED * LINE_DURATION, abs=0.05)
+
+
+def _local(t: float, x: float, vx: float = 0.5) -> Any:
+    return mavlink.MAVLink_local_position_ned_message(round(t * 1000), x, 0.0, -10.0, vx, 0, 0)
+
+
+def test_positions_with_nan_or_inf_are_damage(tmp_path: Path) -> None:
+    """A LOCAL_POSITION_NED with a NaN or infinite field, a GLOBAL_POSITION_INT beyond
+    ±90° of latitude: no position, skipped and counted with the other damage (before: a
+    path of nan m, a top speed of inf m/s, a path of 24,765 km)."""
+    b = TlogBuilder()
+    for k in range(50):
+        t = k / 10
+        bad = {10: (math.nan, 0.5), 20: (math.inf, 0.5), 30: (0.5 * k, math.nan)}
+        x, vx = bad.get(k, (0.5 * k, 0.5))
+        b.add(t, _local(t, x, vx), 1)
+        b.position(t, 2, (0.5 * k, 0.0, 10.0), (0.5, 0.0, 0.0))
+    wrecked = mavlink.MAVLink_global_position_int_message(
+        1, 2_000_000_000, 85455940, 488000, 0, 0, 0, 0, 0
+    )  # 200° of latitude
+    b.add(2.55, wrecked, 2)
+    log = _read(b.save(tmp_path / "nan.tlog"))
+    assert log.skipped == 4 and log.records == 100 - 3
+    assert log.skipped_bytes == sum(
+        len(r) for r in (b.records[20], b.records[40], b.records[60], b.records[-1])
+    )
+    for sid in (1, 2):
+        v = log.vehicles[sid]
+        assert np.isfinite(v.position).all() and np.isfinite(v.velocity).all()
+    assert len(log.vehicles[1].t) == 47 and len(log.vehicles[2].t) == 50
+    s = {v.system_id: v for v in summarise(log).vehicles}
+    assert s[1].path_length == pytest.approx(24.5) and s[1].max_speed == pytest.approx(0.5)
+    assert s[2].path_length == pytest.approx(24.5, abs=0.05)
+
+
+def test_a_vehicle_whose_positions_are_all_nan_is_no_vehicle(tmp_path: Path) -> None:
+    """A system whose every position is NaN is no vehicle, as one that sends none; a log
+    with no other is the error naming it."""
+    b = line_log()
+    for k in range(10):
+        b.add(k / 10, _local(k / 10, math.nan), 3)
+    log = _read(b.save(tmp_path / "plus.tlog"))
+    assert sorted(log.vehicles) == [1, 2] and log.skipped == 10
+    only = TlogBuilder()
+    for k in range(10):
+        only.add(k / 10, _local(k / 10, math.nan), 3)
+        only.heartbeat(k / 10, 3, HOLD, False)
+    with pytest.raises(TelemetryError, match=r"no vehicle positions in the log: the 10 "
+                       r"LOCAL_POSITION_NED or GLOBAL_POSITION_INT record\(s\) of system\(s\) 3 "
+                       r"hold no position \(NaN or infinite"):  # fmt: skip
+        read_log(only.save(tmp_path / "only.tlog"))
+    alone = TlogBuilder()  # nothing but bad positions: the same error, not "not a .tlog"
+    alone.add(0.0, _local(0.0, math.inf), 4)
+    with pytest.raises(TelemetryError, match=r"record\(s\) of system\(s\) 4 hold no position"):
+        read_log(alone.save(tmp_path / "alone.tlog"))
 
 
 def test_signed_mavlink2_packets(tmp_path: Path) -> None:

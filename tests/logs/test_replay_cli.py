@@ -263,3 +263,24 @@ def test_a_ulog_of_one_mission_vehicle_is_measured_with_a_warning(
         ["replay", ulog, "--stream", "udpout:127.0.0.1:9"],
         "--stream re-sends .tlog records",
     )
+
+
+def test_a_stray_timestamp_is_reported_as_damage(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """One record 47,000 s after its neighbours: the summary says a record was skipped and
+    the flight is 20 s long (it said 47,018 s, with no word of damage)."""
+    import struct
+
+    recs = line_log().records
+    (usec,) = struct.unpack(">Q", recs[700][:8])
+    recs[700] = struct.pack(">Q", usec + 47_000_000_000) + recs[700][8:]
+    log = tmp_path / "stray.tlog"
+    log.write_bytes(b"".join(recs))
+    mission = tmp_path / "line.yaml"
+    mission.write_text(yaml.safe_dump(LINE_MISSION))
+    assert main(["replay", str(log), "--mission", str(mission)]) == 0
+    out = capsys.readouterr().out
+    assert f"{len(recs) - 1} records, 20.0 s, 2 vehicle(s)" in out
+    assert re.search(r"skipped 1 corrupt or truncated record\(s\) \(\d+ bytes\)", out)
+    assert "47" not in out.split("\n", 1)[0].replace(str(log), "")

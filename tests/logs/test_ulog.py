@@ -92,3 +92,46 @@ def test_damaged_ulog(tmp_path: Path) -> None:
     headless.write_bytes(data[:40])
     with pytest.raises(TelemetryError, match=r"headless\.ulg: "):
         read_log(headless)
+
+
+def test_a_cut_ulog_says_it_is_cut(tmp_path: Path) -> None:
+    """pyulog stops silently where a file ends inside a message: the cut is counted, and a
+    file cut before its first position says it is cut (before: only "no vehicle
+    positions"); cut inside its definitions, pyulog also reports corruption. A cut at a
+    message boundary cannot be told from a whole file."""
+    data = flight_ulog(tmp_path / "f.ulg").read_bytes()
+    assert read_log(tmp_path / "f.ulg").skipped == 0
+    in_data = tmp_path / "in_data.ulg"  # in the data section, before the first position
+    in_data.write_bytes(data[:701])
+    with pytest.raises(
+        TelemetryError,
+        match=r"in_data\.ulg: no vehicle positions in the ULog: the file is cut short, 1 byte\(s\)"
+        r" into a message at byte 700, with no vehicle_global_position or vehicle_local_position"
+        r" before the cut$",
+    ):
+        read_log(in_data)
+    early = tmp_path / "early.ulg"
+    early.write_bytes(data[:300])
+    with pytest.raises(
+        TelemetryError,
+        match=r"early\.ulg: no vehicle positions in the ULog: the file is damaged \(pyulog reports"
+        r" corruption\) and cut short, 41 byte\(s\) into a message at byte 259, with no"
+        r" vehicle_global_position or"
+        r" vehicle_local_position before the cut$",
+    ):
+        read_log(early)
+    late = tmp_path / "late.ulg"
+    late.write_bytes(data[:-1])
+    log = read_log(late)
+    assert log.skipped == 1 and log.skipped_bytes == len(data) - 1 - _last_message(data)
+    assert len(log.vehicles[3].t) == 101
+
+
+def _last_message(data: bytes) -> int:
+    """Where a ULog's last message starts (walking the (size, type) headers after the
+    16-byte file header)."""
+    at = last = 16
+    while at + 3 <= len(data):
+        last = at
+        at += 3 + int.from_bytes(data[at : at + 2], "little")
+    return last
