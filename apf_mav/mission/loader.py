@@ -74,13 +74,17 @@ def read_text(path: Path, what: str, fail: Callable[[str], Exception]) -> str:
 
 
 def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:
+    def fail(problem: str, line: int, loc: Loc) -> MissionError:
+        return MissionError(problem, file=path, line=line, path=dotted(loc) or None)
+
     try:
         loader = yaml.SafeLoader(text)  # refuses control characters right away
         try:
             node = loader.get_single_node()
             if node is not None:
                 _no_alias_bomb(node, path)
-                _keys_once(node, path)  # before construction merges ``<<:`` keys in
+                for _ in walk_nodes(node, fail):  # before construction merges ``<<:`` keys in
+                    pass
             data = loader.construct_document(node) if node is not None else None
         finally:
             loader.dispose()
@@ -109,13 +113,6 @@ def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:
     return node, data
 
 
-def _keys_once(node: yaml.Node, path: Path) -> None:
-    try:
-        _no_duplicate_keys(node, (), path)
-    except RecursionError:
-        raise MissionError("nested too deeply", file=path) from None
-
-
 #: The most YAML nodes a mission file may stand for with its aliases followed (a mission
 #: with a thousand obstacles has some fifteen thousand): more is an alias bomb ("billion
 #: laughs"), which would take the checks below forever.
@@ -133,7 +130,7 @@ def _no_alias_bomb(root: yaml.Node, path: Path) -> None:
         if key in sizes:
             return sizes[key]
         if key in active:
-            return 1  # a recursive alias: _no_duplicate_keys names it
+            return 1  # a recursive alias: walk_nodes names it
         active.add(key)
         if isinstance(node, yaml.MappingNode):
             total = 1 + sum(size(k) + size(v) for k, v in node.value)
@@ -162,30 +159,58 @@ def _unacceptable(code: int, reason: str) -> str:
     )
 
 
-def _no_duplicate_keys(
-    node: yaml.Node, loc: Loc, path: Path, ancestors: frozenset[int] = frozenset()
-) -> None:
-    if id(node) in ancestors:
-        raise MissionError(
-            "contains itself (a recursive YAML alias)",
-            file=path, line=node.start_mark.line + 1, path=dotted(loc) or None,
-        )  # fmt: skip
-    ancestors = ancestors | {id(node)}
-    if isinstance(node, yaml.MappingNode):
+def walk_nodes(
+    root: yaml.Node,
+    fail: Callable[[str, int, Loc], Exception],
+    *,
+    names: bool = False,
+    keys_first: bool = False,
+) -> Iterator[tuple[yaml.Node, Loc]]:
+    """Every node of the tree ``root`` once (not again through an alias), parents first, in
+    the file's order, with its path; without recursion. Raises what ``fail`` makes of the
+    problem, its line and path for a node inside itself (a recursive alias) and a key twice
+    in a mapping (a ``<<:`` merge key is neither checked nor followed; a list or mapping as
+    a key, which construction refuses, is passed over), and with ``names`` for a key that is
+    not a name. ``keys_first``: all of a mapping's keys are checked before anything below
+    it, not each just before its value."""
+    walking: set[int] = set()  # the nodes being walked: one met again contains itself
+    done: set[int] = set()
+
+    def below(node: yaml.Node, loc: Loc) -> Iterator[tuple[yaml.Node, Loc]]:
+        if isinstance(node, yaml.SequenceNode):
+            yield from ((item, (*loc, i)) for i, item in enumerate(node.value))
         seen: dict[str, int] = {}
-        for key, value in node.value:
-            if isinstance(key, yaml.ScalarNode) and key.tag != "tag:yaml.org,2002:merge":
-                line = key.start_mark.line + 1
-                if key.value in seen:
-                    raise MissionError(
-                        f"duplicate key {key.value!r} (first on line {seen[key.value]})",
-                        file=path, line=line, path=dotted(loc) or None,
-                    )  # fmt: skip
+        for key, value in node.value if isinstance(node, yaml.MappingNode) else ():
+            line = key.start_mark.line + 1
+            scalar = isinstance(key, yaml.ScalarNode)
+            if key.tag == "tag:yaml.org,2002:merge":
+                continue
+            if names and (not scalar or key.tag != "tag:yaml.org,2002:str"):
+                got = key.value[:40] if scalar else "a list or mapping"
+                raise fail(f"a key must be a name (got {got or 'null'})", line, loc)
+            if scalar and key.value in seen:
+                problem = f"duplicate key {key.value!r} (first on line {seen[key.value]})"
+                raise fail(problem, line, loc)
+            if scalar:
                 seen[key.value] = line
-                _no_duplicate_keys(value, (*loc, key.value), path, ancestors)
-    elif isinstance(node, yaml.SequenceNode):
-        for i, item in enumerate(node.value):
-            _no_duplicate_keys(item, (*loc, i), path, ancestors)
+                yield value, (*loc, key.value)
+
+    # (a node's id, the nodes below it left to walk); the root is below none (id 0)
+    stack: list[tuple[int, Iterator[tuple[yaml.Node, Loc]]]] = [(0, iter([(root, ())]))]
+    while stack:
+        for node, loc in stack[-1][1]:
+            if id(node) in walking:
+                line = node.start_mark.line + 1
+                raise fail("contains itself (a recursive YAML alias)", line, loc)
+            if id(node) not in done:
+                break
+        else:
+            walking.discard(stack[-1][0])
+            done.add(stack.pop()[0])
+            continue
+        walking.add(id(node))
+        stack.append((id(node), iter(list(below(node, loc))) if keys_first else below(node, loc)))
+        yield node, loc
 
 
 class Lines:

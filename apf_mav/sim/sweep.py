@@ -64,7 +64,8 @@ import yaml
 from apf_mav.core.geometry import Obstacles, min_clearance
 from apf_mav.errors import ApfMavError, MissionError, SweepError
 from apf_mav.mission import Mission
-from apf_mav.mission.loader import read_text
+from apf_mav.mission._validation import Loc
+from apf_mav.mission.loader import read_text, walk_nodes
 from apf_mav.mission.shipped import resolve
 from apf_mav.planner.config import MAX_DISTANCE, METHODS, PlannerConfig
 from apf_mav.sim import evaluate as ev
@@ -110,9 +111,7 @@ FOREST_MAX_COUNT = 10_000
 #: may ask for: above it the spec is refused before anything is enumerated, with the count.
 MAX_RUNS = 1_000_000
 
-_STR = "tag:yaml.org,2002:str"
 _FLOAT = "tag:yaml.org,2002:float"
-_MERGE = "tag:yaml.org,2002:merge"
 
 
 _REPR = reprlib.Repr()
@@ -163,58 +162,26 @@ def _parse(text: str, path: Path) -> tuple[Any, dict[tuple[str, ...], int]]:
 def _check_nodes(
     root: yaml.Node, path: Path, loader: yaml.SafeLoader
 ) -> dict[tuple[str, ...], int]:
-    """Refuse what the data no longer shows, on the node tree (each node once, without
-    recursion): a duplicate key (the mission loader refuses them too), a key that is not
-    a name, a node inside itself (a recursive alias), a number that is not finite. Returns
-    the 1-based line of every mapping key by its path of keys (lists are not entered)."""
+    """Refuse what the data no longer shows, on the node tree as construction left it
+    (``<<:`` merged in): what :func:`~apf_mav.mission.loader.walk_nodes` refuses (a node
+    inside itself, a duplicate key), a key that is not a name, a number that is not finite.
+    Returns the 1-based line of every mapping key by its path of keys (lists are not
+    entered)."""
     lines: dict[tuple[str, ...], int] = {}
-    open_: set[int] = set()  # the nodes being walked: one met again contains itself
-    done: set[int] = set()
-    # (node, its path of keys, under a list, leaving it)
-    stack: list[tuple[yaml.Node, tuple[str, ...], bool, bool]] = [(root, (), False, False)]
 
-    def fail(problem: str, node: yaml.Node, at: tuple[str, ...]) -> SweepError:
-        return SweepError(problem, file=path, line=node.start_mark.line + 1,
-                          path=".".join(at) or None)  # fmt: skip
+    def fail(problem: str, line: int, loc: Loc) -> SweepError:
+        keys = ".".join(part for part in loc if isinstance(part, str))
+        return SweepError(problem, file=path, line=line, path=keys or None)
 
-    while stack:
-        node, at, listed, leaving = stack.pop()
-        if leaving:
-            open_.discard(id(node))
-            done.add(id(node))
-            continue
-        if id(node) in open_:
-            raise fail("contains itself (a recursive YAML alias)", node, at)
-        if id(node) in done:
-            continue
-        if isinstance(node, yaml.ScalarNode):
-            if node.tag == _FLOAT and not _finite(loader.construct_object(node)):
-                raise fail(f"must be a finite number (got {node.value})", node, at)
-            done.add(id(node))
-            continue
-        open_.add(id(node))
-        stack.append((node, at, listed, True))
-        if isinstance(node, yaml.SequenceNode):
-            stack.extend((item, at, True, False) for item in reversed(node.value))
-            continue
-        seen: dict[str, int] = {}
-        children = []
-        for key, value in node.value:
-            if key.tag == _MERGE:
-                children.append((value, at, listed, False))
-                continue
-            if not isinstance(key, yaml.ScalarNode) or key.tag != _STR:
-                shown = key.value[:40] if isinstance(key, yaml.ScalarNode) else "a list or mapping"
-                raise fail(f"a key must be a name (got {shown or 'null'})", key, at)
-            line = key.start_mark.line + 1
-            if key.value in seen:
-                raise fail(f"duplicate key {key.value!r} (first on line {seen[key.value]})",
-                           key, at)  # fmt: skip
-            seen[key.value] = line
-            if not listed:
-                lines.setdefault((*at, key.value), line)
-            children.append((value, (*at, key.value), listed, False))
-        stack.extend(reversed(children))
+    for node, loc in walk_nodes(root, fail, names=True, keys_first=True):
+        keys = tuple(part for part in loc if isinstance(part, str))
+        if isinstance(node, yaml.ScalarNode) and node.tag == _FLOAT:
+            if not _finite(loader.construct_object(node)):
+                line = node.start_mark.line + 1
+                raise fail(f"must be a finite number (got {node.value})", line, loc)
+        elif isinstance(node, yaml.MappingNode) and len(keys) == len(loc):
+            for key, _ in node.value:
+                lines.setdefault((*keys, key.value), key.start_mark.line + 1)
     return lines
 
 

@@ -8,11 +8,13 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 from apf_mav.cli import main
 from apf_mav.errors import PreflightError
 from apf_mav.mission import Mission, check_flyable
-from apf_mav.mission.loader import MAX_NODES
+from apf_mav.mission._validation import Loc, dotted
+from apf_mav.mission.loader import MAX_NODES, walk_nodes
 from apf_mav.planner.config import MAX_DISTANCE, MAX_STEPS, MIN_LENGTH
 from apf_mav.sim.simulate import default_max_steps
 from tests.support.mission import BASE, edit, error, write
@@ -262,6 +264,42 @@ def test_ordinary_anchors_and_aliases_still_load(tmp_path: Path) -> None:
     mission = Mission.from_yaml(write(tmp_path, text))
     assert [o.center for o in mission.obstacles] == [(20.0, 20.0), (25.0, 5.0), (10.0, 30.0)]
     assert mission.obstacles[1].radius == 3.0 and mission.obstacles[1].height == 30.0
+
+
+def _walk(text: str, names: bool = False, keys_first: bool = False) -> list[tuple[str, Loc]]:
+    """What :func:`walk_nodes` yields for ``text`` (a scalar's value, another node's kind),
+    or the one line it refuses ``text`` with, as ``[(line: path: problem, ())]``."""
+
+    def fail(problem: str, line: int, loc: Loc) -> ValueError:
+        return ValueError(f"{line}: {dotted(loc)}: {problem}")
+
+    root = yaml.compose(text)
+    assert root is not None
+    nodes = walk_nodes(root, fail, names=names, keys_first=keys_first)
+    try:
+        return [(n.value if isinstance(n, yaml.ScalarNode) else type(n).__name__, loc)
+                for n, loc in nodes]  # fmt: skip
+    except ValueError as exc:
+        return [(str(exc), ())]
+
+
+def test_the_node_walker_takes_each_node_once_parents_first() -> None:
+    """An alias's node is walked where it is first met; a ``<<:`` merge is not followed."""
+    assert _walk("a: &v [1, 2]\nb: {c: *v, <<: {d: 3}, e: [4]}\n") == [
+        ("MappingNode", ()), ("SequenceNode", ("a",)), ("1", ("a", 0)), ("2", ("a", 1)),
+        ("MappingNode", ("b",)), ("SequenceNode", ("b", "e")), ("4", ("b", "e", 0)),
+    ]  # fmt: skip
+
+
+def test_the_node_walker_refuses_keys_in_the_files_order_or_each_mappings_first() -> None:
+    """The mission loader reports the first problem in the file; the sweep (keys_first)
+    every key of a mapping before what is below it, as it always has."""
+    text = "a: {x: [1, &r [*r]], x: 2}\na: 3\n"
+    assert _walk(text) == [("1: a.x[1][0]: contains itself (a recursive YAML alias)", ())]
+    assert _walk(text, keys_first=True) == [("2: : duplicate key 'a' (first on line 1)", ())]
+    text = "m: {<<: {k: 1}, <<: {k: 2}, 5: 1, 5: 2}\n"  # merge keys are not names to check
+    assert _walk(text)[-1] == ("1: m: duplicate key '5' (first on line 1)", ())
+    assert _walk(text, names=True) == [("1: m: a key must be a name (got 5)", ())]
 
 
 # ----------------------------------------------------------------------------------------
