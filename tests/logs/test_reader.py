@@ -250,7 +250,7 @@ def test_a_raw_mavlink_stream_without_timestamps_is_not_a_tlog(tmp_path: Path) -
 
 
 def test_missing_file_and_a_log_without_positions(tmp_path: Path) -> None:
-    with pytest.raises(TelemetryError, match="nope.tlog: no such file$"):
+    with pytest.raises(TelemetryError, match=r"nope\.tlog: no such file$"):
         read_log(tmp_path / "nope.tlog")
     b = TlogBuilder()
     for k in range(3):
