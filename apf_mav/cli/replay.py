@@ -135,6 +135,11 @@ def print_summary(
             f"[yellow]skipped {log.skipped} corrupt or truncated record(s) "
             f"({log.skipped_bytes} bytes); the summary covers the rest[/]"
         )
+    if log.clock_steps:
+        out.print(
+            f"the recording's clock was set {log.clock_steps} time(s) during the log: "
+            "its steps are taken out of the times"
+        )
     if s.match is not None and not s.match.agrees:
         out.print(f"[yellow]warning: {escape(s.match.describe())}[/]")
     for table in [_wide_table(s)] if wide else _narrow_tables(s):

@@ -284,3 +284,23 @@ def test_a_stray_timestamp_is_reported_as_damage(
     assert f"{len(recs) - 1} records, 20.0 s, 2 vehicle(s)" in out
     assert re.search(r"skipped 1 corrupt or truncated record\(s\) \(\d+ bytes\)", out)
     assert "47" not in out.split("\n", 1)[0].replace(str(log), "")
+
+
+def test_the_summary_says_the_clock_was_set(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A companion computer that set its clock an hour back mid-flight: the summary says so,
+    and the flight is still 20 s long (the step taken out is one record interval at most)."""
+    import struct
+
+    recs = line_log().records
+    half = len(recs) // 2
+    for k in range(half, len(recs)):
+        (usec,) = struct.unpack(">Q", recs[k][:8])
+        recs[k] = struct.pack(">Q", usec - 3_600_000_000) + recs[k][8:]
+    log = tmp_path / "clock.tlog"
+    log.write_bytes(b"".join(recs))
+    assert main(["replay", str(log)]) == 0
+    out = capsys.readouterr().out
+    assert re.search(rf"{len(recs)} records, 20\.[01] s", out), out
+    assert "clock was set 1 time(s) during the log" in out and "skipped" not in out
