@@ -10,7 +10,7 @@ from rich.table import Table
 
 from apf_mav.cli.common import MISSION_HELP, escape, vec
 from apf_mav.errors import ApfMavError
-from apf_mav.mission import Mission, check_flyable
+from apf_mav.mission import Mission, check_flyable, check_plannable
 from apf_mav.mission.shipped import resolve
 
 __all__ = ["add_parser", "run"]
@@ -55,10 +55,13 @@ def run(args: argparse.Namespace, out: Console) -> int:
             escape(v.connection),
         )
     out.print(table)
+    plans = "no plan reaches every slot"
     try:
+        check_plannable(mission)  # first: a mission without an origin is planned offline
+        plans = "plans offline"
         check_flyable(mission)
     except ApfMavError as exc:
-        out.print(f"  [yellow]plans offline; not flyable as it is:[/] {escape(str(exc))}")
+        out.print(f"  [yellow]{plans}; not flyable as it is:[/] {escape(str(exc))}")
     else:
         out.print(
             f"  flyable: on_arrival {mission.flight.on_arrival}, on_abort {mission.flight.on_abort}"

@@ -8,11 +8,12 @@ the rules a mission must meet before it can fly.
 - :mod:`~apf_mav.mission.schema` — the models and the rules between fields;
 - :mod:`~apf_mav.mission.loader` — YAML → model, every failure one line;
 - :mod:`~apf_mav.mission.overrides` — fields replaced by dotted path (``--set``);
-- :mod:`~apf_mav.mission.checks` — :func:`check_flyable`, what flying needs beyond loading.
+- :mod:`~apf_mav.mission.checks` — :func:`check_flyable`, what flying needs beyond loading
+  (:func:`check_plannable`, the part an offline plan needs too).
 """
 
 from apf_mav.mission._validation import SUPPORTED_VERSION
-from apf_mav.mission.checks import check_flyable
+from apf_mav.mission.checks import check_flyable, check_plannable
 from apf_mav.mission.overrides import parse_override
 from apf_mav.mission.schema import (
     FlightConfig,
@@ -37,6 +38,7 @@ __all__ = [
     "Slot",
     "Vehicle",
     "check_flyable",
+    "check_plannable",
     "obstacle_clearance",
     "parse_override",
 ]

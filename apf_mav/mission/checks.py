@@ -1,7 +1,9 @@
 """Preflight, the mission part: what a mission needs before it can fly, beyond loading.
 
-A mission that loads can always be planned offline; paper-exact missions (Table 3 stacks
-followers in one column, below z = 0, with no origin) load and plan but do not fly.
+A mission that loads can be planned offline, and the plan can end in formation when every
+follower's slot is clear of the obstacles (:func:`check_plannable`, rule 5 below, which
+``apf-mav check`` applies first); paper-exact missions (Table 3 stacks followers in one
+column, below z = 0, with no origin) load and plan but do not fly.
 :func:`check_flyable` holds the static rules that flying adds, and raises the first broken
 one as a one-line :class:`~apf_mav.errors.PreflightError`. The checks of the vehicles
 themselves (link, health, parameters) belong to the flight, not here.
@@ -17,7 +19,7 @@ The rules, in the order they are checked:
    and so every final position (goal plus slot offset);
 5. every follower's final position at least ``planner.vehicle_radius`` from every obstacle
    (the goal's is checked on loading): a slot at the goal inside an obstacle is a place the
-   follower can never reach;
+   follower can never reach, in flight or in an offline plan (``check_plannable``);
 6. inside ``flight.geofence`` (when there is one): every start, the goal, every final
    position, and every home (horizontally: ``return`` flies there);
 7. ``flight.on_arrival: land`` descends in place, so it is refused when two final positions
@@ -37,7 +39,7 @@ import numpy as np
 from apf_mav.errors import PreflightError
 from apf_mav.mission.schema import Mission, obstacle_clearance
 
-__all__ = ["check_flyable"]
+__all__ = ["check_flyable", "check_plannable"]
 
 
 def check_flyable(mission: Mission) -> None:
@@ -100,23 +102,7 @@ def check_flyable(mission: Mission) -> None:
                 "goal" if vehicle.is_leader else f"vehicles[{i}].slot",
             )
 
-    # 5. final positions clear of the obstacles
-    for i, vehicle in enumerate(vehicles):
-        if vehicle.is_leader:
-            continue  # its final position is the goal, refused on loading
-        for j, obstacle in enumerate(mission.obstacles):
-            clearance = obstacle_clearance(obstacle, finals[i])
-            if clearance < radius:
-                where = (
-                    f"inside obstacles[{j}] ({obstacle.type})"
-                    if clearance <= 0
-                    else f"{clearance:.2f} m from obstacles[{j}] ({obstacle.type}), closer "
-                    f"than planner.vehicle_radius {radius:g} m"
-                )
-                raise fail(
-                    f"{vehicle.id} ends at {_point(finals[i])} (goal + slot), {where}",
-                    f"vehicles[{i}].slot",
-                )
+    check_plannable(mission)  # 5. final positions clear of the obstacles
 
     # 6. geofence
     fence = flight.geofence
@@ -148,6 +134,31 @@ def check_flyable(mission: Mission) -> None:
     # 7. landing in place
     if flight.on_arrival == "land":
         _check_land_in_place(mission, finals, ground, fail)
+
+
+def check_plannable(mission: Mission) -> None:
+    """Raise :class:`PreflightError` for a follower whose final position (goal + slot) is
+    closer than ``planner.vehicle_radius`` to an obstacle (rule 5): no plan, offline or
+    flown, can put it there."""
+    radius = mission.planner.vehicle_radius
+    finals = mission.final_positions
+    for i, vehicle in enumerate(mission.vehicles):
+        if vehicle.is_leader:
+            continue  # its final position is the goal, refused on loading
+        for j, obstacle in enumerate(mission.obstacles):
+            clearance = obstacle_clearance(obstacle, finals[i])
+            if clearance < radius:
+                where = (
+                    f"inside obstacles[{j}] ({obstacle.type})"
+                    if clearance <= 0
+                    else f"{clearance:.2f} m from obstacles[{j}] ({obstacle.type}), closer "
+                    f"than planner.vehicle_radius {radius:g} m"
+                )
+                raise PreflightError(
+                    f"{vehicle.id} ends at {_point(finals[i])} (goal + slot), {where}",
+                    file=mission.source,
+                    path=f"vehicles[{i}].slot",
+                )
 
 
 def _check_land_in_place(

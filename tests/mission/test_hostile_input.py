@@ -12,7 +12,7 @@ import yaml
 
 from apf_mav.cli import main
 from apf_mav.errors import PreflightError
-from apf_mav.mission import Mission, check_flyable
+from apf_mav.mission import Mission, check_flyable, check_plannable
 from apf_mav.mission._validation import Loc, dotted
 from apf_mav.mission.loader import MAX_NODES, walk_nodes
 from apf_mav.planner.config import MAX_DISTANCE, MAX_STEPS, MIN_LENGTH
@@ -328,6 +328,25 @@ def test_a_final_slot_too_close_to_an_obstacle_is_not_flyable(tmp_path: Path) ->
         f"{path}: vehicles[2].slot: f2 ends at (40, 37, 10) (goal + slot), 0.10 m from "
         "obstacles[2] (cylinder), closer than planner.vehicle_radius 0.2 m"
     )
+
+
+def test_check_reports_a_final_slot_inside_an_obstacle_without_an_origin_too(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A mission without an origin is planned offline: ``check`` said it "plans offline"
+    (the origin being the first rule broken), and ``plan`` then ended trapped."""
+    monkeypatch.setenv("COLUMNS", "400")  # the line unwrapped
+    extra = "  - {type: cylinder, center: [37, 40], radius: 1.0, height: 30.0}\n"
+    origin = "origin: {lat: 47.397742, lon: 8.545594, alt: 488.0}\n"
+    path = write(tmp_path, edit(BASE, ("planner:\n", f"{extra}planner:\n"), (origin, "")))
+    with pytest.raises(PreflightError) as info:
+        check_plannable(Mission.from_yaml(path))
+    slot = "vehicles[1].slot: f1 ends at (37, 40, 10) (goal + slot), inside obstacles[2] (cylinder)"
+    assert str(info.value) == f"{path}: {slot}"
+    assert main(["check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f"no plan reaches every slot; not flyable as it is: {path}: {slot}" in out, out
+    assert "plans offline" not in out
 
 
 def test_the_default_step_limit_is_bounded_too() -> None:
