@@ -167,6 +167,7 @@ def test_local_cluster_real_cluster_and_in_process_give_one_table(
     assert len(list((tmp_path / "local" / "trials").glob("*.parquet"))) == 16
 
 
+@pytest.mark.slow  # ~45 s with its cluster: in CI's slow stage
 @pytest.mark.timeout(240)
 def test_a_worker_killed_mid_sweep_loses_no_cell(
     tmp_path: Path, cluster: tuple[str, list[subprocess.Popen[bytes]]]
