@@ -113,41 +113,48 @@ def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:
     return node, data
 
 
-#: The most YAML nodes a mission file may stand for with its aliases followed (a mission
-#: with a thousand obstacles has some fifteen thousand): more is an alias bomb ("billion
-#: laughs"), which would take the checks below forever.
+#: The most values a mission may stand for with its aliases followed (in a file; in data,
+#: a list or mapping given in several places counted in each): a mission with a thousand
+#: obstacles has some fifteen thousand; more is an alias bomb ("billion laughs"), which
+#: would take the checks below forever.
 MAX_NODES = 1_000_000
+
+#: The problem of a mission over MAX_NODES (a file's is an ``invalid YAML:`` one).
+ALIAS_BOMB = f"its aliases expand it to more than {MAX_NODES:,} values (an alias bomb?)"
 
 
 def _no_alias_bomb(root: yaml.Node, path: Path) -> None:
-    """Refuse a document whose aliases expand it beyond MAX_NODES nodes, in time linear in
-    its size (each node's expanded size is counted once)."""
+    """Refuse a document whose aliases expand it beyond MAX_NODES nodes."""
+
+    def below(node: yaml.Node) -> list[yaml.Node]:
+        if isinstance(node, yaml.MappingNode):
+            return [part for pair in node.value for part in pair]
+        return node.value if isinstance(node, yaml.SequenceNode) else []
+
+    if _expanded(root, below) > MAX_NODES:
+        raise MissionError(f"invalid YAML: {ALIAS_BOMB}", file=path)
+
+
+def _expanded(root: Any, below: Callable[[Any], list[Any]]) -> int:
+    """How many values ``root`` stands for (itself and all ``below`` it, a part standing in
+    several places counted in each), at most MAX_NODES + 1, in time linear in its distinct
+    parts (each part's count is taken once)."""
     sizes: dict[int, int] = {}
     active: set[int] = set()
 
-    def size(node: yaml.Node) -> int:
+    def size(node: Any) -> int:
         key = id(node)
         if key in sizes:
             return sizes[key]
         if key in active:
-            return 1  # a recursive alias: walk_nodes names it
+            return 1  # a part inside itself: walk_nodes and _leaves name it
         active.add(key)
-        if isinstance(node, yaml.MappingNode):
-            total = 1 + sum(size(k) + size(v) for k, v in node.value)
-        elif isinstance(node, yaml.SequenceNode):
-            total = 1 + sum(size(item) for item in node.value)
-        else:
-            total = 1
+        total = 1 + sum(size(part) for part in below(node))
         active.discard(key)
         sizes[key] = total = min(total, MAX_NODES + 1)
         return total
 
-    if size(root) > MAX_NODES:
-        raise MissionError(
-            f"invalid YAML: its aliases expand it to more than {MAX_NODES:,} values "
-            "(an alias bomb?)",
-            file=path,
-        )
+    return size(root)
 
 
 def _unacceptable(code: int, reason: str) -> str:
@@ -271,6 +278,8 @@ def build(
             ("version",),
         )
     try:
+        if _expanded(data, _parts) > MAX_NODES:  # the same lists over and over: a bomb
+            raise fail(ALIAS_BOMB)
         for loc, value in _leaves(data, (), frozenset()):
             if isinstance(value, float) and not math.isfinite(value):
                 raise fail(f"must be a finite number (got {value})", loc)
@@ -447,6 +456,13 @@ def _leaves(data: Any, loc: Loc, ancestors: frozenset[int]) -> Iterator[tuple[Lo
             yield from _leaves(value, (*loc, i), ancestors)
     else:
         yield loc, data
+
+
+def _parts(data: Any) -> list[Any]:
+    """What is right below ``data``: a mapping's keys and values, a list's items."""
+    if isinstance(data, Mapping):
+        return [part for pair in data.items() for part in pair]
+    return list(data) if isinstance(data, list | tuple) else []
 
 
 def _freeze(data: Any) -> Any:

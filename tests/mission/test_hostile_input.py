@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from apf_mav.cli import main
-from apf_mav.errors import PreflightError
+from apf_mav.errors import MissionError, PreflightError
 from apf_mav.mission import Mission, check_flyable, check_plannable
 from apf_mav.mission._validation import Loc, dotted
 from apf_mav.mission.loader import MAX_NODES, walk_nodes
@@ -250,6 +250,26 @@ def test_an_alias_bomb_is_refused_fast(tmp_path: Path) -> None:
     assert message == (
         f": invalid YAML: its aliases expand it to more than {MAX_NODES:,} values (an alias bomb?)"
     )
+
+
+@pytest.mark.timeout(20)  # validating it took hours
+def test_an_alias_bomb_given_as_data_is_refused_fast() -> None:
+    """The same list given over and over (what yaml.safe_load makes of aliases) is capped
+    like a file's aliases; a list given twice is still a mission."""
+    bomb: list[object] = ["lol"] * 9
+    for _ in range(8):
+        bomb = [bomb] * 9
+    started = time.perf_counter()
+    with pytest.raises(MissionError) as info:
+        Mission.from_dict(yaml.safe_load(BASE) | {"goal": bomb})
+    assert time.perf_counter() - started < 2.0
+    assert str(info.value) == (
+        f"<dict>: its aliases expand it to more than {MAX_NODES:,} values (an alias bomb?)"
+    )
+    data = yaml.safe_load(BASE)
+    center = data["obstacles"][0]["center"]
+    data["obstacles"][1]["center"] = center
+    assert Mission.from_dict(data).obstacles[1].center == (20.0, 20.0)
 
 
 def test_ordinary_anchors_and_aliases_still_load(tmp_path: Path) -> None:
