@@ -1,4 +1,8 @@
-"""``apf-mav check MISSION``: validate a mission file, summarise it, say whether it can fly."""
+"""``apf-mav check MISSION``: validate a mission file, summarise it, say whether it can fly.
+
+Exit 0 for a mission that plans (flyable, or planned offline only, as the paper's missions
+without an ``origin``); 1 for one that does not load, or whose plan cannot reach every slot
+(a follower's final slot inside an obstacle): wrong for ``plan`` and ``fly`` alike."""
 
 from __future__ import annotations
 
@@ -21,7 +25,8 @@ def add_parser(sub: Any) -> None:
         "check",
         help="validate a mission file and print a summary",
         description="Load and validate a mission (every problem is one line naming the file, "
-        "the line and the field), summarise it, and say whether it can be flown as it is.",
+        "the line and the field), summarise it, and say whether it can be flown as it is. "
+        "Exit 1 if it does not load or no plan can reach every slot.",
     )
     p.add_argument("mission", metavar="MISSION", help=MISSION_HELP)
     p.set_defaults(handler=run)
@@ -55,13 +60,15 @@ def run(args: argparse.Namespace, out: Console) -> int:
             escape(v.connection),
         )
     out.print(table)
-    plans = "no plan reaches every slot"
     try:
         check_plannable(mission)  # first: a mission without an origin is planned offline
-        plans = "plans offline"
+    except ApfMavError as exc:  # neither planned nor flown: the mission is wrong
+        out.print(f"  [red]no plan reaches every slot:[/] {escape(str(exc))}")
+        return 1
+    try:
         check_flyable(mission)
     except ApfMavError as exc:
-        out.print(f"  [yellow]{plans}; not flyable as it is:[/] {escape(str(exc))}")
+        out.print(f"  [yellow]plans offline; not flyable as it is:[/] {escape(str(exc))}")
     else:
         out.print(
             f"  flyable: on_arrival {mission.flight.on_arrival}, on_abort {mission.flight.on_abort}"

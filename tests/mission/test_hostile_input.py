@@ -363,10 +363,10 @@ def test_check_reports_a_final_slot_inside_an_obstacle_without_an_origin_too(
         check_plannable(Mission.from_yaml(path))
     slot = "vehicles[1].slot: f1 ends at (37, 40, 10) (goal + slot), inside obstacles[2] (cylinder)"
     assert str(info.value) == f"{path}: {slot}"
-    assert main(["check", str(path)]) == 0
+    assert main(["check", str(path)]) == 1  # wrong for plan and fly alike
     out = capsys.readouterr().out
-    assert f"no plan reaches every slot; not flyable as it is: {path}: {slot}" in out, out
-    assert "plans offline" not in out
+    assert f"no plan reaches every slot: {path}: {slot}" in out, out
+    assert "plans offline" not in out and "ok" not in out.split()
 
 
 def test_the_default_step_limit_is_bounded_too() -> None:
