@@ -172,14 +172,17 @@ def walk_nodes(
     *,
     names: bool = False,
     keys_first: bool = False,
+    merges: bool = False,
 ) -> Iterator[tuple[yaml.Node, Loc]]:
     """Every node of the tree ``root`` once (not again through an alias), parents first, in
     the file's order, with its path; without recursion. Raises what ``fail`` makes of the
     problem, its line and path for a node inside itself (a recursive alias) and a key twice
-    in a mapping (a ``<<:`` merge key is neither checked nor followed; a list or mapping as
-    a key, which construction refuses, is passed over), and with ``names`` for a key that is
-    not a name. ``keys_first``: all of a mapping's keys are checked before anything below
-    it, not each just before its value."""
+    in a mapping (a ``<<:`` merge key is not checked, and not followed unless ``merges``;
+    a key it merges in is not one of the mapping's own, which override it; a list or
+    mapping as a key, which construction refuses, is passed over), and with ``names`` for
+    a key that is not a name. ``keys_first``: all of a mapping's keys are checked before
+    anything below it, not each just before its value. ``merges``: what a ``<<:`` merge
+    key merges in is walked too, where it stands, at the mapping's path."""
     walking: set[int] = set()  # the nodes being walked: one met again contains itself
     done: set[int] = set()
 
@@ -191,6 +194,8 @@ def walk_nodes(
             line = key.start_mark.line + 1
             scalar = isinstance(key, yaml.ScalarNode)
             if key.tag == "tag:yaml.org,2002:merge":
+                if merges:
+                    yield value, loc
                 continue
             if names and (not scalar or key.tag != "tag:yaml.org,2002:str"):
                 got = key.value[:40] if scalar else "a list or mapping"

@@ -139,12 +139,16 @@ def _read(path: Path) -> str:
 
 
 def _parse(text: str, path: Path) -> tuple[Any, dict[tuple[str, ...], int]]:
-    """The spec's data and the line of its mapping keys, after :func:`_check_nodes`."""
+    """The spec's data and the line of its mapping keys (:func:`_key_lines`); its node tree
+    is checked first (:func:`_check_nodes`), before construction follows its aliases and
+    merges its ``<<:`` keys in."""
     loader = yaml.SafeLoader(text)
     try:
         node = loader.get_single_node()
-        data = loader.construct_document(node) if node is not None else None
-        lines = _check_nodes(node, path, loader) if node is not None else {}
+        if node is None:
+            return None, {}
+        _check_nodes(node, path, loader)
+        return loader.construct_document(node), _key_lines(node)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
@@ -156,32 +160,43 @@ def _parse(text: str, path: Path) -> tuple[Any, dict[tuple[str, ...], int]]:
         raise SweepError("invalid YAML: nested too deeply", file=path) from None
     finally:
         loader.dispose()
-    return data, lines
 
 
-def _check_nodes(
-    root: yaml.Node, path: Path, loader: yaml.SafeLoader
-) -> dict[tuple[str, ...], int]:
-    """Refuse what the data no longer shows, on the node tree as construction left it
-    (``<<:`` merged in): what :func:`~apf_mav.mission.loader.walk_nodes` refuses (a node
-    inside itself, a duplicate key), a key that is not a name, a number that is not finite.
-    Returns the 1-based line of every mapping key by its path of keys (lists are not
-    entered)."""
-    lines: dict[tuple[str, ...], int] = {}
-
+def _check_nodes(root: yaml.Node, path: Path, loader: yaml.SafeLoader) -> None:
+    """Refuse, on the node tree as the file gives it (``<<:`` not yet merged in: a key of
+    the mapping's own overrides one it merges in, as the mission loader has it), what the
+    data no longer shows: what :func:`~apf_mav.mission.loader.walk_nodes` refuses (a node
+    inside itself, a duplicate key), a key that is not a name, a number that is not
+    finite. What a ``<<:`` key merges in is checked where it is written."""
     def fail(problem: str, line: int, loc: Loc) -> SweepError:
         keys = ".".join(part for part in loc if isinstance(part, str))
         return SweepError(problem, file=path, line=line, path=keys or None)
 
-    for node, loc in walk_nodes(root, fail, names=True, keys_first=True):
-        keys = tuple(part for part in loc if isinstance(part, str))
-        if isinstance(node, yaml.ScalarNode) and node.tag == _FLOAT:
-            if not _finite(loader.construct_object(node)):
-                line = node.start_mark.line + 1
-                raise fail(f"must be a finite number (got {node.value})", line, loc)
-        elif isinstance(node, yaml.MappingNode) and len(keys) == len(loc):
-            for key, _ in node.value:
-                lines.setdefault((*keys, key.value), key.start_mark.line + 1)
+    for node, loc in walk_nodes(root, fail, names=True, keys_first=True, merges=True):
+        line = node.start_mark.line + 1
+        number = isinstance(node, yaml.ScalarNode) and node.tag == _FLOAT
+        if number and not _finite(loader.construct_object(node)):
+            raise fail(f"must be a finite number (got {node.value})", line, loc)
+
+
+def _key_lines(root: yaml.Node) -> dict[tuple[str, ...], int]:
+    """The 1-based line of every mapping key by its path of keys (lists are not entered),
+    on the node tree construction left (``<<:`` merged in, a key of the mapping's own last:
+    the line of the value the data holds); a mapping given in several places, at the first
+    only."""
+    lines: dict[tuple[str, ...], int] = {}
+    done: set[int] = set()
+    stack: list[tuple[yaml.Node, tuple[str, ...]]] = [(root, ())]
+    while stack:
+        node, keys = stack.pop()
+        if not isinstance(node, yaml.MappingNode) or id(node) in done:
+            continue
+        done.add(id(node))
+        below = []
+        for key, value in node.value:
+            lines[(*keys, key.value)] = key.start_mark.line + 1
+            below.append((value, (*keys, key.value)))
+        stack.extend(reversed(below))
     return lines
 
 

@@ -86,6 +86,44 @@ def test_a_duplicate_key_is_refused_like_the_mission_loader_does(
     assert where in text and "duplicate key" in text and "(first on line" in text, text
 
 
+def test_a_key_of_the_mapping_overrides_a_merged_one_as_in_a_mission(tmp_path: Path) -> None:
+    """``<<:`` as the mission loader reads it: a key of the mapping's own overrides the one
+    it merges in (it was refused as a duplicate key), and a problem with it is on its line."""
+    body = "grid:\n  <<: {planner.k_obs: [1.0], planner.k_rep: [5.0]}\n  planner.k_obs: [2.0]\n"
+    spec = sw.load_spec(spec_file(tmp_path, BASE + body))
+    assert spec.configs == ((("planner.k_obs", 2.0), ("planner.k_rep", 5.0)),)
+    text = refused(spec_file(tmp_path, BASE + body.replace("[2.0]", "[-2.0]")))
+    assert text.endswith(":6: grid.planner.k_obs: must be >= 0 (got -2.0)"), text
+    rules = ("sample:\n  count: 20\n  params:\n    planner.k_obs: &r {low: 1, high: 3}\n"
+             "    planner.k_rep: {<<: *r, high: 5}\n")  # fmt: skip
+    spec = sw.load_spec(spec_file(tmp_path, BASE + rules))
+    drawn = {key: [v for config in spec.configs for k, v in config if k == key]
+             for key in ("planner.k_obs", "planner.k_rep")}  # fmt: skip
+    assert all(1 <= v <= 3 for v in drawn["planner.k_obs"])
+    assert all(1 <= v <= 5 for v in drawn["planner.k_rep"]) and max(drawn["planner.k_rep"]) > 3
+
+
+@pytest.mark.parametrize(
+    ("body", "end"),
+    [
+        ("grid: {<<: {planner.k_obs: [1.0]}, planner.k_rep: [1.0], planner.k_rep: [2.0]}\n",
+         ":4: grid: duplicate key 'planner.k_rep' (first on line 4)"),
+        ("grid: {<<: {planner.k_obs: [1.0], planner.k_obs: [2.0]}}\n",
+         ":4: grid: duplicate key 'planner.k_obs' (first on line 4)"),
+        ("grid: {<<: {planner.k_obs: [.inf]}, planner.k_rep: [1.0]}\n",
+         ":4: grid.planner.k_obs: must be a finite number (got .inf)"),
+        ("grid: {<<: [{5: [1.0]}], planner.k_rep: [1.0]}\n",
+         ":4: grid: a key must be a name (got 5)"),
+    ],
+    ids=["beside a merge", "in what is merged", "a merged number", "a merged key"],
+)  # fmt: skip
+def test_what_a_merge_brings_in_is_checked_where_it_is_written(
+    tmp_path: Path, body: str, end: str
+) -> None:
+    text = refused(spec_file(tmp_path, BASE + body))
+    assert text.endswith(end), text
+
+
 @pytest.mark.parametrize(
     ("body", "where", "got"),
     [
