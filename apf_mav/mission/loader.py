@@ -125,21 +125,42 @@ ALIAS_BOMB = f"its aliases expand it to more than {MAX_NODES:,} values (an alias
 
 def _no_alias_bomb(root: yaml.Node, path: Path) -> None:
     """Refuse a document whose aliases expand it beyond MAX_NODES nodes."""
-
-    def below(node: yaml.Node) -> list[yaml.Node]:
-        if isinstance(node, yaml.MappingNode):
-            return [part for pair in node.value for part in pair]
-        return node.value if isinstance(node, yaml.SequenceNode) else []
-
-    if _expanded(root, below) > MAX_NODES:
+    if _expanded(root, node_parts) > MAX_NODES:
         raise MissionError(f"invalid YAML: {ALIAS_BOMB}", file=path)
 
 
-def _expanded(root: Any, below: Callable[[Any], list[Any]]) -> int:
+def alias_bomb(root: yaml.Node) -> yaml.Node | None:
+    """Where the aliases of the tree ``root`` (``<<:`` merges too) expand it beyond
+    MAX_NODES values, before construction does: the innermost node that stands for more
+    (none of its parts does), or None; in time linear in its distinct nodes."""
+    sizes: dict[int, int] = {}
+    if _expanded(root, node_parts, sizes) <= MAX_NODES:
+        return None
+    node, seen = root, {id(root)}
+    while True:
+        over = [part for part in node_parts(node)
+                if sizes.get(id(part), 0) > MAX_NODES and id(part) not in seen]  # fmt: skip
+        if not over:
+            return node
+        node = over[0]
+        seen.add(id(node))
+
+
+def node_parts(node: yaml.Node) -> list[yaml.Node]:
+    """What is right below ``node``: a mapping's keys and values (a ``<<:`` merge key and
+    what it merges in too), a list's items."""
+    if isinstance(node, yaml.MappingNode):
+        return [part for pair in node.value for part in pair]
+    return list(node.value) if isinstance(node, yaml.SequenceNode) else []
+
+
+def _expanded(
+    root: Any, below: Callable[[Any], list[Any]], sizes: dict[int, int] | None = None
+) -> int:
     """How many values ``root`` stands for (itself and all ``below`` it, a part standing in
     several places counted in each), at most MAX_NODES + 1, in time linear in its distinct
-    parts (each part's count is taken once)."""
-    sizes: dict[int, int] = {}
+    parts (each part's count is taken once, and left in ``sizes`` by its ``id``)."""
+    sizes = {} if sizes is None else sizes
     active: set[int] = set()
 
     def size(node: Any) -> int:

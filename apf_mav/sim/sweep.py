@@ -65,7 +65,7 @@ from apf_mav.core.geometry import Obstacles, min_clearance
 from apf_mav.errors import ApfMavError, MissionError, SweepError
 from apf_mav.mission import Mission
 from apf_mav.mission._validation import Loc
-from apf_mav.mission.loader import read_text, walk_nodes
+from apf_mav.mission.loader import ALIAS_BOMB, alias_bomb, read_text, walk_nodes
 from apf_mav.mission.shipped import resolve
 from apf_mav.planner.config import MAX_DISTANCE, METHODS, PlannerConfig
 from apf_mav.sim import evaluate as ev
@@ -165,18 +165,26 @@ def _parse(text: str, path: Path) -> tuple[Any, dict[tuple[str, ...], int]]:
 def _check_nodes(root: yaml.Node, path: Path, loader: yaml.SafeLoader) -> None:
     """Refuse, on the node tree as the file gives it (``<<:`` not yet merged in: a key of
     the mapping's own overrides one it merges in, as the mission loader has it), what the
-    data no longer shows: what :func:`~apf_mav.mission.loader.walk_nodes` refuses (a node
+    data no longer shows: an alias bomb (aliases or merges that expand the spec beyond
+    :data:`~apf_mav.mission.loader.MAX_NODES` values, which construction would take
+    forever to build), what :func:`~apf_mav.mission.loader.walk_nodes` refuses (a node
     inside itself, a duplicate key), a key that is not a name, a number that is not
     finite. What a ``<<:`` key merges in is checked where it is written."""
+    bomb = alias_bomb(root)
+
     def fail(problem: str, line: int, loc: Loc) -> SweepError:
         keys = ".".join(part for part in loc if isinstance(part, str))
         return SweepError(problem, file=path, line=line, path=keys or None)
 
     for node, loc in walk_nodes(root, fail, names=True, keys_first=True, merges=True):
         line = node.start_mark.line + 1
+        if node is bomb:
+            raise fail(f"invalid YAML: {ALIAS_BOMB}", line, loc)
         number = isinstance(node, yaml.ScalarNode) and node.tag == _FLOAT
         if number and not _finite(loader.construct_object(node)):
             raise fail(f"must be a finite number (got {node.value})", line, loc)
+    if bomb is not None:  # not met on the walk (walk_nodes passes over no such node)
+        raise SweepError(f"invalid YAML: {ALIAS_BOMB}", file=path)
 
 
 def _key_lines(root: yaml.Node) -> dict[tuple[str, ...], int]:

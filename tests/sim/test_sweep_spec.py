@@ -11,6 +11,7 @@ import pytest
 
 from apf_mav.errors import SweepError
 from apf_mav.mission import Mission
+from apf_mav.mission.loader import MAX_NODES
 from apf_mav.sim import evaluate as ev
 from apf_mav.sim import sweep as sw
 
@@ -143,6 +144,45 @@ def test_a_key_that_is_not_a_name_is_refused(
     assert text.endswith(f"a key must be a name (got {got})"), text
     if where is not None:
         assert f": {where}: " in text, text
+
+
+def _list_bomb() -> str:
+    """Nine levels of nine aliases to the level below: 9⁹ values."""
+    lines = ["grid:", "  planner.k_obs: [1.0]", "  planner.k_rep: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]"]
+    for previous, name in zip("abcdefgh", "bcdefghi", strict=True):
+        lines.append(f"  planner.{name}: &{name} [{', '.join([f'*{previous}'] * 9)}]")
+    return "\n".join(lines) + "\n"
+
+
+def _merge_bomb(wide: bool, n: int = 2000) -> str:
+    """``n`` mappings each merging in one of n keys (``wide``) or the one before it, and
+    one key more: n² values from some 30 bytes each."""
+    if wide:
+        keys = ", ".join(f"k{i}: 1" for i in range(n))
+        merges = "".join(f"  planner.m{i}: {{<<: *b}}\n" for i in range(n))
+        return f"grid:\n  planner.k_obs: [1.0]\n  planner.b: &b {{{keys}}}\n{merges}"
+    merges = "".join(f"  planner.m{i}: &m{i} {{<<: *m{i - 1}, k{i}: 1}}\n" for i in range(1, n))
+    return f"grid:\n  planner.k_obs: [1.0]\n  planner.m0: &m0 {{k0: 1}}\n{merges}"
+
+
+@pytest.mark.timeout(60)  # the merge bombs took 9-14 s at n = 2000, minutes at 4000
+@pytest.mark.parametrize(
+    ("body", "where"),
+    [(_list_bomb(), ":12: grid.planner.g: "), (_merge_bomb(wide=True), ":5: grid: "),
+     (_merge_bomb(wide=False), ":5: grid: ")],
+    ids=["aliases", "wide merges", "chained merges"],
+)  # fmt: skip
+def test_an_alias_or_merge_bomb_is_refused_before_construction(
+    tmp_path: Path, body: str, where: str
+) -> None:
+    """Capped as a mission file's aliases are (at MAX_NODES values), before PyYAML builds
+    the data: the line and key are those of the innermost mapping or list over the cap (a
+    mapping's first key's line)."""
+    started = time.perf_counter()
+    text = refused(spec_file(tmp_path, BASE + body))
+    assert time.perf_counter() - started < 5.0
+    problem = f"invalid YAML: its aliases expand it to more than {MAX_NODES:,} values"
+    assert text.endswith(f"{where}{problem} (an alias bomb?)"), text
 
 
 # --- the values ----------------------------------------------------------------------------
