@@ -3,6 +3,7 @@ how a value and a field path are shown in a one-line error."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 from pydantic_core import PydanticCustomError
@@ -26,22 +27,60 @@ def rule(problem: str, *at: str | int) -> PydanticCustomError:
 
 
 def show(value: Any, limit: int = 40) -> str:
-    """A value as the user wrote it (YAML-ish), shortened to ``limit`` characters."""
-    if value is None:
-        text = "null"
-    elif isinstance(value, bool):
-        text = "true" if value else "false"
-    elif isinstance(value, str):
-        text = repr(value)
-    elif isinstance(value, float):
-        text = repr(value) if not value.is_integer() or abs(value) >= 1e16 else f"{value:.1f}"
-    elif isinstance(value, list | tuple):
-        text = "[" + ", ".join(show(v, limit) for v in value) + "]"
-    elif isinstance(value, dict):
-        text = "{" + ", ".join(f"{k}: {show(v, limit)}" for k, v in value.items()) + "}"
-    else:
-        text = str(value)
+    """A value as the user wrote it (YAML-ish), shortened to ``limit`` characters. Only
+    what is shown is looked at, without recursion: a list of a million items, or one
+    nested a thousand deep, is shown as fast as a short one."""
+    text = ""
+    for piece in _pieces(value):
+        text += piece
+        if len(text) > limit:
+            break
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _pieces(value: Any) -> Iterator[str]:
+    """The text of ``value`` for :func:`show`, piece by piece, in order (the pieces of a
+    list or mapping: brackets, separators and its values', as far as they are asked for)."""
+    # what is left to show of each list or mapping being shown: text, or a value
+    stack: list[Iterator[tuple[bool, Any]]] = [iter([(False, value)])]
+    while stack:
+        for is_text, item in stack[-1]:
+            if is_text:
+                yield item
+            elif isinstance(item, list | tuple | dict):
+                stack.append(_inside(item))
+                break
+            else:
+                yield _scalar(item)
+        else:
+            stack.pop()
+
+
+def _inside(value: list[Any] | tuple[Any, ...] | dict[Any, Any]) -> Iterator[tuple[bool, Any]]:
+    """A list's or a mapping's pieces for :func:`_pieces`: ``(True, text)``, ``(False, a
+    value to show)``."""
+    pairs = value.items() if isinstance(value, dict) else ((None, item) for item in value)
+    yield True, "{" if isinstance(value, dict) else "["
+    for i, (key, item) in enumerate(pairs):
+        if i:
+            yield True, ", "
+        if isinstance(value, dict):
+            yield True, f"{key}: "
+        yield False, item
+    yield True, "}" if isinstance(value, dict) else "]"
+
+
+def _scalar(value: Any) -> str:
+    """A value that is no list or mapping, as :func:`show` writes it."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, float):
+        return repr(value) if not value.is_integer() or abs(value) >= 1e16 else f"{value:.1f}"
+    return str(value)
 
 
 def dotted(loc: Loc) -> str:

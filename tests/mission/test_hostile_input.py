@@ -13,7 +13,7 @@ import yaml
 from apf_mav.cli import main
 from apf_mav.errors import MissionError, PreflightError
 from apf_mav.mission import Mission, check_flyable, check_plannable
-from apf_mav.mission._validation import Loc, dotted
+from apf_mav.mission._validation import Loc, dotted, show
 from apf_mav.mission.loader import MAX_NODES, walk_nodes
 from apf_mav.planner.config import MAX_DISTANCE, MAX_STEPS, MIN_LENGTH
 from apf_mav.sim.simulate import default_max_steps
@@ -320,6 +320,63 @@ def test_the_node_walker_refuses_keys_in_the_files_order_or_each_mappings_first(
     text = "m: {<<: {k: 1}, <<: {k: 2}, 5: 1, 5: 2}\n"  # merge keys are not names to check
     assert _walk(text)[-1] == ("1: m: duplicate key '5' (first on line 1)", ())
     assert _walk(text, names=True) == [("1: m: a key must be a name (got 5)", ())]
+
+
+# ----------------------------------------------------------------------------------------
+# Deep nesting
+
+#: The two ways a goal nested deep is refused: shown cut short, or (deeper than Python's
+#: stack lets the loader and YAML go) "nested too deeply".
+DEEP_GOAL = ("goal: must be a list of 3 numbers (got " + "[" * 37 + "...)", "nested too deeply")
+
+
+def nested(depth: int) -> object:
+    """1 inside ``depth`` lists."""
+    value: object = 1
+    for _ in range(depth):
+        value = [value]
+    return value
+
+
+@pytest.mark.parametrize("depth", [*range(300, 600, 20), 3000])
+def test_data_nested_deep_is_one_line(depth: int) -> None:
+    """Lists about 330-490 deep got past the loader's guards and then crashed with a
+    RecursionError traceback in show(), building the error message."""
+    with pytest.raises(MissionError) as info:
+        Mission.from_dict(yaml.safe_load(BASE) | {"goal": nested(depth)})
+    assert str(info.value) in {f"<dict>: {problem}" for problem in DEEP_GOAL}
+
+
+@pytest.mark.parametrize("depth", [*range(300, 520, 30), 3000])
+@pytest.mark.parametrize("style", ["flow", "block"])
+def test_a_file_nested_deep_is_one_line(tmp_path: Path, depth: int, style: str) -> None:
+    if style == "flow":
+        goal = "goal: " + "[" * depth + "1" + "]" * depth + "\n"
+    else:
+        goal = "goal:\n" + "".join("  " * i + "-\n" for i in range(depth - 1))
+        goal += "  " * (depth - 1) + "- 1\n"
+    message = error(tmp_path, edit(BASE, ("goal: [40, 40, 10]\n", goal)))
+    assert message in {f":5: {DEEP_GOAL[0]}", f": invalid YAML: {DEEP_GOAL[1]}"}
+
+
+def test_check_of_a_file_nested_deep_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = write(tmp_path, edit(BASE, ("[40, 40, 10]", "[" * 400 + "]" * 400)))
+    assert main(["check", str(path)]) != 0
+    err = capsys.readouterr().err
+    assert err.strip() == f"error: {path}:5: {DEEP_GOAL[0]}", err
+
+
+@pytest.mark.timeout(20)
+def test_show_looks_at_what_it_shows_only() -> None:
+    """A value nested far deeper than Python's stack, or a million items long, is shown
+    cut short at once; a short one in full."""
+    started = time.perf_counter()
+    assert show(nested(100_000)) == "[" * 37 + "..."
+    assert show(list(range(1_000_000))) == "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11..."
+    assert show({"a": [1.0, None, True, "x"], "b": ()}) == "{a: [1.0, null, true, 'x'], b: []}"
+    assert time.perf_counter() - started < 2.0
 
 
 # ----------------------------------------------------------------------------------------

@@ -9,11 +9,13 @@ from pathlib import Path
 
 import pytest
 
-from apf_mav.errors import SweepError
+from apf_mav.errors import MissionError, SweepError
 from apf_mav.mission import Mission
 from apf_mav.mission.loader import MAX_NODES
 from apf_mav.sim import evaluate as ev
 from apf_mav.sim import sweep as sw
+from tests.support.mission import BASE as MISSION
+from tests.support.mission import edit
 
 BASE = "rows: [type1]\ntrials: 2\nmethods: [robust]\n"
 
@@ -57,6 +59,19 @@ def test_an_unreadable_file_says_why_in_words(tmp_path: Path) -> None:
 )
 def test_deep_nesting_is_one_line(tmp_path: Path, body: str) -> None:
     refused(spec_file(tmp_path, BASE + body))
+
+
+@pytest.mark.parametrize("depth", [330, 400, 450])
+def test_a_mission_row_nested_deep_is_its_files_one_line(tmp_path: Path, depth: int) -> None:
+    """A row's mission file with a goal ~330-490 lists deep crashed the sweep with the
+    mission loader's RecursionError traceback."""
+    goal = "[" * depth + "1" + "]" * depth
+    (tmp_path / "deep.yaml").write_text(edit(MISSION, ("[40, 40, 10]", goal)))
+    spec = "rows: [deep.yaml]\ntrials: 1\ngrid: {planner.k_obs: [1.0]}\n"
+    with pytest.raises(MissionError) as err:
+        sw.load_spec(spec_file(tmp_path, spec))
+    problem = "goal: must be a list of 3 numbers (got " + "[" * 37 + "...)"
+    assert str(err.value) == f"{tmp_path}/deep.yaml:5: {problem}"
 
 
 def test_a_recursive_alias_is_one_line(tmp_path: Path) -> None:
