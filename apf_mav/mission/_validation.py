@@ -80,7 +80,14 @@ def _scalar(value: Any) -> str:
         return repr(value)
     if isinstance(value, float):
         return repr(value) if not value.is_integer() or abs(value) >= 1e16 else f"{value:.1f}"
+    if isinstance(value, int) and value.bit_length() > _SHOWN_BITS:  # no str(): too long
+        return f"an integer of {value.bit_length():,} bits"
     return str(value)
+
+
+#: An integer longer than this (bits, ~300 digits) is shown by its length: Python refuses
+#: to write one of more than 4,300 digits as text, and none is worth reading in an error.
+_SHOWN_BITS = 1000
 
 
 def dotted(loc: Loc) -> str:

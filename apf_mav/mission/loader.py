@@ -13,6 +13,7 @@ from __future__ import annotations
 import difflib
 import math
 import re
+import sys
 import types
 import typing
 from collections.abc import Callable, Iterator, Mapping
@@ -85,7 +86,7 @@ def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:
                 _no_alias_bomb(node, path)
                 for _ in walk_nodes(node, fail):  # before construction merges ``<<:`` keys in
                     pass
-            data = loader.construct_document(node) if node is not None else None
+            data = construct(loader, node, fail) if node is not None else None
         finally:
             loader.dispose()
     except yaml.reader.ReaderError as exc:
@@ -111,6 +112,47 @@ def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:
     if node is None:
         raise MissionError("empty file: expected a mission (version: 1, name, ...)", file=path)
     return node, data
+
+
+def construct(
+    loader: yaml.SafeLoader, node: yaml.Node, fail: Callable[[str, int, Loc], Exception]
+) -> Any:
+    """``loader``'s data of the document ``node``. A scalar construction cannot read (an
+    explicit ``!!float abc``, an integer of more digits than Python converts) is raised as
+    what ``fail`` makes of :func:`scalar_problem`, its line and its path."""
+    try:
+        return loader.construct_document(node)
+    except (ValueError, TypeError, OverflowError):
+        pass  # a scalar that is not what its tag says: found below, on the tree
+    for scalar, loc in walk_nodes(node, fail, merges=True):
+        problem = scalar_problem(scalar)
+        if problem is not None:
+            raise fail(problem, scalar.start_mark.line + 1, loc)
+    raise fail("invalid YAML: a value cannot be read", node.start_mark.line + 1, ())
+
+
+_PROBE = yaml.SafeLoader("")  # a constructor for single scalars; never given a document
+
+
+def scalar_problem(node: yaml.Node) -> str | None:
+    """Why YAML's safe construction cannot read the scalar ``node`` as its tag says (None:
+    it can, or ``node`` is no scalar)."""
+    build = _PROBE.yaml_constructors.get(node.tag)
+    if not isinstance(node, yaml.ScalarNode) or build is None:
+        return None
+    try:
+        build(_PROBE, node)
+    except (ValueError, TypeError, OverflowError) as exc:
+        kind = node.tag.rsplit(":", 1)[-1]
+        if kind == "int" and len(node.value) > sys.get_int_max_str_digits() > 0:
+            return (
+                f"invalid YAML: an integer of {len(node.value):,} digits (Python reads "
+                f"{sys.get_int_max_str_digits():,} at most)"
+            )
+        text = node.value if len(node.value) <= 40 else f"{node.value[:37]}..."
+        reason = str(exc).split(";")[0].split(":")[0]
+        return f"invalid YAML: cannot read {text!r} as {kind} ({reason})"
+    return None
 
 
 #: The most values a mission may stand for with its aliases followed (in a file; in data,

@@ -65,7 +65,13 @@ from apf_mav.core.geometry import Obstacles, min_clearance
 from apf_mav.errors import ApfMavError, MissionError, SweepError
 from apf_mav.mission import Mission
 from apf_mav.mission._validation import Loc
-from apf_mav.mission.loader import ALIAS_BOMB, alias_bomb, read_text, walk_nodes
+from apf_mav.mission.loader import (
+    ALIAS_BOMB,
+    alias_bomb,
+    read_text,
+    scalar_problem,
+    walk_nodes,
+)
 from apf_mav.mission.shipped import resolve
 from apf_mav.planner.config import MAX_DISTANCE, METHODS, PlannerConfig
 from apf_mav.sim import evaluate as ev
@@ -180,6 +186,9 @@ def _check_nodes(root: yaml.Node, path: Path, loader: yaml.SafeLoader) -> None:
         line = node.start_mark.line + 1
         if node is bomb:
             raise fail(f"invalid YAML: {ALIAS_BOMB}", line, loc)
+        problem = scalar_problem(node)
+        if problem is not None:  # construction would raise ValueError
+            raise fail(problem, line, loc)
         number = isinstance(node, yaml.ScalarNode) and node.tag == _FLOAT
         if number and not _finite(loader.construct_object(node)):
             raise fail(f"must be a finite number (got {node.value})", line, loc)

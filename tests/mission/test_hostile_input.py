@@ -433,3 +433,36 @@ def test_the_default_step_limit_is_bounded_too() -> None:
     far = shipped.with_overrides({"planner.step": 0.001, "goal": [99_000.0, 0.0, 5.0]})
     assert default_max_steps(far) == MAX_STEPS
     assert default_max_steps(shipped) < MAX_STEPS
+
+
+# ----------------------------------------------------------------------------------------
+# Scalars YAML's construction cannot read
+
+
+@pytest.mark.parametrize(
+    ("value", "problem"),
+    [
+        ("!!float abc", "cannot read 'abc' as float (could not convert string to float)"),
+        ("!!int 0x1g", "cannot read '0x1g' as int (invalid literal for int() with base 16)"),
+        (
+            "!!timestamp 2020-99-99",
+            "cannot read '2020-99-99' as timestamp (month must be in 1..12)",
+        ),
+        ("7" * 5000, "an integer of 5,000 digits (Python reads 4,300 at most)"),
+    ],
+    ids=["float", "int", "timestamp", "digits"],
+)
+def test_a_scalar_construction_cannot_read_is_one_line(
+    tmp_path: Path, value: str, problem: str
+) -> None:
+    """Each was a ValueError traceback from YAML's constructor."""
+    text = edit(BASE, ("ground: 0.0\n", f"ground: {value}\n"))
+    assert error(tmp_path, text) == f":4: ground: invalid YAML: {problem}"
+
+
+def test_an_integer_too_long_to_write_is_shown_by_its_length() -> None:
+    """Python will not write an integer of more than 4,300 digits as text: shown, it was a
+    ValueError traceback."""
+    with pytest.raises(MissionError) as info:
+        Mission.from_dict({**yaml.safe_load(BASE), "ground": 10**5000})
+    assert "ground: must be a number (got an integer of 16,610 bits)" in str(info.value)

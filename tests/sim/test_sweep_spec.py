@@ -448,3 +448,25 @@ def test_the_cli_says_it_in_one_line_exit_1(
     err = capsys.readouterr().err.strip()
     expected = f"{out}/sweep.json: damaged, or not the manifest of a sweep's results"
     assert err == f"error: {expected}: choose another --out", err
+
+
+@pytest.mark.parametrize(
+    ("body", "problem"),
+    [
+        (
+            "grid: {planner.k_obs: [!!float abc]}\n",
+            ":4: grid.planner.k_obs: invalid YAML: cannot read 'abc' as float",
+        ),
+        (
+            "seed: " + "7" * 5000 + "\n",
+            ":4: seed: invalid YAML: an integer of 5,000 digits (Python reads 4,300 at most)",
+        ),
+    ],
+    ids=["tagged", "digits"],
+)
+def test_a_scalar_construction_cannot_read_is_one_line(
+    tmp_path: Path, body: str, problem: str
+) -> None:
+    """Each was a ValueError traceback from YAML's constructor."""
+    path = spec_file(tmp_path, BASE + body)
+    assert refused(path).startswith(f"{path}{problem}")
