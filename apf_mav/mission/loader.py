@@ -84,7 +84,7 @@ def _parse(text: str, path: Path) -> tuple[yaml.Node | None, Any]:
             node = loader.get_single_node()
             if node is not None:
                 _no_alias_bomb(node, path)
-                for _ in walk_nodes(node, fail):  # before construction merges ``<<:`` keys in
+                for _ in walk_nodes(node, fail, merges=True):  # before ``<<:`` merges keys in
                     pass
             data = construct(loader, node, fail) if node is not None else None
         finally:

@@ -466,3 +466,10 @@ def test_an_integer_too_long_to_write_is_shown_by_its_length() -> None:
     with pytest.raises(MissionError) as info:
         Mission.from_dict({**yaml.safe_load(BASE), "ground": 10**5000})
     assert "ground: must be a number (got an integer of 16,610 bits)" in str(info.value)
+
+
+def test_a_key_twice_in_a_mapping_written_in_a_merge_is_refused(tmp_path: Path) -> None:
+    """``<<: {a: 1, a: 2}``: the merged mapping's own keys are checked where it is written
+    (its second key silently won)."""
+    text = edit(BASE, ("planner:\n  method: robust\n", "planner: {<<: {step: 0.1, step: 0.2}}\n"))
+    assert error(tmp_path, text) == ":26: planner: duplicate key 'step' (first on line 26)"
