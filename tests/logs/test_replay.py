@@ -189,8 +189,7 @@ def test_replan_reproduces_the_planners_own_setpoints(
 def test_replan_with_an_override_differs(tmp_path: Path, replan_mission: Mission) -> None:
     log = _replan_log(tmp_path, replan_mission)
     stronger = replan(log, replan_mission.with_overrides({"planner.k_obs": 20}))
-    # a hundred times what a re-plan of the mission as flown differs by (above)
-    assert stronger.max_diff["lead"] > 1e-2
+    assert stronger.max_diff["lead"] > 0.05
     # Twice the repulsion pushes harder away from the obstacle (north of the path): the
     # re-planned velocities point further south than the recorded ones somewhere.
     dy = stronger.replanned["lead"][:, 1] - stronger.recorded["lead"][:, 1]

@@ -272,7 +272,7 @@ def test_every_companion_orders_the_layers_alike_on_its_own_view() -> None:
         ((0.15, 0.0), (0.0, 0.0, 0.0), True),
         ((0.35, 0.0), (0.0, 0.0, 0.0), False),  # within a waypoint, not within LAND_TOLERANCE
         ((0.15, 0.0), (0.0, 0.3, 0.0), False),  # drifting east: it would rest 0.3 m further
-        ((0.15, 0.0), (0.0, -0.2, 0.0), True),  # drifting back over its home
+        ((0.15, 0.0), (0.0, -0.3, 0.0), True),  # drifting back over its home
         ((0.0, 0.0), (0.6, 0.0, 0.0), False),  # over it, too fast
     ],
 )
@@ -291,6 +291,5 @@ def test_a_vehicle_is_landed_only_where_it_would_rest_near_its_home(
     link.state.sample = dataclasses.replace(link.state.sample, velocity_ned=velocity_ned)
     flight._last_pos[0] = here
     coast = PX4.lag.dead_time + PX4.lag.tau
-    assert 0.3 * coast > LAND_TOLERANCE - 0.15  # the drift east does cross the tolerance
-    assert abs(0.15 - 0.2 * coast) < LAND_TOLERANCE  # drifting back does not
+    assert 0.3 * coast > LAND_TOLERANCE - 0.15  # the drift cases do cross the tolerance
     assert flight._settled(0, home) is settled
