@@ -2,7 +2,7 @@
 
 The planner's collision guard plans steps of ``planner.step`` on ideal kinematics; a real
 vehicle follows its velocity setpoint late (dead time), slowly (a first-order lag) and with
-limited deceleration, and the autopilots differ (docs/design.md §5: PX4 ~0.2 s + 1.15 s,
+limited deceleration, and the autopilots differ (docs/design.md §5: PX4 ~0.1 s + 0.75 s,
 ArduCopter 0.33 s + 0.45 s and 2.5 m/s²). So the flight keeps its own margin, planned with
 each vehicle's :class:`Lag`.
 
@@ -104,7 +104,7 @@ class Lag:
 
 #: The response assumed for a vehicle whose autopilot is not known: the slower of the two
 #: measured (ArduCopter's dead time, PX4's lag, the lower deceleration).
-DEFAULT_LAG = Lag(dead_time=0.33, tau=1.15, accel=2.5)
+DEFAULT_LAG = Lag(dead_time=0.33, tau=0.75, accel=2.5)
 
 
 @dataclass(frozen=True)

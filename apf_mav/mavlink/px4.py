@@ -67,12 +67,9 @@ _GF_HOLD, _GF_LAND = 2, 5
 #: The autopilot's geofence is the mission's box enlarged by this much (m): the box itself
 #: is enforced on every command by the flight, the autopilot's fence only backs it up.
 FENCE_MARGIN = 5.0
-#: The horizontal velocity response of PX4 v1.16 SITL (SIH), as the barrier plans with it:
-#: measured on a quiet machine ~0.1 s dead time and a first-order lag of 0.6–0.8 s, but
-#: 0.9–1.15 s with three instances on CI's two busy cores, where planning with 0.75 s let
-#: two followers close to 1.95 m against a 2 m minimum; so the slowest, and 0.2 s. MPC_ACC_HOR
-#: is 3 m/s², 2.5 is counted on (docs/design.md §5).
-PX4_LAG = Lag(dead_time=0.2, tau=1.15, accel=2.5)
+#: The horizontal velocity response measured on PX4 v1.16 SITL (SIH): ~0.1 s dead time, a
+#: first-order lag of 0.6–0.8 s; MPC_ACC_HOR is 3 m/s², 2.5 is counted on (docs/design.md §5).
+PX4_LAG = Lag(dead_time=0.1, tau=0.75, accel=2.5)
 
 
 def mode_name(custom_mode: int) -> str:

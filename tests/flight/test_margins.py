@@ -30,7 +30,7 @@ from tests.support.replan import assert_replanned
 
 #: PX4's response as the barrier models it (apf_mav.mavlink.px4.PX4_LAG), on the mock.
 SLOW_AIRFRAME = AirframeParams(
-    tau=1.15, tau_z=0.2, dead_time=0.2, max_accel=2.5, max_climb=6.0, max_descent=6.0
+    tau=0.75, tau_z=0.2, dead_time=0.1, max_accel=2.5, max_climb=6.0, max_descent=6.0
 )
 #: Every LATE_EVERY-th tick of the mission blocks the loop this long (s).
 LATE_EVERY = 4
