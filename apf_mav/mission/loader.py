@@ -55,17 +55,13 @@ def _read(path: Path) -> str:
 
 def read_text(path: Path, what: str, fail: Callable[[str], Exception]) -> str:
     """The UTF-8 text of ``path`` (``what`` it should be, e.g. "a sweep spec"), or the
-    error ``fail`` makes of the problem, in one line: no such file, a directory, permission
-    denied, not UTF-8 (at which byte), or why else it cannot be read; and, before it is
-    opened, not a regular file (reading a FIFO or a device never ends) or larger than
-    :data:`~apf_mav.files.MAX_TEXT_BYTES`."""
+    error ``fail`` makes of the problem, in one line: before it is opened, what
+    :func:`~apf_mav.files.regular_file` refuses (no such file, a directory, a FIFO or a
+    device, larger than :data:`~apf_mav.files.MAX_TEXT_BYTES`); then permission denied,
+    not UTF-8 (at which byte), or why else it cannot be read."""
     regular_file(path, what, fail, max_bytes=MAX_TEXT_BYTES)
     try:
         return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise fail("no such file") from None
-    except IsADirectoryError:
-        raise fail(f"is a directory, not {what}") from None
     except PermissionError:
         raise fail("permission denied") from None
     except UnicodeDecodeError as exc:
