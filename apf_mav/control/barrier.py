@@ -189,6 +189,11 @@ class Motion:
             return self
         return replace(self, velocity=self._step(self.velocity, self._effective(0), seconds))
 
+    def with_tau(self, tau: FloatArray) -> Motion:
+        """The model with each vehicle's lag ``tau`` (n,) s: the fitted one
+        (:class:`~apf_mav.control.response.ResponseFit`), its velocity kept."""
+        return replace(self, tau=np.array(tau, dtype=float))
+
     def ahead(self) -> tuple[FloatArray, FloatArray]:
         """Each vehicle when a setpoint sent now takes effect (its dead time on): (n, 3)
         displacement from now and (n, 3) velocity then."""
@@ -299,7 +304,12 @@ def safety_barrier(
     approach = -np.einsum("ij,ij->i", relative, normal)
     # A late tick holds the setpoint longer: the gap that travel may take is not there.
     gap = gap - np.maximum(approach, 0.0) * TICK_LATENESS_S
-    bound = approach_bound(gap, approach, motion.tau[rows], motion.accel[rows])
+    # A pair held jointly follows alike (one response), each with its fitted lag: the
+    # slower of the two plans the pair.
+    joint = other >= 0
+    tau = np.where(joint, np.maximum(motion.tau[rows], motion.tau[np.where(joint, other, rows)]),
+                   motion.tau[rows])  # fmt: skip
+    bound = approach_bound(gap, approach, tau, motion.accel[rows])
     return project_halfspaces(
         v, rows, normal, -bound, passes=BARRIER_PASSES, tolerance=BARRIER_TOLERANCE,
         others=other,

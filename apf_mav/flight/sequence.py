@@ -33,6 +33,7 @@ import numpy as np
 
 from apf_mav.control import SetpointLaw, yaw_degrees
 from apf_mav.control.barrier import LATE_TICK_S
+from apf_mav.control.response import ResponseFit
 from apf_mav.core import formation, geometry
 from apf_mav.core.geometry import FloatArray, Obstacles
 from apf_mav.errors import FlightError, FlightTimeoutError
@@ -52,7 +53,12 @@ from apf_mav.flight.result import (
 )
 from apf_mav.flight.watchdog import Watchdog
 from apf_mav.logs import events as log_events
-from apf_mav.logs.tlog import GOAL_DISTANCE_DIAGNOSTIC, LATE_TICK_DIAGNOSTIC, TlogWriter
+from apf_mav.logs.tlog import (
+    GOAL_DISTANCE_DIAGNOSTIC,
+    LAG_DIAGNOSTIC,
+    LATE_TICK_DIAGNOSTIC,
+    TlogWriter,
+)
 from apf_mav.mavlink import enu_to_ned, geodetic_to_enu, ned_to_enu
 from apf_mav.mission import Mission, Policy
 from apf_mav.planner import Commands, FleetState, FreshSamples, Planner, PlannerState
@@ -93,6 +99,11 @@ LAND_SLACK_S = 20.0
 VIEW_PERIOD_S = 0.25
 #: STATUSTEXT severities of the flight's events (MAV_SEVERITY).
 CRITICAL, ERROR, WARNING, INFO = 2, 3, 4, 6
+
+
+#: A vehicle's fitted lag (a multiple of its model's) is said in an event when it is back to
+#: its model's or has moved this much since last said; the log records every change.
+ANNOUNCE_FACTOR = 0.25
 
 
 @dataclass(frozen=True)
@@ -160,6 +171,9 @@ class Flight:
         self.law = SetpointLaw.for_mission(mission)
         self.sent_here = [not link.flies_itself for link in self.links]
         self.motion = self.law.start_motion(self.period, self.sent_here)
+        self.response = ResponseFit.start(self.law.lags, self.period, self.sent_here)
+        self._refitted: list[int] = []  # the vehicles whose fitted lag changed this tick
+        self._announced = np.ones(self.n)  # the fitted lags last said in an event
         self._sent_at: float | None = None  # when the last tick's setpoints went out
         self._late = 0.0  # how late (s) this tick was, as the barrier's model was told
         self.obstacles: Obstacles = self.law.obstacles
@@ -442,6 +456,7 @@ class Flight:
             self.mission, [link.autopilot.lag for link in self.links]
         )
         self.motion = self.law.start_motion(self.period, self.sent_here)
+        self.response = ResponseFit.start(self.law.lags, self.period, self.sent_here)
         pos, _, _ = self.positions()
         for i in range(self.n):
             for k in range(i):
@@ -651,6 +666,8 @@ class Flight:
             if late > LATE_TICK_S:
                 self._late = float(np.float32(late))  # as the log records it (float32)
                 self.motion = self.motion.later(self._late)
+                self.response = self.response.later(self._late)
+        self._refit(pos, fresh)
         if targets is None:
             v = self.law.mission(
                 cmds, pos, self.setpoint, self.period, self.commanded, self.motion,
@@ -686,6 +703,7 @@ class Flight:
         sent = v.astype(np.float32).astype(float)  # what the autopilots got (and the log has)
         self.setpoint = sent
         self.motion = self.motion.sent(sent)
+        self.response = self.response.sent(sent)
         self._setpoint_counts += self.commanded
         self.ticks += 1
         self.watchdog.beat()
@@ -699,11 +717,36 @@ class Flight:
             self.on_tick(self)
         return state
 
+    def _refit(self, pos: FloatArray, fresh: np.ndarray) -> None:
+        """Takes this tick's positions into the fit of each commanded vehicle's lag
+        (:mod:`apf_mav.control.response`); where the fit changes, the barrier plans with the
+        new one from this tick on."""
+        self.response = self.response.observed(pos, fresh & self.commanded)
+        tau = self.response.tau
+        changed = np.flatnonzero(tau != self.motion.tau)
+        self._refitted = changed.tolist()
+        if not len(changed):
+            return
+        self.motion = self.motion.with_tau(tau)
+        factor = self.response.factor
+        for i in self._refitted:  # an event when it moved by ANNOUNCE_FACTOR since the last
+            if abs(factor[i] - self._announced[i]) < ANNOUNCE_FACTOR and factor[i] != 1.0:
+                continue
+            self._announced[i] = factor[i]
+            model = self.law.lags[i].tau
+            self.event(
+                f"{log_events.BARRIER} {self.ids[i]} follows its setpoints with τ ≈ "
+                f"{tau[i]:.2f} s (its autopilot's model: {model:.2f} s); planned with that"
+            )
+
     def _log_tick(self, v: FloatArray, cmds: Commands) -> None:
         tlog = self.tlog
         assert tlog is not None
         # before the setpoints, every tick (0 when on time): replan reads it as this tick's
         tlog.named_value(LATE_TICK_DIAGNOSTIC, self._late)
+        factor = self.response.factor
+        for i in self._refitted:  # before the setpoints too, when it changed
+            tlog.named_value(f"{LAG_DIAGNOSTIC}{self.links[i].system_id}", float(factor[i]))
         rows, yaws = v.tolist(), self.yaw.tolist()
         goal, escape = cmds.goal_distance.tolist(), cmds.escape.astype(float).tolist()
         speed = np.linalg.norm(v, axis=1).tolist()

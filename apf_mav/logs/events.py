@@ -25,6 +25,7 @@ from apf_mav.logs.series import TelemetryLog
 __all__ = [
     "ABORT",
     "ARRIVED",
+    "BARRIER",
     "ERROR",
     "MISSION_START",
     "PLANNER",
@@ -41,6 +42,9 @@ __all__ = [
 MISSION_START = "mission: to the goal"
 #: A planner event: ``planner: <vehicle> <kind> <detail>``.
 PLANNER = "planner:"
+#: The velocity barrier plans a vehicle with a new fitted lag:
+#: ``barrier: <vehicle> follows its setpoints with τ ≈ … s ...``.
+BARRIER = "barrier:"
 #: The formation arrived: ``arrived: leader … m from the goal, …``.
 ARRIVED = "arrived"
 #: A failsafe fired: ``abort: <reason>``.
@@ -114,14 +118,14 @@ def flight_ending(log: TelemetryLog, controller: int | None = None) -> Ending | 
 def mission_window(log: TelemetryLog, controller: int | None = None) -> tuple[float, float] | None:
     """(start, end) of ``apf-mav fly``'s mission phase from its events, if the log has them:
     from "mission: to the goal" to the next event of the controller that is not a planner
-    event (arrival, signal, abort, ...), or the end of the log. In the merged logs of
+    or barrier event (arrival, signal, abort, ...), or the end of the log. In the merged logs of
     several companion computers each says "mission: to the goal": the window opens at the
     first and goes on through the others."""
     texts = controller_texts(log, controller)
     for k, (t0, text) in enumerate(texts):
         if text.startswith(MISSION_START):
             for t1, later in texts[k + 1 :]:
-                if not later.startswith((PLANNER, MISSION_START)):
+                if not later.startswith((PLANNER, BARRIER, MISSION_START)):
                     return t0, t1
             return t0, log.duration
     return None

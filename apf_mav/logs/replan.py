@@ -12,11 +12,12 @@ import numpy as np
 
 from apf_mav.control import SetpointLaw
 from apf_mav.control.barrier import DEFAULT_LAG, LATE_TICK_S, Lag
+from apf_mav.control.response import planned_tau
 from apf_mav.core.geometry import FloatArray
 from apf_mav.errors import TelemetryError
 from apf_mav.logs.events import mission_window
-from apf_mav.logs.series import TelemetryLog, VehicleLog
-from apf_mav.logs.tlog import GOAL_DISTANCE_DIAGNOSTIC, LATE_TICK_DIAGNOSTIC
+from apf_mav.logs.series import Diagnostic, TelemetryLog, VehicleLog
+from apf_mav.logs.tlog import GOAL_DISTANCE_DIAGNOSTIC, LAG_DIAGNOSTIC, LATE_TICK_DIAGNOSTIC
 from apf_mav.mavlink import autopilot_for
 from apf_mav.mission import Mission
 from apf_mav.planner import FleetState, FreshSamples, Planner, PlannerState
@@ -136,6 +137,8 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
     ticks = 0
     sent_at: float | None = None
     late = log.diagnostics.get(LATE_TICK_DIAGNOSTIC)
+    lag_rec = [vl.diagnostics.get(LAG_DIAGNOSTIC) for vl in vls]
+    model_tau = motion.tau
     for i, j in ranges:
         t0 = float(st[i])
         members = [int(d) for d in sv[i:j]]
@@ -146,6 +149,10 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
         elif sent_at is not None and t0 - sent_at - dt > LATE_TICK_S:
             motion = motion.later(t0 - sent_at - dt)  # an older log: guessed from the times
         sent_at = float(st[j - 1])
+        # the lag the flight fitted each vehicle, recorded before its tick's setpoints
+        tau = planned_tau(model_tau, _logged_factor(lag_rec, t0))
+        if not np.array_equal(tau, motion.tau):
+            motion = motion.with_tau(tau)
         idx = np.array([np.searchsorted(vl.t, t0, side="right") - 1 for vl in vls])
         if window is not None and not window[0] <= t0 <= window[1]:
             for p in range(i, j):
@@ -185,6 +192,18 @@ def replan(log: TelemetryLog, mission: Mission) -> ReplanResult:
         res.replanned[v_.id], res.recorded[v_.id] = a, b
         res.tick_t[v_.id] = np.array(when[d])
     return res
+
+
+def _logged_factor(records: Sequence[Diagnostic | None], t: float) -> FloatArray:
+    """(n,) each vehicle's fitted lag factor in force at ``t``: the last recorded by then
+    (1, its model, before any or without a record)."""
+    out = np.ones(len(records))
+    for i, rec in enumerate(records):
+        if rec is not None:
+            k = int(np.searchsorted(rec.t, t, side="right")) - 1
+            if k >= 0:
+                out[i] = float(rec.values[k])
+    return out
 
 
 def _match_samples(

@@ -39,6 +39,7 @@ from apf_mav.mavlink.protocol import CONTROLLER_COMPONENT, MAV_TYPE_GCS
 __all__ = [
     "CONTROLLER_COMPONENT",
     "GOAL_DISTANCE_DIAGNOSTIC",
+    "LAG_DIAGNOSTIC",
     "LATE_TICK_DIAGNOSTIC",
     "VELOCITY_TYPE_MASK",
     "TlogWriter",
@@ -54,6 +55,11 @@ LATE_TICK_DIAGNOSTIC = "late"
 #: The per-vehicle DEBUG_VECT ``apf<system id>`` ``apf-mav fly`` records every tick: x the
 #: distance to its target (a follower's: to the slot flown), y its escape, z its speed.
 GOAL_DISTANCE_DIAGNOSTIC = "apf"
+#: The per-vehicle NAMED_VALUE_FLOAT ``lag<system id>``, written just before a tick's
+#: setpoints when the lag the barrier plans the vehicle with changes: the fitted τ as a
+#: multiple of its autopilot's model (apf_mav.control.response), so a replan applies the
+#: same from that tick on.
+LAG_DIAGNOSTIC = "lag"
 
 
 def _usec() -> int:

@@ -15,6 +15,7 @@ from apf_mav.control.barrier import (
     approach_bound,
     safety_barrier,
 )
+from apf_mav.control.response import ResponseFit
 from apf_mav.control.setpoints import ACCEL_LIMIT, enforce_limits, velocity_commands, yaw_degrees
 from apf_mav.core.geometry import Obstacles
 from apf_mav.mission import FlightConfig
@@ -153,18 +154,21 @@ def _fly(
     speed: float = 5.0,
     late_every: int = 0,
     late_s: float = 0.0,
+    fit: bool = False,
 ) -> float:
     """A vehicle with the ``truth`` response (dead time, first-order lag, acceleration limit,
     simulated at 100 Hz) flies straight at a cylinder at ``speed`` from ``start`` m, the
     barrier planning with ``model`` at 20 Hz; its least clearance. Every ``late_every``-th
     tick comes ``late_s`` late (a busy machine), the model run on for it as the flight
-    does."""
+    does. ``fit``: the barrier plans with the lag fitted to the positions, as the flight
+    does (apf_mav.control.response)."""
     obs = Obstacles.from_specs([Cylinder()])
     period, dt = 0.05, 0.01
     x = np.array([[-1.0 - start, 0.0, 5.0]])
     v = np.zeros((1, 3))
     queue: list[np.ndarray] = []
     motion = Motion.start([model], period)
+    response = ResponseFit.start([model], period)
     cmd = np.zeros((1, 3))
     least = float("inf")
     tick, next_at, sent_at = 0, 0, None
@@ -172,8 +176,13 @@ def _fly(
         if k >= next_at:
             if sent_at is not None and (k - sent_at) * dt - period > LATE_TICK_S:
                 motion = motion.later((k - sent_at) * dt - period)
+                response = response.later((k - sent_at) * dt - period)
+            if fit:
+                response = response.observed(x, np.ones(1, dtype=bool))
+                motion = motion.with_tau(response.tau)
             cmd = safety_barrier(np.array([[speed, 0.0, 0.0]]), x, obs, 0.2, 1.5, motion)
             motion = motion.sent(cmd)
+            response = response.sent(cmd)
             sent_at, tick = k, tick + 1
             wait = period + (late_s if late_every and tick % late_every == 0 else 0.0)
             next_at = k + round(wait / dt)
@@ -201,6 +210,20 @@ def test_an_airframe_slower_than_planned_still_keeps_off() -> None:
     slower = Lag(0.2, 1.0, 2.0)
     assert _fly(slower, PX4) > 0.2
     assert _fly(MOCK, PX4) > 0.5 - 0.03
+
+
+@pytest.mark.timeout(30)
+def test_an_airframe_slower_than_planned_is_fitted_and_keeps_its_margin() -> None:
+    """CI's loaded PX4 SIH (τ 1.15 s, 0.2 s dead time) planned as PX4 on a quiet machine:
+    from 25 m at 3 m/s it goes 0.1 m or more into the 0.5 m keep-out; with the lag fitted
+    to its positions on the way in (the extra dead time folded into τ), it stops short of
+    the keep-out, by less than 0.3 m."""
+    loaded = Lag(0.2, 1.15, 2.5)
+    planned = _fly(loaded, PX4, start=25.0, speed=3.0)
+    fitted = _fly(loaded, PX4, start=25.0, speed=3.0, fit=True)
+    print(f"least clearance planned as PX4 {planned:.3f} m, fitted {fitted:.3f} m")
+    assert planned < 0.5 - 0.1
+    assert 0.5 - 0.03 < fitted < 0.5 + 0.3
 
 
 @pytest.mark.timeout(30)

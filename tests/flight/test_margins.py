@@ -21,7 +21,7 @@ from apf_mav.control.barrier import TICK_LATENESS_S
 from apf_mav.flight import Flight, fly
 from apf_mav.flight.result import TICK_STAGES
 from apf_mav.logs import read_log
-from apf_mav.logs.tlog import LATE_TICK_DIAGNOSTIC
+from apf_mav.logs.tlog import LAG_DIAGNOSTIC, LATE_TICK_DIAGNOSTIC
 from apf_mav.mission import Mission
 from sitl_mock.dynamics import AirframeParams
 from sitl_mock.vehicle import VehicleConfig
@@ -32,6 +32,9 @@ from tests.support.replan import assert_replanned
 SLOW_AIRFRAME = AirframeParams(
     tau=0.75, tau_z=0.2, dead_time=0.1, max_accel=2.5, max_climb=6.0, max_descent=6.0
 )
+#: Three PX4 SIH instances on CI's two loaded cores, as fitted to a flight's log: slower
+#: than the barrier's model of PX4 (0.2 s + τ 1.15 s against 0.1 s + 0.75 s).
+LOADED_AIRFRAME = replace(SLOW_AIRFRAME, tau=1.15, dead_time=0.2)
 #: Every LATE_EVERY-th tick of the mission blocks the loop this long (s).
 LATE_EVERY = 4
 LATE_S = TICK_LATENESS_S - 0.05
@@ -91,6 +94,43 @@ async def test_late_ticks_and_a_slow_airframe_keep_the_margins(
     recorded = int((late.values >= LATE_S - 0.1).sum())
     assert recorded >= 0.9 * ticks["late"], (recorded, ticks)
     # ... and replay --replan reproduces every tick, the late ones included
+    assert_replanned(log, mission, far=1e-3, ticks=100)
+
+
+@pytest.mark.slow  # 30-40 s: in CI's slow stage
+@pytest.mark.timeout(120)
+async def test_an_airframe_slower_than_its_model_is_fitted_and_keeps_the_margins(
+    short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
+) -> None:
+    """Real PX4 SITL on a loaded CI machine followed with τ 0.9-1.15 s where the barrier
+    planned 0.75 s, and two followers closed to 1.95 m against the 2 m minimum. The flight
+    fits each vehicle's lag to its positions and plans with it: the crossing followers keep
+    ``min_separation``, the log records each fit, and replay --replan, applying the logged
+    fits, gives back every setpoint."""
+    path = short_mission(
+        "loaded",
+        vehicles=CROSSING,
+        goal=[16.0, 0.0, 5.0],
+        obstacles=[{"type": "cylinder", "center": [8.0, 0.6], "radius": 1.0, "height": 20.0}],
+    )
+    mission = Mission.from_yaml(path)
+    fleet = fast_fleet(path, config=replace(VehicleConfig.fast(), airframe=LOADED_AIRFRAME))
+    urls = [fleet.url(v.system_id) for v in mission.vehicles]
+    result = await fly(mission, urls, log_dir=tmp_path / "logs")
+    assert result.outcome == "arrived", result.detail
+    print(f"least separation {result.min_separation:.2f} m, clearance {result.min_clearance:.2f} m")
+    assert result.min_separation >= mission.flight.min_separation, result.min_separation
+    assert result.min_clearance >= mission.planner.vehicle_radius, result.min_clearance
+    assert fleet.contacts == []
+    fits = [e for e in result.events if "follows its setpoints with" in e]
+    assert result.tlog is not None
+    o = mission.origin
+    assert o is not None
+    log = read_log(result.tlog, origin=(o.lat, o.lon, o.alt))
+    for v in mission.vehicles:  # every vehicle fitted slower than its model, and logged
+        assert any(f" {v.id} follows" in e for e in fits), (v.id, fits)
+        factors = log.vehicles[v.system_id].diagnostics[LAG_DIAGNOSTIC].values
+        assert factors.max() >= 1.25, (v.id, factors)
     assert_replanned(log, mission, far=1e-3, ticks=100)
 
 
