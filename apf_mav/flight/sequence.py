@@ -208,6 +208,7 @@ class Flight:
         self._last_seq = np.zeros(self.n, dtype=np.int64)
         self._plan_fresh = FreshSamples(self.n, self.mission.planner.step)
         self._last_pos = np.full((self.n, 3), np.nan)
+        self._last_vel = np.full((self.n, 3), np.nan)  # as reported with the positions
         self.path_lengths = np.zeros(self.n)
         self.min_clearance = math.inf
         self.min_separation = math.inf
@@ -280,7 +281,8 @@ class Flight:
         return np.array(ned_to_enu(s.velocity_ned))
 
     def positions(self) -> tuple[FloatArray, np.ndarray, FloatArray]:
-        """(n, 3) last positions, (n,) fresh since the last call, (n,) sample ages (s)."""
+        """(n, 3) last positions, (n,) fresh since the last call, (n,) sample ages (s); the
+        fresh ones' reported ENU velocities into ``_last_vel``."""
         now = time.monotonic()
         pos = self._last_pos.copy()
         fresh = np.zeros(self.n, dtype=bool)
@@ -295,6 +297,7 @@ class Flight:
                 fresh[i] = True
                 self._last_seq[i] = s.seq
                 geo[i] = s.geodetic
+                self._last_vel[i] = ned_to_enu(s.velocity_ned)
         if fresh.any():
             pos[fresh] = geodetic_to_enu(self._origin, geo[fresh])
         moved = np.where(
@@ -667,7 +670,7 @@ class Flight:
                 self._late = float(np.float32(late))  # as the log records it (float32)
                 self.motion = self.motion.later(self._late)
                 self.response = self.response.later(self._late)
-        self._refit(pos, fresh)
+        self._refit(fresh)
         if targets is None:
             v = self.law.mission(
                 cmds, pos, self.setpoint, self.period, self.commanded, self.motion,
@@ -717,11 +720,11 @@ class Flight:
             self.on_tick(self)
         return state
 
-    def _refit(self, pos: FloatArray, fresh: np.ndarray) -> None:
-        """Takes this tick's positions into the fit of each commanded vehicle's lag
+    def _refit(self, fresh: np.ndarray) -> None:
+        """Takes this tick's fresh velocities into the fit of each commanded vehicle's lag
         (:mod:`apf_mav.control.response`); where the fit changes, the barrier plans with the
         new one from this tick on."""
-        self.response = self.response.observed(pos, fresh & self.commanded)
+        self.response = self.response.observed(self._last_vel, fresh & self.commanded)
         tau = self.response.tau
         changed = np.flatnonzero(tau != self.motion.tau)
         self._refitted = changed.tolist()
@@ -734,8 +737,8 @@ class Flight:
                 continue
             self._announced[i] = factor[i]
             model = self.law.lags[i].tau
-            self.event(
-                f"{log_events.BARRIER} {self.ids[i]} follows its setpoints with τ ≈ "
+            self.event(  # ASCII: a STATUSTEXT chunk may end inside a character
+                f"{log_events.BARRIER} {self.ids[i]} follows its setpoints with tau "
                 f"{tau[i]:.2f} s (its autopilot's model: {model:.2f} s); planned with that"
             )
 

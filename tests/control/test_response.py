@@ -2,7 +2,8 @@
 model is planned as slow as it is, and never as faster than the model.
 
 The vehicles here are simulated apart from the fit's own model: a dead time, a first-order
-lag stepped at 100 Hz, positions sampled at 10 Hz with noise and (optionally) latency, as
+lag stepped at 100 Hz, velocities sampled at 10 Hz with noise (PX4 SITL's: ~0.3 m/s RMS
+against the setpoints' lag model, fitted to a flight's log) and optionally latency, as
 telemetry gives them, the fit ticking at 20 Hz."""
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ def _setpoint(t: float) -> np.ndarray:
 
 
 def _fit(
-    truth: Lag, model: Lag, seconds: float = 40.0, noise: float = 0.02, latency: float = 0.0,
+    truth: Lag, model: Lag, seconds: float = 60.0, noise: float = 0.3, latency: float = 0.0,
     hover: bool = False,
 ) -> tuple[ResponseFit, list[float]]:  # fmt: skip
     """The fit of a vehicle with the ``truth`` response, its model ``model``, after
@@ -35,9 +36,9 @@ def _fit(
     per_tick = round(PERIOD / SIM_DT)
     delay = round(truth.dead_time / SIM_DT)
     late = round(latency / SIM_DT)
-    v, p = np.zeros(3), np.zeros(3)
+    v = np.zeros(3)
     queue = [np.zeros(3)] * delay
-    track = [p.copy()]
+    track = [v.copy()]
     planned: list[float] = []
     for k in range(round(seconds / PERIOD)):
         fresh = k % 2 == 0  # telemetry at 10 Hz
@@ -51,9 +52,8 @@ def _fit(
             target = queue.pop(0)
             dv = (target - v) * SIM_DT / truth.tau
             dv *= min(1.0, truth.accel * SIM_DT / max(float(np.linalg.norm(dv)), 1e-12))
-            p = p + (v + 0.5 * dv) * SIM_DT
             v = v + dv
-            track.append(p.copy())
+            track.append(v.copy())
     return fit, planned
 
 
@@ -66,8 +66,8 @@ def _fit(
 def test_a_vehicle_as_fast_as_its_model_or_faster_is_planned_with_the_model(
     truth: Lag, model: Lag
 ) -> None:
-    """Never a faster lag than the model's, and no change from noise: 40 s of legs, with
-    2 cm of position noise, the model's τ throughout."""
+    """Never a faster lag than the model's, and no change from noise: a minute of legs, the
+    model's τ throughout."""
     fit, planned = _fit(truth, model)
     assert set(planned) == {model.tau}
     assert fit.evidence[0] > 100  # the legs did carry evidence
@@ -75,8 +75,8 @@ def test_a_vehicle_as_fast_as_its_model_or_faster_is_planned_with_the_model(
 
 @pytest.mark.timeout(30)
 def test_telemetry_latency_counts_as_lag() -> None:
-    """Positions 0.2 s old: the barrier plans from them, so the vehicle is planned slower
-    than its model though its airframe is as modelled."""
+    """Samples 0.2 s old: the barrier plans from them, so the vehicle is planned slower than
+    its model though its airframe is as modelled."""
     _, planned = _fit(PX4, PX4, latency=0.2)
     assert planned[-1] >= PX4.tau + 0.1
 
@@ -85,23 +85,22 @@ def test_telemetry_latency_counts_as_lag() -> None:
 @pytest.mark.parametrize("tau", [1.0, 1.15, 1.5])
 def test_a_slower_vehicle_is_planned_at_least_as_slow_as_it_is(tau: float) -> None:
     """PX4 modelled at 0.1 s + 0.75 s, the vehicle following with τ up to 1.5 s (CI's loaded
-    SIH: 0.9-1.15 s): within the first legs the fit plans it with its τ or more, and at
-    most one candidate step more than its lag and dead time together."""
+    SIH: 0.9-1.15 s): within a minute the fit is within one candidate step of its τ, and
+    from the third leg (16 s) on it plans the vehicle slower than the model, ever slower."""
     truth = Lag(0.1, tau, 2.5)
     step = (FACTORS[1] - FACTORS[0]) * PX4.tau
     fit, planned = _fit(truth, PX4)
-    assert abs(fit.tau[0] - tau) <= step
-    # taken up within the first two legs (8 s), and kept
-    settled = planned[round(8.0 / PERIOD) :]
-    assert min(settled) >= tau - step, min(settled)
-    assert max(settled) - min(settled) <= step
+    assert abs(fit.tau[0] - tau) <= step, fit.tau
+    settled = planned[round(16.0 / PERIOD) :]
+    assert min(settled) > PX4.tau, min(settled)
+    assert max(settled) <= tau + step and np.all(np.diff(settled) >= 0), sorted(set(settled))
 
 
 @pytest.mark.timeout(30)
 def test_a_vehicle_holding_one_setpoint_carries_no_evidence() -> None:
     """Hovering, every candidate lag stays alike: nothing to fit however slow the vehicle
-    is or however noisy its positions (10 cm); the model is kept."""
-    fit, planned = _fit(Lag(0.3, 2.0, 2.5), PX4, seconds=20.0, noise=0.1, hover=True)
+    is or however noisy its velocity (0.5 m/s); the model is kept."""
+    fit, planned = _fit(Lag(0.3, 2.0, 2.5), PX4, seconds=20.0, noise=0.5, hover=True)
     assert fit.evidence[0] == 0
     assert set(planned) == {PX4.tau}
 
@@ -109,15 +108,14 @@ def test_a_vehicle_holding_one_setpoint_carries_no_evidence() -> None:
 @pytest.mark.timeout(30)
 def test_only_the_vehicles_whose_setpoints_are_sent_here_are_fitted() -> None:
     """A vehicle another companion commands (its setpoints unknown here) is not fitted:
-    its model is kept however its positions move."""
+    its model is kept however it flies."""
     slow = Lag(0.1, 1.5, 2.5)
     fit = ResponseFit.start([PX4, PX4], PERIOD, sent_here=[True, False])
-    v, p = np.zeros((2, 3)), np.zeros((2, 3))
+    v = np.zeros((2, 3))
     for k in range(round(30.0 / PERIOD)):
-        fit = fit.observed(p.copy(), np.array([True, True]))
+        fit = fit.observed(v.copy(), np.array([True, True]))
         sp = np.tile(_setpoint(k * PERIOD), (2, 1))
         fit = fit.sent(sp)
         v = v + (sp - v) * PERIOD / slow.tau
-        p = p + v * PERIOD
     assert fit.tau[0] > PX4.tau and fit.tau[1] == PX4.tau
     assert fit.factor[1] == 1.0 and fit.factor[0] in FACTORS

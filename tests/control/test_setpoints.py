@@ -160,7 +160,7 @@ def _fly(
     simulated at 100 Hz) flies straight at a cylinder at ``speed`` from ``start`` m, the
     barrier planning with ``model`` at 20 Hz; its least clearance. Every ``late_every``-th
     tick comes ``late_s`` late (a busy machine), the model run on for it as the flight
-    does. ``fit``: the barrier plans with the lag fitted to the positions, as the flight
+    does. ``fit``: the barrier plans with the lag fitted to the velocities, as the flight
     does (apf_mav.control.response)."""
     obs = Obstacles.from_specs([Cylinder()])
     period, dt = 0.05, 0.01
@@ -178,7 +178,7 @@ def _fly(
                 motion = motion.later((k - sent_at) * dt - period)
                 response = response.later((k - sent_at) * dt - period)
             if fit:
-                response = response.observed(x, np.ones(1, dtype=bool))
+                response = response.observed(v, np.ones(1, dtype=bool))
                 motion = motion.with_tau(response.tau)
             cmd = safety_barrier(np.array([[speed, 0.0, 0.0]]), x, obs, 0.2, 1.5, motion)
             motion = motion.sent(cmd)
@@ -216,7 +216,7 @@ def test_an_airframe_slower_than_planned_still_keeps_off() -> None:
 def test_an_airframe_slower_than_planned_is_fitted_and_keeps_its_margin() -> None:
     """CI's loaded PX4 SIH (τ 1.15 s, 0.2 s dead time) planned as PX4 on a quiet machine:
     from 25 m at 3 m/s it goes 0.1 m or more into the 0.5 m keep-out; with the lag fitted
-    to its positions on the way in (the extra dead time folded into τ), it stops short of
+    to its velocity on the way in (the extra dead time folded into τ), it stops short of
     the keep-out, by less than 0.3 m."""
     loaded = Lag(0.2, 1.15, 2.5)
     planned = _fly(loaded, PX4, start=25.0, speed=3.0)

@@ -17,10 +17,16 @@ from pathlib import Path
 
 import pytest
 
-from apf_mav.control.barrier import TICK_LATENESS_S
+from apf_mav.control.barrier import (
+    JOINT_MARGIN,
+    OBSTACLE_MARGIN,
+    SEPARATION_MARGIN,
+    TICK_LATENESS_S,
+)
 from apf_mav.flight import Flight, fly
 from apf_mav.flight.result import TICK_STAGES
 from apf_mav.logs import read_log
+from apf_mav.logs.events import BARRIER, mission_window
 from apf_mav.logs.tlog import LAG_DIAGNOSTIC, LATE_TICK_DIAGNOSTIC
 from apf_mav.mission import Mission
 from sitl_mock.dynamics import AirframeParams
@@ -35,6 +41,8 @@ SLOW_AIRFRAME = AirframeParams(
 #: Three PX4 SIH instances on CI's two loaded cores, as fitted to a flight's log: slower
 #: than the barrier's model of PX4 (0.2 s + τ 1.15 s against 0.1 s + 0.75 s).
 LOADED_AIRFRAME = replace(SLOW_AIRFRAME, tau=1.15, dead_time=0.2)
+#: Each vehicle's home 15 m behind its start: the form-up flies there (the fit's evidence).
+HOMES_BACK = {"leader": [-15.0, 0.0], "f1": [-18.0, 2.5], "f2": [-18.0, -2.5]}
 #: Every LATE_EVERY-th tick of the mission blocks the loop this long (s).
 LATE_EVERY = 4
 LATE_S = TICK_LATENESS_S - 0.05
@@ -104,12 +112,15 @@ async def test_an_airframe_slower_than_its_model_is_fitted_and_keeps_the_margins
 ) -> None:
     """Real PX4 SITL on a loaded CI machine followed with τ 0.9-1.15 s where the barrier
     planned 0.75 s, and two followers closed to 1.95 m against the 2 m minimum. The flight
-    fits each vehicle's lag to its positions and plans with it: the crossing followers keep
-    ``min_separation``, the log records each fit, and replay --replan, applying the logged
-    fits, gives back every setpoint."""
+    fits each vehicle's lag to its velocity and plans with it: fitted during the 15 m
+    form-up, the crossing followers keep the whole keep-out of a pair held jointly,
+    min_separation + SEPARATION_MARGIN + JOINT_MARGIN (2.1 m; planned as PX4 they came to
+    2.02 m, fitted 2.37 m), the log records each fit, and replay --replan, applying the
+    logged fits, gives back every setpoint."""
+    back = [dict(v, home=HOMES_BACK[str(v["id"])]) for v in CROSSING]
     path = short_mission(
         "loaded",
-        vehicles=CROSSING,
+        vehicles=back,
         goal=[16.0, 0.0, 5.0],
         obstacles=[{"type": "cylinder", "center": [8.0, 0.6], "radius": 1.0, "height": 20.0}],
     )
@@ -119,18 +130,20 @@ async def test_an_airframe_slower_than_its_model_is_fitted_and_keeps_the_margins
     result = await fly(mission, urls, log_dir=tmp_path / "logs")
     assert result.outcome == "arrived", result.detail
     print(f"least separation {result.min_separation:.2f} m, clearance {result.min_clearance:.2f} m")
-    assert result.min_separation >= mission.flight.min_separation, result.min_separation
-    assert result.min_clearance >= mission.planner.vehicle_radius, result.min_clearance
+    keep = mission.flight.min_separation + SEPARATION_MARGIN + JOINT_MARGIN
+    assert result.min_separation >= keep, result.min_separation
+    assert result.min_clearance >= mission.planner.vehicle_radius + OBSTACLE_MARGIN
     assert fleet.contacts == []
-    fits = [e for e in result.events if "follows its setpoints with" in e]
     assert result.tlog is not None
     o = mission.origin
     assert o is not None
     log = read_log(result.tlog, origin=(o.lat, o.lon, o.alt))
-    for v in mission.vehicles:  # every vehicle fitted slower than its model, and logged
-        assert any(f" {v.id} follows" in e for e in fits), (v.id, fits)
-        factors = log.vehicles[v.system_id].diagnostics[LAG_DIAGNOSTIC].values
-        assert factors.max() >= 1.25, (v.id, factors)
+    window = mission_window(log)
+    assert window is not None
+    for v in mission.vehicles:  # each fitted slower than its model in the form-up, logged
+        assert any(f"{BARRIER} {v.id} follows" in e for e in result.events), result.events
+        fits = log.vehicles[v.system_id].diagnostics[LAG_DIAGNOSTIC]
+        assert fits.values[fits.t < window[0]].max(initial=1.0) >= 1.25, (v.id, fits)
     assert_replanned(log, mission, far=1e-3, ticks=100)
 
 
