@@ -30,6 +30,7 @@ from apf_mav.logs.events import BARRIER, mission_window
 from apf_mav.logs.tlog import LAG_DIAGNOSTIC, LATE_TICK_DIAGNOSTIC
 from apf_mav.mission import Mission
 from sitl_mock.dynamics import AirframeParams
+from sitl_mock.testing import MockFleet
 from sitl_mock.vehicle import VehicleConfig
 from tests.flight.helpers import FleetFactory, MissionFactory
 from tests.support.replan import assert_replanned
@@ -60,19 +61,28 @@ CROSSING = [
 ]  # fmt: skip
 
 
+def _crossing(
+    short_mission: MissionFactory, fast_fleet: FleetFactory, name: str,
+    airframe: AirframeParams, vehicles: list[dict[str, object]],
+) -> tuple[Mission, MockFleet]:  # fmt: skip
+    """The crossing mission past the cylinder near the leader's line, and its mock fleet
+    flying ``airframe``."""
+    path = short_mission(
+        name,
+        vehicles=vehicles,
+        goal=[16.0, 0.0, 5.0],
+        obstacles=[{"type": "cylinder", "center": [8.0, 0.6], "radius": 1.0, "height": 20.0}],
+    )
+    fleet = fast_fleet(path, config=replace(VehicleConfig.fast(), airframe=airframe))
+    return Mission.from_yaml(path), fleet
+
+
 @pytest.mark.slow  # 30-40 s: in CI's slow stage
 @pytest.mark.timeout(120)
 async def test_late_ticks_and_a_slow_airframe_keep_the_margins(
     short_mission: MissionFactory, fast_fleet: FleetFactory, tmp_path: Path
 ) -> None:
-    path = short_mission(
-        "margins",
-        vehicles=CROSSING,
-        goal=[16.0, 0.0, 5.0],
-        obstacles=[{"type": "cylinder", "center": [8.0, 0.6], "radius": 1.0, "height": 20.0}],
-    )
-    mission = Mission.from_yaml(path)
-    fleet = fast_fleet(path, config=replace(VehicleConfig.fast(), airframe=SLOW_AIRFRAME))
+    mission, fleet = _crossing(short_mission, fast_fleet, "margins", SLOW_AIRFRAME, CROSSING)
     ticks = {"mission": 0, "late": 0}
 
     def busy(flight: Flight) -> None:
@@ -118,14 +128,7 @@ async def test_an_airframe_slower_than_its_model_is_fitted_and_keeps_the_margins
     2.02 m, fitted 2.37 m), the log records each fit, and replay --replan, applying the
     logged fits, gives back every setpoint."""
     back = [dict(v, home=HOMES_BACK[str(v["id"])]) for v in CROSSING]
-    path = short_mission(
-        "loaded",
-        vehicles=back,
-        goal=[16.0, 0.0, 5.0],
-        obstacles=[{"type": "cylinder", "center": [8.0, 0.6], "radius": 1.0, "height": 20.0}],
-    )
-    mission = Mission.from_yaml(path)
-    fleet = fast_fleet(path, config=replace(VehicleConfig.fast(), airframe=LOADED_AIRFRAME))
+    mission, fleet = _crossing(short_mission, fast_fleet, "loaded", LOADED_AIRFRAME, back)
     urls = [fleet.url(v.system_id) for v in mission.vehicles]
     result = await fly(mission, urls, log_dir=tmp_path / "logs")
     assert result.outcome == "arrived", result.detail
