@@ -305,10 +305,8 @@ def safety_barrier(
     # A late tick holds the setpoint longer: the gap that travel may take is not there.
     gap = gap - np.maximum(approach, 0.0) * TICK_LATENESS_S
     # A pair held jointly follows alike (one response), each with its fitted lag: the
-    # slower of the two plans the pair.
-    joint = other >= 0
-    tau = np.where(joint, np.maximum(motion.tau[rows], motion.tau[np.where(joint, other, rows)]),
-                   motion.tau[rows])  # fmt: skip
+    # slower of the two plans the pair (a constraint of one vehicle: its own).
+    tau = np.maximum(motion.tau[rows], motion.tau[np.where(other >= 0, other, rows)])
     bound = approach_bound(gap, approach, tau, motion.accel[rows])
     return project_halfspaces(
         v, rows, normal, -bound, passes=BARRIER_PASSES, tolerance=BARRIER_TOLERANCE,

@@ -43,7 +43,7 @@ MISSION_START = "mission: to the goal"
 #: A planner event: ``planner: <vehicle> <kind> <detail>``.
 PLANNER = "planner:"
 #: The velocity barrier plans a vehicle with a new fitted lag:
-#: ``barrier: <vehicle> follows its setpoints with τ ≈ … s ...``.
+#: ``barrier: <vehicle> follows its setpoints with tau … s ...`` (ASCII).
 BARRIER = "barrier:"
 #: The formation arrived: ``arrived: leader … m from the goal, …``.
 ARRIVED = "arrived"
