@@ -27,6 +27,13 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         help="the SITL launcher's root (its run/ folder holds the instances' pid files)",
     )
     parser.addoption(
+        "--sitl-launcher",
+        default=None,
+        metavar="PATH",
+        help="the SITL launcher the suite runs inside (px4-sitl): an instance whose sensors "
+        "turn unhealthy between tests is restarted with it",
+    )
+    parser.addoption(
         "--sitl-required",
         action="store_true",
         help="with --sitl: no autopilot answering is a failure, not a skip (for CI)",

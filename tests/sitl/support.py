@@ -228,6 +228,66 @@ def set_param(
         link.close()
 
 
+#: SYS_STATUS sensor bits by name (MAV_SYS_STATUS_SENSOR_* less the prefix).
+SENSOR_NAMES = {
+    int(value): name.removeprefix("MAV_SYS_STATUS_").removeprefix("SENSOR_")
+    for name, value in vars(mavutil.mavlink).items()
+    if name.startswith("MAV_SYS_STATUS_") and isinstance(value, int) and value > 0
+}
+
+
+def unhealthy_sensors(present: int, enabled: int, health: int) -> list[str]:
+    """The names of the sensors a SYS_STATUS reports present and enabled but not healthy."""
+    bad = present & enabled & ~health
+    return [SENSOR_NAMES.get(1 << b, f"bit {b}") for b in range(32) if bad >> b & 1]
+
+
+def sick_instances(
+    url: str, system_ids: Sequence[int], *, within: float, steady: float
+) -> dict[int, list[str]]:
+    """Listen to SYS_STATUS on ``url`` (no byte sent) until every one of ``system_ids`` has
+    reported all its enabled sensors healthy for ``steady`` s, or ``within`` s have passed.
+    Returns the instances that did not, each with the sensors it last reported unhealthy
+    (nothing heard: "no SYS_STATUS"); empty when all are healthy."""
+    link = mavutil.mavlink_connection(url, source_system=254)
+    last: dict[int, list[str]] = {s: ["no SYS_STATUS"] for s in system_ids}
+    healthy_since: dict[int, float] = {}
+
+    def steady_now() -> list[int]:
+        now = time.monotonic()
+        return [s for s in system_ids if now - healthy_since.get(s, now) < steady]
+
+    end = time.monotonic() + within
+    try:
+        while steady_now() and time.monotonic() < end:
+            msg = link.recv_match(type="SYS_STATUS", blocking=True, timeout=0.5)
+            if msg is None or msg.get_srcSystem() not in last:
+                continue
+            sid = msg.get_srcSystem()
+            last[sid] = unhealthy_sensors(
+                msg.onboard_control_sensors_present,
+                msg.onboard_control_sensors_enabled,
+                msg.onboard_control_sensors_health,
+            )
+            if last[sid]:
+                healthy_since.pop(sid, None)
+            else:
+                healthy_since.setdefault(sid, time.monotonic())
+    finally:
+        link.close()
+    return {s: last[s] or [f"healthy for less than {steady:g} s"] for s in steady_now()}
+
+
+def restart_instances(launcher: Path, count: int) -> None:
+    """Stop the launcher's instances and start ``count`` fresh ones, in this network
+    namespace (the one ``launcher run`` made): what a user does with a sick simulator."""
+    done = subprocess.run(
+        [str(launcher), "start", str(count)], capture_output=True, text=True, timeout=120
+    )
+    if done.returncode != 0:
+        raise AssertionError(f"{launcher} start {count} failed: {done.stderr[-2000:]}")
+
+
 def pid_of(root: Path, pattern: str) -> int:
     """The pid in the launcher's ``run/<pattern>`` pid file."""
     return int((root / "run" / pattern).read_text().split()[0])

@@ -23,6 +23,7 @@ import pytest
 
 from apf_mav.mission import Mission
 from tests.flight.helpers import read_flight
+from tests.sitl.conftest import PX4_GCS_STREAM, PX4_SYSTEM_IDS
 from tests.sitl.support import (
     CliFlight,
     Observer,
@@ -34,19 +35,24 @@ from tests.sitl.support import (
 )
 from tests.support.paths import MISSIONS
 
-pytestmark = [pytest.mark.sitl("px4"), pytest.mark.timeout(420)]
+pytestmark = [
+    pytest.mark.sitl("px4"),
+    pytest.mark.timeout(420),
+    pytest.mark.usefixtures("px4_healthy"),
+]
 
 MISSION_PATH = MISSIONS / "formation_px4_sitl.yaml"
 MISSION = Mission.from_yaml(MISSION_PATH)
 SIDS = [v.system_id for v in MISSION.vehicles]
 NAMES = {v.system_id: v.id for v in MISSION.vehicles}
-#: PX4 SITL instances send their GCS stream here from boot; the observer only listens.
-GCS_STREAM = "udpin:127.0.0.1:14550"
+assert tuple(sorted(SIDS)) == PX4_SYSTEM_IDS, "the mission flies the launcher's instances"
 
 
 @pytest.fixture
-def observer(sitl: str) -> Iterator[Observer]:
-    watch = Observer([GCS_STREAM])
+def observer(sitl: str, px4_healthy: None) -> Iterator[Observer]:
+    """A passive listener of PX4's GCS stream, opened once the instances are healthy (that
+    check listens on the same port)."""
+    watch = Observer([PX4_GCS_STREAM])
     yield watch
     watch.close()
 

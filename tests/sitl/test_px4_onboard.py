@@ -16,7 +16,11 @@ import pytest
 from tests.sitl.support import fly_onboard
 from tests.sitl.test_px4 import MISSION, MISSION_PATH
 
-pytestmark = [pytest.mark.sitl("px4"), pytest.mark.timeout(480)]
+pytestmark = [
+    pytest.mark.sitl("px4"),
+    pytest.mark.timeout(480),
+    pytest.mark.usefixtures("px4_healthy"),
+]
 
 
 def test_three_companion_processes_fly_the_formation(sitl: str, tmp_path: Path) -> None:
