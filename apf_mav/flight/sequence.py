@@ -737,7 +737,7 @@ class Flight:
                 continue
             self._announced[i] = factor[i]
             model = self.law.lags[i].tau
-            self.event(  # ASCII: a STATUSTEXT chunk may end inside a character
+            self.event(  # ASCII: a ground station shows each 50-byte chunk on its own
                 f"{log_events.BARRIER} {self.ids[i]} follows its setpoints with tau "
                 f"{tau[i]:.2f} s (its autopilot's model: {model:.2f} s); planned with that"
             )

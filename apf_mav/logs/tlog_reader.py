@@ -629,8 +629,9 @@ def _no_positions(unplaced: dict[int, int]) -> str:
     )
 
 
-def _text(a: NDArray[Any]) -> list[str]:
-    return [bytes(x).split(b"\0", 1)[0].decode("ascii", "replace") for x in a]
+def _text_bytes(a: NDArray[Any]) -> list[bytes]:
+    """Each fixed-width text field's bytes up to its first NUL."""
+    return [bytes(x).split(b"\0", 1)[0] for x in a]
 
 
 _SUFFIX = re.compile(r"^(.*?[^\d._:#@-])[._:#@-]?(\d+)$")
@@ -846,7 +847,7 @@ def _assemble(
         if found is None:
             continue
         raw_names, name_of = np.unique(found.rec["name"], return_inverse=True)
-        names = _text(raw_names)
+        names = [b.decode("utf-8", "replace") for b in _text_bytes(raw_names)]
         if mid == NAMED_VALUE_FLOAT:
             values = found.rec["value"].astype(float)
         else:
@@ -868,26 +869,31 @@ def _assemble(
     texts: list[StatusText] = []
     st = tables.get(STATUSTEXT)
     if st is not None:
-        # A long text comes in chunks sharing a non-zero id: join them into one.
+        # A long text comes in chunks sharing a non-zero id: join their bytes, then decode
+        # (a chunk may end inside a UTF-8 character the next one completes).
+        raw: list[bytes] = []
         open_chunk: dict[tuple[int, int], int] = {}  # (system, id) -> index in texts
         for ti, sid, sev, text, ident, seq in zip(
             sec(st.usec),
             st.sysid,
             st.rec["severity"],
-            _text(st.rec["text"]),
+            _text_bytes(st.rec["text"]),
             st.rec["id"],
             st.rec["chunk_seq"],
             strict=True,
         ):
             key = (int(sid), int(ident))
             if ident and seq and key in open_chunk:
-                k = open_chunk[key]
-                first = texts[k]
-                texts[k] = StatusText(first.t, first.system_id, first.severity, first.text + text)
+                raw[open_chunk[key]] += text
                 continue
             if ident:
                 open_chunk[key] = len(texts)
-            texts.append(StatusText(float(ti), int(sid), int(sev), text))
+            texts.append(StatusText(float(ti), int(sid), int(sev), ""))
+            raw.append(text)
+        texts = [
+            StatusText(t.t, t.system_id, t.severity, data.decode("utf-8", "replace"))
+            for t, data in zip(texts, raw, strict=True)
+        ]
     return TelemetryLog(
         path=path,
         format=fmt,

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
 
+from apf_mav.logs.reader import read_log
 from apf_mav.logs.tlog import TlogWriter
 from tests.support.tlog import tlog_messages
 
@@ -51,3 +53,20 @@ def test_a_chunked_statustext_never_has_id_0(tmp_path: Path) -> None:
         log.statustext("y" * 60)
     ids = {m.id for _, m in tlog_messages(path) if m.get_type() == "STATUSTEXT"}
     assert len(ids) == 1 and 0 not in ids, ids
+
+
+def test_a_text_split_inside_a_character_reads_back_whole(tmp_path: Path) -> None:
+    """Chunks are cut every 50 bytes, so a UTF-8 character may straddle two of them: the
+    reader joins a text's bytes before decoding it (decoding each chunk lost both halves)."""
+    path = tmp_path / "utf8.tlog"
+    text = "a" * 49 + "τ ≈ 1.12 s, ρ₀ 2 m — the barrier's lag"
+    assert len(text.encode()[:50].decode("utf-8", "replace")) == 50  # 'τ' is cut in two
+    fields = {"lat": 470000000, "lon": 80000000, "alt": 500000, "relative_alt": 0,
+              "time_boot_ms": 1000, "vx": 0, "vy": 0, "vz": 0, "hdg": 0}  # fmt: skip
+    with TlogWriter(path, 245) as log:
+        # the writer stamps its own records with the wall clock: a position beside them
+        log.write_fields(int(time.time() * 1e6), 1, 1, "GLOBAL_POSITION_INT", fields)
+        log.statustext(text)
+        log.statustext("ünï")  # one chunk, not ASCII
+    said = [s.text for s in read_log(path, origin=(47.0, 8.0, 500.0)).statustexts]
+    assert said == [text, "ünï"]
