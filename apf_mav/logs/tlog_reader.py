@@ -9,7 +9,8 @@ vehicle system id's take-off home (its first HOME_POSITION once armed, else its 
 first GPS_GLOBAL_ORIGIN, else its first
 GLOBAL_POSITION_INT. They come from GLOBAL_POSITION_INT converted with pymap3d, so vehicles'
 own local NED frames are never mixed; a vehicle that only sends LOCAL_POSITION_NED is placed
-through its own GPS_GLOBAL_ORIGIN (or HOME_POSITION), else left in its local frame
+through its own GPS_GLOBAL_ORIGIN (or HOME_POSITION, where it says where home is in the
+local frame: not nan), else left in its local frame
 (:attr:`VehicleLog.frame` says which). Velocities are ENU m/s. Times are seconds since the
 log's first record.
 
@@ -767,13 +768,19 @@ def _assemble(
             r = tb.rec
             local = np.column_stack([r["y"], r["x"], -r["z"]]).astype(float)
             vel = np.column_stack([r["vy"], r["vx"], -r["vz"]]).astype(float)
-            anchor = first_geo(GPS_GLOBAL_ORIGIN, sid) or home
+            anchor = first_geo(GPS_GLOBAL_ORIGIN, sid)
+            home_local = None
+            if anchor is None and home is not None:
+                # the home's own place in the local frame; unknown (nan) anchors nothing
+                hp = take_off_home(sid)
+                home_local = np.array([hp["y"], hp["x"], -hp["z"]], dtype=float)
+                if np.isfinite(home_local).all():
+                    anchor = home
             frame = "local"
             if anchor is not None and origin is not None:
                 shift = np.array(pymap3d.geodetic2enu(*anchor, *origin), dtype=float)
-                if anchor is home and home is not None:
-                    hp = take_off_home(sid)
-                    shift -= np.array([hp["y"], hp["x"], -hp["z"]], dtype=float)
+                if anchor is home and home_local is not None:
+                    shift -= home_local
                 local = local + shift
                 frame = "enu"
             pos, t = local, sec(tb.usec)

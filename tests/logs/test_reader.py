@@ -491,7 +491,9 @@ def test_signed_mavlink2_packets(tmp_path: Path) -> None:
 def test_a_vehicle_with_local_positions_only(tmp_path: Path) -> None:
     """LOCAL_POSITION_NED is relative to the vehicle's own EKF origin: placed in the
     log's frame through its GPS_GLOBAL_ORIGIN, or through its HOME_POSITION (whose x, y, z
-    are the home in that local frame); with neither it stays in its local frame."""
+    are the home in that local frame); with neither, or a home whose place in the local
+    frame is unknown (nan, as an autopilot sends before its estimate), it stays in its local
+    frame."""
     from tests.logs.synth import geodetic
 
     b = TlogBuilder()
@@ -505,9 +507,16 @@ def test_a_vehicle_with_local_positions_only(tmp_path: Path) -> None:
     b.add(0.0, home, 6)
     b.add(0.1, mavlink.MAVLink_local_position_ned_message(0, 4.0, 1.0, -2.0, 0, 0, 0), 6)
     b.add(0.1, mavlink.MAVLink_local_position_ned_message(0, 7.0, 7.0, -7.0, 0, 0, 0), 7)
+    nan = float("nan")
+    unplaced = mavlink.MAVLink_home_position_message(
+        lat, lon, alt, nan, nan, nan, [1, 0, 0, 0], 0, 0, 0, 0
+    )
+    b.add(0.0, unplaced, 8)
+    b.add(0.1, mavlink.MAVLink_local_position_ned_message(0, 1.0, 4.0, -2.0, 0, 0, 0), 8)
     log = _read(b.save(tmp_path / "local.tlog"))
-    v5, v6, v7 = log.vehicles[5], log.vehicles[6], log.vehicles[7]
-    assert v5.frame == v6.frame == "enu" and v7.frame == "local"
+    v5, v6, v7, v8 = (log.vehicles[s] for s in (5, 6, 7, 8))
+    assert v5.frame == v6.frame == "enu" and v7.frame == v8.frame == "local"
+    np.testing.assert_allclose(v8.position[0], [4.0, 1.0, 2.0])
     np.testing.assert_allclose(v5.position[0], [12.0, 21.0, 3.0], atol=QUANTUM)
     np.testing.assert_allclose(v5.velocity[0], [0.0, 0.5, 0.0])
     np.testing.assert_allclose(v6.position[0], [-4.0, 0.0, 2.0], atol=QUANTUM)
