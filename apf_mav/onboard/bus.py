@@ -12,6 +12,13 @@ Each companion publishes, under its vehicle's system id and component
   ``system_status`` its health: BOOT before its autopilot is ready, STANDBY ready on the
   ground, ACTIVE flying, CRITICAL aborting;
 - ``EXTENDED_SYS_STATE``: its vehicle's landed state (the take-off and landing barriers);
+- ``TIMESYNC``: once every :data:`TIMESYNC_PERIOD_S` a request (``tc1`` 0, ``ts1`` its
+  clock), which every peer answers at once (``tc1`` its clock, ``ts1`` echoed). From the
+  round trip each companion knows each peer's clock (the offset measured over the fastest
+  of the last :data:`TIMESYNC_SAMPLES` round trips, half of it taken as the way there, as
+  NTP does), so the GLOBAL_POSITION_INT's ``time_boot_ms`` — when the publisher's autopilot
+  reported that position, on the publisher's clock — says how old the position is when it
+  arrives: the radio's latency included, not only the time since it arrived;
 - while aborting, ``STATUSTEXT`` (CRITICAL) with the reason, every period (up to four
   50-byte chunks sharing an ``id``, as MAVLink 2 chunks long texts).
 
@@ -29,6 +36,7 @@ import asyncio
 import contextlib
 import socket
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from enum import IntEnum
@@ -50,6 +58,8 @@ from apf_mav.mission import Origin
 __all__ = [
     "COMPANION_COMPONENT",
     "MAV_TYPE_ONBOARD_CONTROLLER",
+    "TIMESYNC_PERIOD_S",
+    "TIMESYNC_SAMPLES",
     "OwnReport",
     "PeerBus",
     "PeerDecoder",
@@ -71,6 +81,15 @@ SEVERITY_CRITICAL = 2
 #: Bytes of a STATUSTEXT's text field, and the most chunks an abort's reason is sent in.
 TEXT_BYTES = 50
 TEXT_CHUNKS = 4
+#: How often a companion asks its peers' clocks (s).
+TIMESYNC_PERIOD_S = 1.0
+#: The round trips kept per peer: the fastest one's offset is the peer's clock.
+TIMESYNC_SAMPLES = 16
+#: A round trip longer than this (s) measures no clock (a reply to a request long gone).
+TIMESYNC_MAX_RTT_S = 2.0
+#: The last requests whose replies are waited for (at TIMESYNC_PERIOD_S apart: longer ago
+#: than TIMESYNC_MAX_RTT_S).
+TIMESYNC_PENDING = 4
 
 
 class Phase(IntEnum):
@@ -110,16 +129,34 @@ class OwnReport:
     geodetic: tuple[float, float, float] | None  # lat °, lon °, alt m AMSL; None: no fix yet
     velocity_ned: tuple[float, float, float]
     reason: str | None = None  # why it aborts (sent while aborting)
+    sampled: float | None = None  # when the position arrived from the autopilot (the
+    # encoder's clock); None: now
 
 
 class PeerEncoder:
-    """Encodes one companion's reports (system id ``system_id``, component 191)."""
+    """Encodes one companion's reports (system id ``system_id``, component 191); its
+    messages' times are ``clock``'s (``time.monotonic`` unless a test injects its own)
+    since the encoder was made (:attr:`boot`)."""
 
-    def __init__(self, system_id: int) -> None:
+    def __init__(self, system_id: int, clock: Callable[[], float] = time.monotonic) -> None:
         self.system_id = system_id
+        self.clock = clock
         self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=COMPANION_COMPONENT)
-        self._boot = time.monotonic()
+        self.boot = clock()
         self._texts = 0  # STATUSTEXTs sent: the ids of chunked ones
+
+    def now_ns(self) -> int:
+        """This companion's clock for TIMESYNC: ns since :attr:`boot`."""
+        return int((self.clock() - self.boot) * 1e9)
+
+    def timesync_request(self) -> tuple[int, bytes]:
+        """A TIMESYNC request and its ``ts1``, by which its replies are known."""
+        ts1 = self.now_ns()
+        return ts1, self._pack(mavlink.MAVLink_timesync_message(0, ts1))
+
+    def timesync_reply(self, ts1: int) -> bytes:
+        """The answer to a peer's TIMESYNC request whose ``ts1`` it was."""
+        return self._pack(mavlink.MAVLink_timesync_message(max(self.now_ns(), 1), ts1))
 
     def _pack(self, msg: Any) -> bytes:
         packet: bytes = msg.pack(self._mav)
@@ -129,9 +166,12 @@ class PeerEncoder:
     def encode(self, report: OwnReport) -> list[bytes]:
         """The datagrams of one period: position (with a fix), the abort's reason while
         aborting, heartbeat, landed state."""
-        boot_ms = int((time.monotonic() - self._boot) * 1000) & 0xFFFFFFFF
+        now = self.clock()
         out = []
         if report.geodetic is not None:
+            # when the autopilot reported it: with the peers' TIMESYNC, its age on arrival
+            sampled = now if report.sampled is None else min(report.sampled, now)
+            boot_ms = int(max(sampled - self.boot, 0.0) * 1000) & 0xFFFFFFFF
             lat, lon, alt = report.geodetic
             vn, ve, vd = report.velocity_ned
             position = mavlink.MAVLink_global_position_int_message(
@@ -178,7 +218,9 @@ class PeerMessage:
 #: A sequence number this far ahead of the last one (mod 256) or more is behind it.
 SEQ_WINDOW = 128
 #: What the bus listens to; any other message type from a peer is ignored.
-PEER_MESSAGES = frozenset({"GLOBAL_POSITION_INT", "HEARTBEAT", "EXTENDED_SYS_STATE", "STATUSTEXT"})
+PEER_MESSAGES = frozenset(
+    {"GLOBAL_POSITION_INT", "HEARTBEAT", "EXTENDED_SYS_STATE", "STATUSTEXT", "TIMESYNC"}
+)
 
 
 class PeerDecoder:
@@ -249,9 +291,11 @@ class PeerTable:
     sample, armed, landed state, phase as ``mode``, last heard) and its :class:`Phase`.
 
     :meth:`refresh` carries each position forward by its velocity for the time since it
-    arrived (at most ``horizon`` s): the flight plans against where a peer is now, not
-    where it was a period (plus the radio's latency) ago. The sample keeps its time of
-    arrival, so its age still says how old the news is.
+    was measured (at most ``horizon`` s): the flight plans against where a peer is now, not
+    where it was a period plus the radio's latency ago. When the position was measured is
+    known on this clock once the peer's clock is (:meth:`clock_sample`, from TIMESYNC);
+    until then it is taken as when it arrived. The sample keeps its time of arrival, so its
+    age still says how old the news is (the failsafes' link timeout).
 
     ``clock`` is ``time.monotonic`` unless a test injects its own."""
 
@@ -268,12 +312,34 @@ class PeerTable:
         self.heard = dict.fromkeys(peers, False)  # any heartbeat at all
         self._seq = dict.fromkeys(peers, 0)
         self.raw: dict[int, Sample] = {}  # the last position as received
+        self._stamp: dict[int, float] = {}  # when it was measured, the peer's clock (s)
+        # per peer, the last round trips: (round trip s, this clock − the peer's clock s)
+        self._clocks: dict[int, deque[tuple[float, float]]] = {
+            sid: deque(maxlen=TIMESYNC_SAMPLES) for sid in peers
+        }
+
+    def clock_sample(self, system_id: int, round_trip: float, shift: float) -> None:
+        """One TIMESYNC round trip with peer ``system_id``: ``round_trip`` s, and this
+        table's clock less the peer's clock, as measured over it (s)."""
+        if system_id in self._clocks and 0.0 <= round_trip <= TIMESYNC_MAX_RTT_S:
+            self._clocks[system_id].append((round_trip, shift))
+
+    def measured_at(self, system_id: int) -> float | None:
+        """When peer ``system_id``'s last position was measured, on this table's clock
+        (never after it arrived); ``None`` before its clock is known."""
+        trips, stamp = self._clocks.get(system_id), self._stamp.get(system_id)
+        raw = self.raw.get(system_id)
+        if not trips or stamp is None or raw is None:
+            return None
+        _, shift = min(trips)  # the fastest round trip's offset: the least queueing in it
+        return min(stamp + shift, raw.received)
 
     def refresh(self, horizon: float) -> None:
         """Every peer's sample carried forward to now (see the class)."""
         now = self.clock()
         for sid, raw in self.raw.items():
-            dt = min(max(now - raw.received, 0.0), horizon)
+            measured = self.measured_at(sid)
+            dt = min(max(now - (raw.received if measured is None else measured), 0.0), horizon)
             self._seq[sid] += 1
             vn, ve, vd = raw.velocity_ned
             self.states[sid].sample = Sample(
@@ -290,6 +356,7 @@ class PeerTable:
         m = pm.msg
         s.last_heard = now
         if pm.name == "GLOBAL_POSITION_INT":
+            self._stamp[pm.system_id] = m.time_boot_ms / 1000.0
             self._seq[pm.system_id] += 1
             s.sample = self.raw[pm.system_id] = Sample(
                 seq=self._seq[pm.system_id],
@@ -397,19 +464,43 @@ class PeerBus:
         self.table = PeerTable(peer_ids, origin)
         self.sent = 0
         self.send_errors = 0
+        self._asked: deque[int] = deque(maxlen=TIMESYNC_PENDING)  # our requests' ts1
         self.error: str | None = None  # why publishing stopped, if it did
         self._transport: asyncio.DatagramTransport | None = None
         self._task: asyncio.Task[None] | None = None
 
     def received(self, data: bytes) -> None:
         for pm in self.decoder.feed(data):
-            self.table.apply(pm)
+            if pm.name == "TIMESYNC":
+                self._timesync(pm)
+            else:
+                self.table.apply(pm)
 
-    def publish(self) -> None:
-        """Send this period's report to every peer address now."""
+    def _timesync(self, pm: PeerMessage) -> None:
+        """Answer a peer's request at once; from a reply to one of ours, that peer's clock.
+        (Every peer hears every reply: ours are known by their ``ts1``.)"""
+        tc1, ts1 = int(pm.msg.tc1), int(pm.msg.ts1)
+        if tc1 == 0:
+            self._send([self.encoder.timesync_reply(ts1)])
+        elif ts1 in self._asked:
+            round_trip = (self.encoder.now_ns() - ts1) / 1e9
+            offset = (tc1 - ts1) / 1e9 - round_trip / 2.0  # the peer's clock less ours
+            self.table.clock_sample(pm.system_id, round_trip, self.encoder.boot - offset)
+
+    def publish(self, ask_clocks: bool = False) -> None:
+        """Send this period's report to every peer address now (and, ``ask_clocks``, a
+        TIMESYNC request)."""
+        packets = self.encoder.encode(self.report())
+        if ask_clocks and self._transport is not None:
+            ts1, request = self.encoder.timesync_request()
+            self._asked.append(ts1)
+            packets.append(request)
+        self._send(packets)
+
+    def _send(self, packets: Sequence[bytes]) -> None:
         if self._transport is None:
             return
-        for packet in self.encoder.encode(self.report()):
+        for packet in packets:
             for target in self._targets:
                 try:
                     self._transport.sendto(packet, target)
@@ -420,10 +511,11 @@ class PeerBus:
     async def _publisher(self) -> None:
         start = time.monotonic()
         k = 0
+        every = max(1, round(TIMESYNC_PERIOD_S / self.period))
         try:
             while True:
                 self.table.refresh(self.horizon)
-                self.publish()
+                self.publish(ask_clocks=k % every == 0)
                 k += 1
                 await asyncio.sleep(max(0.0, start + k * self.period - time.monotonic()))
         except Exception as e:  # a bug: the flight reads it and aborts (peers lose us)

@@ -82,6 +82,7 @@ class OnboardFlight(Flight):
             geodetic=sample.geodetic if sample is not None else None,
             velocity_ned=sample.velocity_ned if sample is not None else (0.0, 0.0, 0.0),
             reason=self.abort_reason,
+            sampled=sample.received if sample is not None else None,
         )
 
     def announced(self) -> Phase:

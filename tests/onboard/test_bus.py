@@ -9,6 +9,7 @@ import json
 import math
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from apf_mav.errors import UsageError
 from apf_mav.mavlink import point_to_enu
+from apf_mav.mavlink.frames import offset_geodetic
 from apf_mav.mission import Origin
 from apf_mav.onboard.bus import (
     COMPANION_COMPONENT,
@@ -29,6 +31,7 @@ from apf_mav.onboard.bus import (
     parse_bus_url,
 )
 from sitl_mock.ports import free_base_port
+from sitl_mock.radio import RadioProcess
 from tests.support.paths import ROOT
 
 ORIGIN = Origin(lat=47.397742, lon=8.545594, alt=488.0)
@@ -305,3 +308,62 @@ def test_messages_of_one_period_overtaking_each_other_are_all_kept() -> None:
     got = [pm.name for p in (landed, heartbeat, position) for pm in dec.feed(p)]
     assert got == ["EXTENDED_SYS_STATE", "HEARTBEAT", "GLOBAL_POSITION_INT"]
     assert dec.late == 0
+
+
+def test_a_peers_clock_is_the_one_measured_over_the_fastest_round_trip() -> None:
+    """Queueing only lengthens a round trip, and skews its offset: the fastest one counts.
+    A position is never taken as measured after it arrived."""
+    clock = Clock()
+    table = PeerTable([2], ORIGIN, clock=clock)
+    dec = PeerDecoder([2])
+    for p in PeerEncoder(2, clock=lambda: 40.0).encode(REPORT):  # stamped 0 s, its clock
+        for pm in dec.feed(p):
+            table.apply(pm)
+    assert table.measured_at(2) is None  # its clock not known yet
+    for trip, shift in ((0.5, 99.0), (0.2, 99.7), (0.9, 98.0), (3.0, 90.0)):  # 3 s: ignored
+        table.clock_sample(2, trip, shift)
+    assert table.measured_at(2) == pytest.approx(99.7)
+    table.clock_sample(2, 0.1, 150.0)  # a clock that would put it after its arrival (100)
+    assert table.measured_at(2) == 100.0
+
+
+def _moving(t: float) -> tuple[float, float, float]:
+    """A peer flying east at 4 m/s: where it is at time ``t`` (monotonic s)."""
+    return offset_geodetic(GEO, (0.0, 4.0 * (t % 1000.0), 0.0))
+
+
+async def test_over_a_slow_radio_a_position_is_carried_from_when_it_was_measured() -> None:
+    """Through the mock radio at 0.25 s each way, a peer's position arrives ~0.3 s old (its
+    autopilot's sample 0.05 s old when published): carried forward only from its arrival it
+    is ~1.2 m behind the peer at 4 m/s; from when it was measured (the peer's clock known by
+    TIMESYNC) within 0.2 m."""
+    base = free_base_port(4)
+    nodes = [(base, base + 1), (base + 2, base + 3)]  # (radio in, radio out) per companion
+
+    def report() -> OwnReport:
+        sampled = time.monotonic() - 0.05
+        return OwnReport(Phase.MISSION, True, 2, _moving(sampled), (0.0, 4.0, 0.0),
+                         sampled=sampled)  # fmt: skip
+
+    still = OwnReport(Phase.MISSION, True, 2, GEO, (0.0, 0.0, 0.0))
+    with RadioProcess.start(nodes, latency=0.25):
+        a, b = (
+            PeerBus(sid, [peer], ORIGIN, f"udpin://127.0.0.1:{out}",
+                    [f"udpout://127.0.0.1:{into}"], 0.05, what, horizon=1.0)
+            for sid, peer, (into, out), what in ((1, 2, nodes[0], report),
+                                                 (2, 1, nodes[1], lambda: still))
+        )  # fmt: skip
+        async with a, b:
+            await asyncio.sleep(2.5)  # two TIMESYNC rounds, 0.5 s each
+            b.table.refresh(horizon=1.0)
+            now = time.monotonic()
+            seen = b.table.states[1].sample
+            raw = b.table.raw[1]
+    assert seen is not None and b.table.measured_at(1) is not None
+    truth = np.array(point_to_enu(ORIGIN, *_moving(now)))
+    error = np.linalg.norm(np.array(point_to_enu(ORIGIN, *seen.geodetic)) - truth)
+    from_arrival = np.array(point_to_enu(ORIGIN, *raw.geodetic)) + np.array(
+        [4.0 * (now - raw.received), 0.0, 0.0]
+    )
+    assert error < 0.2, error
+    assert np.linalg.norm(from_arrival - truth) > 0.8  # what it was before
