@@ -23,16 +23,20 @@ or CRC is wrong is skipped and counted; the parser then resynchronises on the ne
 that frames, checks and is followed by another one. A truncated last record is counted too.
 So is a record whose timestamp stands out from both of its neighbours', which agree (a
 flipped bit: further than :data:`MAX_DISORDER_S` from each, and further from them than
-they are from each other), and a LOCAL_POSITION_NED or GLOBAL_POSITION_INT that is no
+they are from each other), or a run of up to :data:`MAX_STRAY_RUN` records that stand out
+together, the same way, from the records on either side of the run, which agree (flipped
+bits in neighbouring records), and a LOCAL_POSITION_NED or GLOBAL_POSITION_INT that is no
 position (a NaN or infinite field; a latitude beyond ±90° or a longitude beyond ±180°).
 Nothing short of an empty file, a file without a single valid record or one without a
 single position is fatal; those raise :class:`~apf_mav.errors.TelemetryError`.
 
-*Clock steps.* Where the timestamps step back more than :data:`MAX_DISORDER_S`, or forward
+*Clock steps.* Where the timestamps step back more than :data:`MAX_BACKSTEP_S`, or forward
 more than :data:`MAX_GAP_S`, and stay there (a companion computer setting its clock from
 GPS mid-flight), the records from the step on are retimed to follow the ones before it
 after the log's usual interval between records, so durations and rates span the step as
-one flight; :attr:`TelemetryLog.clock_steps` counts them. They are not damage.
+one flight; :attr:`TelemetryLog.clock_steps` counts them. They are not damage. A step back of less
+than MAX_BACKSTEP_S cannot be told from records written out of order: its records are
+sorted in by their times, among the ones before the step.
 """
 
 from __future__ import annotations
@@ -67,7 +71,14 @@ from apf_mav.mavlink.protocol import (
     NOT_VEHICLE_TYPES,
 )
 
-__all__ = ["MAX_BACKSTEP_S", "MAX_DISORDER_S", "MAX_GAP_S", "read_tlog", "read_tlogs"]
+__all__ = [
+    "MAX_BACKSTEP_S",
+    "MAX_DISORDER_S",
+    "MAX_GAP_S",
+    "MAX_STRAY_RUN",
+    "read_tlog",
+    "read_tlogs",
+]
 
 #: A record more than this many seconds older than the one before it is taken as damage.
 MAX_BACKSTEP_S = 60.0
@@ -79,6 +90,9 @@ MAX_GAP_S = 86_400.0
 #: neighbours', which agree, is damage, and a step back further than this, which the
 #: records after it keep, is the clock set back.
 MAX_DISORDER_S = 1.0
+#: Up to this many neighbouring records whose timestamps stand out together from the
+#: records either side, which agree, are damage; a longer run is the clock set.
+MAX_STRAY_RUN = 8
 #: Timestamps at or above this (µs, the year 2255) are not timestamps.
 _MAX_USEC = 1 << 53
 
@@ -514,8 +528,12 @@ def _stray(usec: IntArray) -> BoolArray:
     side, further than the neighbours are from each other: a flipped bit, not the clock
     (the records after a clock step agree with it). Later than both by more than
     :data:`MAX_DISORDER_S`, or earlier by more than :data:`MAX_BACKSTEP_S` (records are
-    written late, never early); the first and the last record, judged against the two after
-    or before them only, either way by more than :data:`MAX_BACKSTEP_S`."""
+    written late, never early; a record less early is taken as written out of order); the
+    first and the last record, judged against the two after or before them only, either
+    way by more than :data:`MAX_BACKSTEP_S`. Then, alike, the runs of 2 …
+    :data:`MAX_STRAY_RUN` records that stand out together, all later or all earlier, from
+    the records either side of the run, which agree within MAX_DISORDER_S (flipped bits in
+    neighbouring records)."""
     n = len(usec)
     out = np.zeros(n, dtype=bool)
     if n < 3:
@@ -523,14 +541,24 @@ def _stray(usec: IntArray) -> BoolArray:
     late, back = int(MAX_DISORDER_S * 1e6), int(MAX_BACKSTEP_S * 1e6)
     mid = usec[1:-1]
     after_prev, after_next = mid - usec[:-2], mid - usec[2:]
-    span = np.abs(usec[2:] - usec[:-2])
+    limit = np.maximum(late, np.abs(usec[2:] - usec[:-2]))
     lo = np.minimum(after_prev, after_next)  # > 0: later than both
     hi = np.maximum(after_prev, after_next)  # < 0: earlier than both
-    out[1:-1] = (lo > np.maximum(late, span)) | (-hi > np.maximum(back, span))
+    out[1:-1] = (lo > limit) | (-hi > np.maximum(back, limit))
     for end, a, b in ((0, 1, 2), (n - 1, n - 2, n - 3)):
         one, two = int(usec[end] - usec[a]), int(usec[end] - usec[b])
-        limit = max(back, abs(int(usec[a] - usec[b])))
-        out[end] = (one > 0) == (two > 0) and min(abs(one), abs(two)) > limit
+        edge = max(back, abs(int(usec[a] - usec[b])))
+        out[end] = (one > 0) == (two > 0) and min(abs(one), abs(two)) > edge
+    # Runs: from a jump (more than MAX_DISORDER_S either way) to the first record after it
+    # that is back within MAX_DISORDER_S of the record before the jump.
+    for a in (np.flatnonzero(np.abs(np.diff(usec)) > late) + 1).tolist():
+        before = int(usec[a - 1])
+        for e in range(a + 2, min(a + MAX_STRAY_RUN, n - 1) + 1):
+            if abs(int(usec[e]) - before) <= late:
+                off = usec[a:e] - before
+                if (off > late).all() or (off < -back).all():
+                    out[a:e] = True
+                break
     return out
 
 

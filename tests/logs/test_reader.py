@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from apf_mav.errors import TelemetryError
 from apf_mav.logs.reader import TelemetryLog, read_log
 from apf_mav.logs.replay import summarise
+from apf_mav.logs.tlog_reader import MAX_STRAY_RUN
 from apf_mav.mavlink import decode_mode
 from apf_mav.mavlink.ardupilot import COPTER_MODES as ARDUCOPTER_MODES
 from apf_mav.mavlink.px4 import mode_name as px4_mode_name
@@ -414,6 +415,42 @@ def test_a_stray_timestamp_is_damage(tmp_path: Path, where: str, by_s: float) ->
     assert lead.t[0] == pytest.approx(0.0) and lead.t[-1] == pytest.approx(LINE_DURATION)
     path = np.linalg.norm(np.diff(lead.position, axis=0), axis=1).sum()
     assert path == pytest.approx(LINE_SPEED * LINE_DURATION, abs=0.05)
+
+
+@pytest.mark.parametrize(
+    ("run", "by_s"),
+    [
+        (2, 47_000.0),  # within MAX_GAP_S of the records around them: taken before
+        (3, float(1 << 35) / 1e6),
+        (MAX_STRAY_RUN, 47_000.0),
+        (2, -134.0),  # more than MAX_BACKSTEP_S back
+    ],
+)
+def test_neighbouring_stray_timestamps_are_damage(tmp_path: Path, run: int, by_s: float) -> None:
+    """A run of neighbouring records whose timestamps stand out together from the records
+    either side (flipped bits in each) is skipped and counted: before, two records 47,000 s
+    ahead made a 47,018 s flight of it."""
+    recs = line_log().records
+    i = _lead_positions(recs)[180]
+    for k in range(i, i + run):
+        recs = _retimed(recs, k, round(by_s * 1e6))
+    log = _read(_save(tmp_path / "strays.tlog", b"".join(recs)))
+    assert log.skipped == run and log.records == len(recs) - run and log.clock_steps == 0
+    assert log.duration == pytest.approx(LINE_DURATION)
+    path = np.linalg.norm(np.diff(log.vehicles[1].position, axis=0), axis=1).sum()
+    assert path == pytest.approx(LINE_SPEED * LINE_DURATION, abs=0.2)
+
+
+def test_a_longer_run_is_the_clock_set_and_back(tmp_path: Path) -> None:
+    """More than MAX_STRAY_RUN records ahead and then back: the clock was set twice, not
+    damage; every record is read and the steps are taken out of the times."""
+    recs = line_log().records
+    i = _lead_positions(recs)[100]
+    for k in range(i, i + MAX_STRAY_RUN + 1):
+        recs = _retimed(recs, k, round(2 * 86_400e6))
+    log = _read(_save(tmp_path / "set.tlog", b"".join(recs)))
+    assert log.skipped == 0 and log.clock_steps == 2
+    assert log.duration == pytest.approx(LINE_DURATION, abs=0.25)
 
 
 def _local(t: float, x: float, vx: float = 0.5) -> Any:
