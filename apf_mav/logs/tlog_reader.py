@@ -34,9 +34,9 @@ single position is fatal; those raise :class:`~apf_mav.errors.TelemetryError`.
 more than :data:`MAX_GAP_S`, and stay there (a companion computer setting its clock from
 GPS mid-flight), the records from the step on are retimed to follow the ones before it
 after the log's usual interval between records, so durations and rates span the step as
-one flight; :attr:`TelemetryLog.clock_steps` counts them. They are not damage. A step back of less
-than MAX_BACKSTEP_S cannot be told from records written out of order: its records are
-sorted in by their times, among the ones before the step.
+one flight; :attr:`TelemetryLog.clock_steps` counts them. They are not damage. A step
+back of less than MAX_BACKSTEP_S cannot be told from records written out of order: its
+records are sorted in by their times, among the ones before the step.
 """
 
 from __future__ import annotations
@@ -796,20 +796,19 @@ def _assemble(
             r = tb.rec
             local = np.column_stack([r["y"], r["x"], -r["z"]]).astype(float)
             vel = np.column_stack([r["vy"], r["vx"], -r["vz"]]).astype(float)
+            # where the local frame's origin is: GPS_GLOBAL_ORIGIN, or the home less the
+            # home's own place in the local frame (unknown, nan: it anchors nothing)
             anchor = first_geo(GPS_GLOBAL_ORIGIN, sid)
-            home_local = None
+            anchor_local = np.zeros(3)
             if anchor is None and home is not None:
-                # the home's own place in the local frame; unknown (nan) anchors nothing
                 hp = take_off_home(sid)
-                home_local = np.array([hp["y"], hp["x"], -hp["z"]], dtype=float)
-                if np.isfinite(home_local).all():
-                    anchor = home
+                where = np.array([hp["y"], hp["x"], -hp["z"]], dtype=float)
+                if np.isfinite(where).all():
+                    anchor, anchor_local = home, where
             frame = "local"
             if anchor is not None and origin is not None:
                 shift = np.array(pymap3d.geodetic2enu(*anchor, *origin), dtype=float)
-                if anchor is home and home_local is not None:
-                    shift -= home_local
-                local = local + shift
+                local = local + (shift - anchor_local)
                 frame = "enu"
             pos, t = local, sec(tb.usec)
         else:
@@ -906,8 +905,9 @@ def _assemble(
     if st is not None:
         # A long text comes in chunks sharing a non-zero id: join their bytes, then decode
         # (a chunk may end inside a UTF-8 character the next one completes).
-        raw: list[bytes] = []
-        open_chunk: dict[tuple[int, int], int] = {}  # (system, id) -> index in texts
+        heads: list[tuple[float, int, int]] = []  # each text's time, system, severity
+        raw: list[bytes] = []  # and its bytes
+        open_chunk: dict[tuple[int, int], int] = {}  # (system, id) -> index in heads
         for ti, sid, sev, text, ident, seq in zip(
             sec(st.usec),
             st.sysid,
@@ -922,12 +922,12 @@ def _assemble(
                 raw[open_chunk[key]] += text
                 continue
             if ident:
-                open_chunk[key] = len(texts)
-            texts.append(StatusText(float(ti), int(sid), int(sev), ""))
+                open_chunk[key] = len(heads)
+            heads.append((float(ti), int(sid), int(sev)))
             raw.append(text)
         texts = [
-            StatusText(t.t, t.system_id, t.severity, data.decode("utf-8", "replace"))
-            for t, data in zip(texts, raw, strict=True)
+            StatusText(*head, data.decode("utf-8", "replace"))
+            for head, data in zip(heads, raw, strict=True)
         ]
     return TelemetryLog(
         path=path,

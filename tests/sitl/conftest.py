@@ -85,7 +85,7 @@ def px4_healthy(sitl: str, pytestconfig: pytest.Config) -> None:
     )
     if not sick:
         return
-    what = "; ".join(f"system {s}: {', '.join(names)}" for s, names in sick.items())
+    what = _described(sick)
     launcher = pytestconfig.getoption("--sitl-launcher")
     if launcher is None:
         pytest.fail(
@@ -102,5 +102,9 @@ def px4_healthy(sitl: str, pytestconfig: pytest.Config) -> None:
         PX4_GCS_STREAM, PX4_SYSTEM_IDS, within=RESTARTED_WITHIN_S, steady=HEALTHY_STEADY_S
     )
     if sick:
-        what = "; ".join(f"system {s}: {', '.join(names)}" for s, names in sick.items())
-        pytest.fail(f"PX4 SITL still unhealthy after a restart ({what})", pytrace=False)
+        pytest.fail(f"PX4 SITL still unhealthy after a restart ({_described(sick)})", pytrace=False)
+
+
+def _described(sick: dict[int, list[str]]) -> str:
+    """``system 3: 3D_MAG, BATTERY; …``"""
+    return "; ".join(f"system {s}: {', '.join(names)}" for s, names in sick.items())

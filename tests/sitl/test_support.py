@@ -4,7 +4,6 @@ never let a healthy one through, fails here."""
 
 from __future__ import annotations
 
-import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -12,6 +11,7 @@ from collections.abc import Iterator
 import pytest
 from pymavlink import mavutil
 
+from sitl_mock.ports import free_base_port
 from tests.sitl.support import sick_instances, unhealthy_sensors
 
 M = mavutil.mavlink
@@ -36,12 +36,6 @@ def test_only_present_and_enabled_sensors_can_be_unhealthy() -> None:
         "3D_MAG",
         "BATTERY",
     ]
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class Autopilots:
@@ -73,7 +67,7 @@ class Autopilots:
 
 @pytest.fixture
 def port() -> int:
-    return _free_port()
+    return free_base_port(1)
 
 
 @pytest.fixture
